@@ -1,0 +1,49 @@
+# The whole set-up on a fresh machine is `make demo` or `make test`.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+export MUJOCO_GL ?= egl
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: demo test lint format bench golden clean system-deps
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+# Reinstall when the dependency set changes.
+$(STAMP): pyproject.toml constraints.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
+	touch $(STAMP)
+
+# Offscreen rendering needs an EGL/Mesa library from Debian.
+system-deps:
+	@if ! ldconfig -p | grep -q 'libEGL.so.1'; then \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1 libgles2 libegl-mesa0 >/dev/null) \
+	  || echo "warning: could not install EGL libraries; rendering will be skipped"; \
+	fi
+
+install: $(STAMP) system-deps
+
+demo: install
+	$(BIN)/vfix demo
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: install
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+test: lint
+	$(BIN)/python -m pytest -q
+
+bench: install
+	$(BIN)/vfix bench distance --json comparisons/results/bench/distance.json
+	$(BIN)/vfix bench controller --json comparisons/results/bench/controller.json
+
+clean:
+	rm -rf $(VENV) .pytest_cache build src/*.egg-info

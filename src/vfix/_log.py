@@ -1,0 +1,6 @@
+"""The package logger."""
+
+import logging
+
+logger = logging.getLogger("vfix")
+logger.addHandler(logging.NullHandler())

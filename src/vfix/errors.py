@@ -1,0 +1,81 @@
+"""The one error hierarchy of vfix.
+
+Every error the library raises is a :class:`VfixError`. Errors about bad values are also
+``ValueError`` (and lookups of unknown names also ``KeyError``) so callers that already
+catch the built-in types keep working. Messages say what was wrong and how to fix it.
+"""
+
+from __future__ import annotations
+
+
+class VfixError(Exception):
+    """Base class of every error raised by vfix."""
+
+
+class InvalidInputError(VfixError, ValueError):
+    """An argument has the wrong shape, type, or a non-finite or out-of-range value."""
+
+
+class FixtureError(VfixError):
+    """Base class of errors about virtual fixtures and fixture sets."""
+
+
+class DegenerateHullError(FixtureError, ValueError):
+    """The points do not span a 3-D convex hull (too few, coplanar or collinear)."""
+
+
+class DuplicateFixtureError(FixtureError, ValueError):
+    """A fixture with this name is already in the set."""
+
+
+class UnknownFixtureError(FixtureError, KeyError):
+    """No fixture with this name is in the set."""
+
+    def __str__(self) -> str:  # KeyError would quote the whole message
+        return str(self.args[0]) if self.args else ""
+
+
+class FixtureFileError(FixtureError, ValueError):
+    """A fixture file is missing, corrupt, truncated, or of an unknown version."""
+
+
+class RobotModelError(VfixError, ValueError):
+    """A robot description (URDF, frames, capsules) is missing or inconsistent."""
+
+
+class UnknownBackendError(VfixError, ValueError):
+    """A backend, solver or controller name is not one of the known names."""
+
+
+class BackendNotInstalledError(VfixError, ImportError):
+    """An optional backend was asked for but its package is not installed."""
+
+
+class DistanceError(VfixError):
+    """A distance backend failed on a query."""
+
+
+class ControllerError(VfixError):
+    """A controller could not be built or could not produce a command."""
+
+
+class NoSolutionFound(ControllerError):  # noqa: N818  (name follows pink/mink)
+    """The QP had no solution; carries the problem for inspection.
+
+    Attributes:
+        problem: The ``qpsolvers.Problem`` that failed, or ``None``.
+        status: The solver's status string.
+    """
+
+    def __init__(self, message: str, problem: object = None, status: str = "") -> None:
+        super().__init__(message)
+        self.problem = problem
+        self.status = status
+
+
+class ScenarioError(VfixError, ValueError):
+    """A scenario file is malformed: names the key and what was expected."""
+
+
+class SimulationError(VfixError):
+    """The MuJoCo scene could not be built or stepped."""

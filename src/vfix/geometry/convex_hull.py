@@ -1,0 +1,336 @@
+"""Convex hull of key points: the shape of one forbidden-region virtual fixture.
+
+Tang, Cao and Pan (2013) generate each virtual fixture as the convex hull of the key points
+the surgeon marked around an organ, then expand it "by a factor of 1.1 or 1.2" for safety.
+:class:`ConvexHull` stores that hull as a closed, outward-oriented triangle mesh together
+with the plane equations and the adjacency arrays (edges, vertex -> faces, vertex ->
+neighbours) the distance backends walk. All arrays are float64 / int64 and read-only, so a
+hull can be shared between threads and backends without copies.
+
+Every array is derived deterministically from ``(vertices, triangles)`` by
+:meth:`ConvexHull.from_mesh`, so a hull saved as those two arrays loads back bit-equal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.spatial
+from numpy.typing import ArrayLike, NDArray
+
+from vfix.errors import DegenerateHullError, InvalidInputError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: A hull whose mean width (2 volume / area) is below this fraction of its bounding-box
+#: diagonal is rejected as flat: its planes would be numerically meaningless.
+FLAT_RTOL = 1e-7
+#: Largest height [fraction of the diagonal] a vertex may sit above a face plane in
+#: :meth:`ConvexHull.from_mesh` before the mesh is rejected as non-convex.
+CONVEX_RTOL = 1e-7
+# Triangles with |cross| below this fraction of diag^2 have no trustworthy normal (qhull's
+# triangulation of a merged coplanar facet can create them); they borrow a neighbour's.
+_SLIVER_RTOL = 1e-12
+_BLOCK = 1 << 16  # points x faces per block in signed_distance, bounds temporary memory
+
+
+def _readonly(a: ArrayLike, dtype: type) -> NDArray:
+    out = np.array(a, dtype=dtype, copy=True)  # own copy: the caller cannot mutate the hull
+    out.setflags(write=False)
+    return out
+
+
+def _csr(keys: IntArray, values: IntArray, n: int) -> tuple[IntArray, IntArray]:
+    """CSR (ptr (n+1,), idx) of the relation key -> values, values sorted per key."""
+    order = np.lexsort((values, keys))
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(keys, minlength=n), out=ptr[1:])
+    return ptr, values[order].astype(np.int64)
+
+
+def _check_points(points: ArrayLike, what: str) -> FloatArray:
+    try:
+        p = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise DegenerateHullError(f"{what} must be a numeric (N, 3) array: {e}") from e
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise DegenerateHullError(f"{what} must have shape (N, 3), got {p.shape}.")
+    if not np.all(np.isfinite(p)):
+        bad = np.flatnonzero(~np.all(np.isfinite(p), axis=1))
+        raise DegenerateHullError(f"{what} rows {bad[:10].tolist()} are NaN or inf; remove them.")
+    return p
+
+
+def _orient_outward(v: FloatArray, tri: IntArray) -> IntArray:
+    """Reorder each triangle counter-clockwise seen from outside (checked against centroid)."""
+    tri = tri.copy()
+    a, b, c = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
+    n = np.cross(b - a, c - a)
+    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+    s = np.einsum("ij,ij->i", n, a - v.mean(axis=0))
+    sliver = np.linalg.norm(n, axis=1) <= _SLIVER_RTOL * diag**2
+    flip = (s < 0) & ~sliver
+    tri[flip] = tri[flip][:, [0, 2, 1]]
+    # A zero-area triangle has no orientation of its own: copy it from its neighbours so
+    # that every shared edge is walked once in each direction.
+    pending = set(np.flatnonzero(sliver).tolist())
+    directed = {(int(t[k]), int(t[(k + 1) % 3])) for t in tri[~sliver] for k in range(3)}
+    while pending:
+        done = []
+        for f in pending:
+            e = [(int(tri[f, k]), int(tri[f, (k + 1) % 3])) for k in range(3)]
+            if any(x in directed for x in e):
+                tri[f] = tri[f, [0, 2, 1]]
+            elif not any((j, i) in directed for i, j in e):
+                continue
+            directed.update((int(tri[f, k]), int(tri[f, (k + 1) % 3])) for k in range(3))
+            done.append(f)
+        if not done:
+            raise DegenerateHullError("qhull returned a hull made of zero-area triangles only.")
+        pending.difference_update(done)
+    return tri
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class ConvexHull:
+    """A closed convex triangle mesh with planes and adjacency (see docs/CONTRACTS.md).
+
+    The region is :math:`\\{x : n_f \\cdot x \\le o_f \\; \\forall f\\}`. Build it with
+    :meth:`from_points` (qhull) or :meth:`from_mesh` (given triangles, validated).
+
+    Attributes:
+        vertices: (V, 3) hull vertices [m]; interior and coplanar input points are dropped.
+        triangles: (F, 3) vertex indices, counter-clockwise seen from outside.
+        normals: (F, 3) unit outward normals.
+        offsets: (F,) plane offsets [m], :math:`o_f = \\max_v n_f \\cdot v`.
+        edges: (E, 2) vertex indices with ``i < j``.
+        edge_faces: (E, 2) faces of each edge; column 0 walks it ``i -> j``, column 1 ``j -> i``.
+        face_edges: (F, 3) edge indices of (a, b), (b, c), (c, a) of each triangle.
+        vertex_face_ptr: (V+1,) CSR pointers vertex -> incident faces.
+        vertex_face_idx: incident face indices (sorted per vertex).
+        vertex_neighbor_ptr: (V+1,) CSR pointers vertex -> adjacent vertices.
+        vertex_neighbor_idx: adjacent vertex indices (sorted per vertex).
+        centroid: (3,) mean of the vertices [m], strictly interior.
+    """
+
+    vertices: FloatArray
+    triangles: IntArray
+    normals: FloatArray
+    offsets: FloatArray
+    edges: IntArray
+    edge_faces: IntArray
+    face_edges: IntArray
+    vertex_face_ptr: IntArray
+    vertex_face_idx: IntArray
+    vertex_neighbor_ptr: IntArray
+    vertex_neighbor_idx: IntArray
+    centroid: FloatArray
+
+    @classmethod
+    def from_points(cls, points: ArrayLike) -> ConvexHull:
+        """Convex hull of ``points`` (N, 3) [m] with qhull (``scipy.spatial.ConvexHull``).
+
+        Raises:
+            DegenerateHullError: Wrong shape, NaN/inf, fewer than 4 points, or the points are
+                (nearly) coplanar or collinear.
+        """
+        p = _check_points(points, "points")
+        if len(p) < 4:
+            raise DegenerateHullError(
+                f"a 3-D hull needs at least 4 points, got {len(p)}; mark more points."
+            )
+        try:
+            qh = scipy.spatial.ConvexHull(p)
+        except scipy.spatial.QhullError as e:
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise DegenerateHullError(
+                f"the {len(p)} points span no 3-D volume (coplanar or collinear; qhull: "
+                f"{first}); mark points at different depths around the organ."
+            ) from e
+        used = np.asarray(qh.vertices, dtype=np.int64)
+        remap = np.full(len(p), -1, dtype=np.int64)
+        remap[used] = np.arange(len(used))
+        v = p[used]
+        return cls.from_mesh(v, _orient_outward(v, remap[qh.simplices]))
+
+    @classmethod
+    def from_mesh(cls, vertices: ArrayLike, triangles: ArrayLike) -> ConvexHull:
+        """Build from a closed convex mesh given as vertices [m] and outward triangles.
+
+        Checks that every vertex is used, every edge has exactly two faces walking it in
+        opposite directions, :math:`V - E + F = 2`, triangles face away from the centroid,
+        and no vertex lies above a face plane by more than ``CONVEX_RTOL`` times the diagonal.
+
+        Raises:
+            DegenerateHullError: The arrays do not describe such a mesh (says which check).
+        """
+        v = _check_points(vertices, "vertices")
+        t = np.asarray(triangles)
+        if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
+            raise DegenerateHullError(f"triangles must be an (F, 3) int array, got {t.shape}.")
+        t = t.astype(np.int64)
+        nv, nf = len(v), len(t)
+        if nf < 4 or t.min() < 0 or t.max() >= nv:
+            raise DegenerateHullError(f"need >= 4 triangles indexing 0..{nv - 1}, got {nf}.")
+        if np.any(np.bincount(t.ravel(), minlength=nv) == 0):
+            raise DegenerateHullError("some vertices are used by no triangle.")
+        directed = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        edges, inv, counts = np.unique(
+            np.sort(directed, axis=1), axis=0, return_inverse=True, return_counts=True
+        )
+        forward = directed[:, 0] < directed[:, 1]
+        if np.any(directed[:, 0] == directed[:, 1]) or np.any(counts != 2):
+            raise DegenerateHullError("the mesh is not closed: an edge has != 2 triangles.")
+        if np.any(np.bincount(inv[forward], minlength=len(edges)) != 1):
+            raise DegenerateHullError("triangles are not consistently oriented.")
+        if nv - len(edges) + nf != 2:
+            raise DegenerateHullError(f"Euler V - E + F = {nv - len(edges) + nf}, not 2.")
+        face = np.arange(3 * nf) // 3
+        edge_faces = np.empty((len(edges), 2), dtype=np.int64)
+        edge_faces[inv[forward], 0] = face[forward]
+        edge_faces[inv[~forward], 1] = face[~forward]
+        face_edges = inv.reshape(nf, 3).astype(np.int64)
+
+        centroid = v.mean(axis=0)
+        diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+        a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+        cross = np.cross(b - a, c - a)
+        area2 = np.linalg.norm(cross, axis=1)
+        ok = area2 > _SLIVER_RTOL * diag**2
+        if np.any(np.einsum("ij,ij->i", cross[ok], a[ok] - centroid) <= 0):
+            raise DegenerateHullError("some triangles face the centroid (inward or non-convex).")
+        volume = float(np.einsum("ij,ij->", cross, a - centroid)) / 6.0
+        if not volume > FLAT_RTOL * diag * float(area2.sum()) / 4.0:
+            raise DegenerateHullError(
+                "the hull is flat (coplanar or collinear points); mark points at different "
+                "depths around the organ."
+            )
+        normals = np.zeros_like(cross)
+        normals[ok] = cross[ok] / area2[ok, None]
+        other = edge_faces[face_edges]  # (F, 3, 2): both faces of each edge of each face
+        while not ok.all():  # slivers lie inside a merged coplanar facet: copy a neighbour
+            nbr = np.where(other[:, :, 0] == np.arange(nf)[:, None], other[:, :, 1], other[:, :, 0])
+            has = ok[nbr] & ~ok[:, None]
+            pick = np.flatnonzero(has.any(axis=1))
+            normals[pick] = normals[nbr[pick, np.argmax(has[pick], axis=1)]]
+            ok[pick] = True
+        heights = v @ normals.T  # (V, F)
+        offsets = heights.max(axis=0)
+        if np.any(offsets - np.einsum("ij,ij->i", normals, a) > CONVEX_RTOL * diag):
+            raise DegenerateHullError("the mesh is not convex: a vertex is above a face plane.")
+        vf_ptr, vf_idx = _csr(t.ravel(), face, nv)
+        both = np.concatenate([edges, edges[:, ::-1]])
+        vn_ptr, vn_idx = _csr(both[:, 0], both[:, 1], nv)
+        arrays = {
+            "vertices": (v, np.float64),
+            "triangles": (t, np.int64),
+            "normals": (normals, np.float64),
+            "offsets": (offsets, np.float64),
+            "edges": (edges, np.int64),
+            "edge_faces": (edge_faces, np.int64),
+            "face_edges": (face_edges, np.int64),
+            "vertex_face_ptr": (vf_ptr, np.int64),
+            "vertex_face_idx": (vf_idx, np.int64),
+            "vertex_neighbor_ptr": (vn_ptr, np.int64),
+            "vertex_neighbor_idx": (vn_idx, np.int64),
+            "centroid": (centroid, np.float64),
+        }
+        return cls(**{k: _readonly(x, dt) for k, (x, dt) in arrays.items()})
+
+    def __repr__(self) -> str:
+        return f"ConvexHull(V={len(self.vertices)}, F={len(self.triangles)})"
+
+    @property
+    def volume(self) -> float:
+        """Enclosed volume [m^3] (divergence theorem about the centroid)."""
+        a, b, c = (self.vertices[self.triangles[:, k]] - self.centroid for k in range(3))
+        return float(np.einsum("ij,ij->", np.cross(a, b), c)) / 6.0
+
+    def inflated(self, factor: float, margin: float = 0.0) -> ConvexHull:
+        """Expanded copy: scale about the centroid, then push each vertex ``margin`` further.
+
+        .. math:: v' = c + \\left(s + \\frac{m}{\\lVert v - c \\rVert}\\right)(v - c)
+
+        with :math:`c` the centroid, :math:`s` = ``factor`` (the paper uses 1.1-1.2) and
+        :math:`m` = ``margin`` [m]. The result strictly contains this hull when ``s > 1`` or
+        ``m > 0``. The margin is a vertex rule, not a Minkowski offset: a face moves out by
+        ``m`` times the cosine between its normal and its vertices' directions from the
+        centroid, so its clearance can be smaller than ``m``; check with
+        :meth:`signed_distance` when an exact clearance matters.
+
+        Raises:
+            InvalidInputError: ``factor < 1``, ``margin < 0``, or either is not finite.
+        """
+        s, m = float(factor), float(margin)
+        if not (np.isfinite(s) and s >= 1.0):
+            raise InvalidInputError(f"factor must be finite and >= 1 (paper: 1.1-1.2), got {s}.")
+        if not (np.isfinite(m) and m >= 0.0):
+            raise InvalidInputError(f"margin must be finite and >= 0 [m], got {m}.")
+        if s == 1.0 and m == 0.0:
+            return self
+        d = self.vertices - self.centroid
+        v = self.centroid + d * (s + m / np.linalg.norm(d, axis=1))[:, None]
+        # Uniform scaling keeps the combinatorics; a margin moves vertices unequally, so
+        # some may stop being extreme: recompute the hull then.
+        return ConvexHull.from_mesh(v, self.triangles) if m == 0.0 else ConvexHull.from_points(v)
+
+    def _points(self, points: ArrayLike) -> FloatArray:
+        p = np.asarray(points, dtype=np.float64)
+        if p.shape[-1:] != (3,) or p.ndim > 2 or not np.all(np.isfinite(p)):
+            raise InvalidInputError(f"points must be finite with shape (N, 3) or (3,), got {p.shape}")
+        return p
+
+    def plane_distance(self, points: ArrayLike) -> FloatArray:
+        """Largest plane distance :math:`\\max_f (n_f \\cdot x - o_f)` [m], shape (N,) or ()."""
+        p = self._points(points)
+        return (p @ self.normals.T - self.offsets).max(axis=-1)
+
+    def contains(self, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
+        """True where a point [m] is inside or within ``tol`` [m] of every face plane."""
+        return self.plane_distance(points) <= tol
+
+    def signed_distance(self, points: ArrayLike) -> FloatArray:
+        """Signed Euclidean distance [m] to the hull surface, shape (N,) or ().
+
+        Inside, :math:`-\\min_f (o_f - n_f \\cdot x)` (exact for a convex polytope). Outside,
+        the exact distance to the closest point over all triangles (vectorised numpy, meant
+        for set-up and tests, not for the control loop).
+        """
+        p = self._points(points)
+        flat = np.atleast_2d(p)
+        sd = np.atleast_1d(self.plane_distance(flat)).copy()
+        out = np.flatnonzero(sd > 0.0)
+        step = max(1, _BLOCK // len(self.triangles))
+        for i in range(0, len(out), step):
+            idx = out[i : i + step]
+            sd[idx] = np.sqrt(_min_sq_distance_to_triangles(flat[idx], self))
+        return sd.reshape(p.shape[:-1])
+
+
+def _min_sq_distance_to_triangles(x: FloatArray, hull: ConvexHull) -> FloatArray:
+    """Squared distance from each point (P, 3) to the closest hull triangle, (P,)."""
+    a, b, c = (hull.vertices[hull.triangles[:, k]] for k in range(3))
+    ab, ac = b - a, c - a
+    d00, d01, d11 = (np.einsum("ij,ij->i", u, w) for u, w in ((ab, ab), (ab, ac), (ac, ac)))
+    denom = d00 * d11 - d01 * d01
+    ap = x[:, None, :] - a[None]  # (P, F, 3)
+    d20 = np.einsum("pfk,fk->pf", ap, ab)
+    d21 = np.einsum("pfk,fk->pf", ap, ac)
+    good = denom > 0.0
+    inv = np.where(good, 1.0 / np.where(good, denom, 1.0), 0.0)
+    v = (d11 * d20 - d01 * d21) * inv
+    w = (d00 * d21 - d01 * d20) * inv
+    inside = good & (v >= 0) & (w >= 0) & (v + w <= 1)
+    n = np.cross(ab, ac)
+    nn = np.einsum("ij,ij->i", n, n)
+    plane = np.einsum("pfk,fk->pf", ap, n) ** 2 / np.where(nn > 0, nn, 1.0)
+    best = np.where(inside, plane, np.inf)
+    for p0, e in ((a, ab), (b, c - b), (c, a - c)):
+        q = x[:, None, :] - p0[None]
+        ee = np.einsum("ij,ij->i", e, e)
+        s = np.clip(np.einsum("pfk,fk->pf", q, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+        r = q - s[..., None] * e[None]
+        best = np.minimum(best, np.einsum("pfk,pfk->pf", r, r))
+    return best.min(axis=1)

@@ -1,0 +1,47 @@
+"""Collision capsules attached to robot frames."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfix.errors import RobotModelError
+
+SHAFT_CAPSULE_NAME = "shaft"
+
+
+@dataclass(frozen=True)
+class CapsuleSpec:
+    """A capsule rigidly attached to a robot frame.
+
+    Attributes:
+        name: Unique capsule name (``"shaft"`` marks the instrument shaft).
+        frame: Name of the URDF link/frame the capsule moves with.
+        p_from_in_frame: Axis start point in the frame [m], shape (3,).
+        p_to_in_frame: Axis end point in the frame [m], shape (3,).
+        radius: Capsule radius [m], > 0.
+    """
+
+    name: str
+    frame: str
+    p_from_in_frame: np.ndarray
+    p_to_in_frame: np.ndarray
+    radius: float
+
+    def __post_init__(self) -> None:
+        for label in ("p_from_in_frame", "p_to_in_frame"):
+            value = np.asarray(getattr(self, label), dtype=float)
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise RobotModelError(
+                    f"capsule {self.name!r}: {label} must be 3 finite numbers [m], got {value!r}"
+                )
+            value.setflags(write=False)
+            object.__setattr__(self, label, value)
+        if not (np.isfinite(self.radius) and self.radius > 0.0):
+            raise RobotModelError(
+                f"capsule {self.name!r}: radius must be a positive number of metres, "
+                f"got {self.radius!r}"
+            )
+        if not self.name or not self.frame:
+            raise RobotModelError("a capsule needs a non-empty name and frame")

@@ -1,0 +1,69 @@
+r"""Tip-position inverse kinematics with the shaft held through the trocar.
+
+Damped least squares on the stacked task (tip position, RCM lateral error):
+
+.. math::
+
+    \Delta q = J^T (J J^T + \mu I)^{-1} e, \quad
+    J = \begin{bmatrix} J_{tip,v} \\ J_{r,0:2} \end{bmatrix}, \quad
+    e = \begin{bmatrix} p^* - p_{tip} \\ -r_{0:2} \end{bmatrix}
+
+clamped to the joint limits after every step. Used for simulated marking and to find
+home configurations; not in the control loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfix.errors import InvalidInputError
+from vfix.robot.model import RobotModel
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Outcome of :func:`solve_tip_ik`.
+
+    Attributes:
+        q: Joint configuration [rad], (nq,).
+        tip_error: Distance from the tip to the goal [m].
+        rcm_error: Lateral distance of the shaft from the trocar [m].
+        converged: Both errors below the tolerance.
+    """
+
+    q: np.ndarray
+    tip_error: float
+    rcm_error: float
+    converged: bool
+
+
+def solve_tip_ik(
+    robot: RobotModel,
+    p_tip_goal_in_base: np.ndarray,
+    trocar_in_base: np.ndarray,
+    q_start: np.ndarray,
+    *,
+    tolerance_m: float = 1e-9,
+    max_iterations: int = 200,
+    damping: float = 1e-8,
+) -> IKResult:
+    """Move the tip to ``p_tip_goal_in_base`` [m] with the shaft through the trocar."""
+    goal = np.asarray(p_tip_goal_in_base, dtype=float)
+    trocar = np.asarray(trocar_in_base, dtype=float)
+    if goal.shape != (3,) or trocar.shape != (3,) or not np.all(np.isfinite(goal + trocar)):
+        raise InvalidInputError("goal and trocar must be finite 3-vectors [m]")
+    q = robot.check_q(q_start).copy()
+    tip_err = rcm_err = np.inf
+    for _ in range(max_iterations):
+        robot.update(q)
+        r, J_r = robot.rcm(trocar)
+        e = np.concatenate([goal - robot.tip_position(), -r[:2]])
+        tip_err, rcm_err = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        if tip_err < tolerance_m and rcm_err < tolerance_m:
+            break
+        J = np.vstack([robot.tip_jacobian()[:3], J_r[:2]])
+        dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(5), e)
+        q = np.clip(q + dq, robot.q_lower, robot.q_upper)
+    return IKResult(q, tip_err, rcm_err, bool(tip_err < tolerance_m and rcm_err < tolerance_m))

@@ -1,0 +1,222 @@
+"""Pinocchio model of an arm with a straight instrument: kinematics and Jacobians.
+
+Call :meth:`RobotModel.update` once per control cycle; every query after it reads the
+cached kinematics of that configuration. All Jacobians are LOCAL_WORLD_ALIGNED: they map
+joint velocities [rad/s] to velocities of points expressed in the base frame [m/s].
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from vfix.errors import InvalidInputError, RobotModelError
+from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
+from vfix.robot.description import RobotDescription
+from vfix.robot.rcm import rcm_error_and_jacobian
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", DeprecationWarning)  # pinocchio's hppfcl notice
+    import pinocchio as pin
+
+
+class RobotModel:
+    """Kinematics of one arm from a :class:`RobotDescription`.
+
+    Attributes:
+        description: The description it was built from.
+        model: The ``pinocchio.Model``; ``data`` its ``pinocchio.Data``.
+        nq: Number of joints.
+        q_lower, q_upper: Joint position limits [rad]; ``v_max`` velocity limits [rad/s].
+        capsule_radii: (S,) capsule radii [m], in ``description.capsules`` order.
+        shaft_index: Index of the shaft capsule.
+    """
+
+    def __init__(self, description: RobotDescription) -> None:
+        self.description = description
+        try:
+            self.model = pin.buildModelFromUrdf(str(description.urdf_path))
+        except Exception as e:  # pinocchio raises plain RuntimeError / ValueError
+            raise RobotModelError(f"could not load URDF {description.urdf_path}: {e}") from e
+        if self.model.nq != self.model.nv:
+            raise RobotModelError("only revolute/prismatic joints are supported (nq == nv)")
+        self.data = self.model.createData()
+        self.nq = int(self.model.nq)
+        self.q_lower = np.array(self.model.lowerPositionLimit, dtype=float)
+        self.q_upper = np.array(self.model.upperPositionLimit, dtype=float)
+        self.v_max = np.array(self.model.velocityLimit, dtype=float)
+        if not np.all(self.v_max > 0):
+            raise RobotModelError("every joint needs a positive velocity limit in the URDF")
+        self.tip_frame_id = self._frame_id(description.tip_frame)
+        self.shaft_frame_id = self._frame_id(description.shaft_base_frame)
+        caps = description.capsules
+        self.capsule_names = tuple(c.name for c in caps)
+        self.capsule_frame_ids = tuple(self._frame_id(c.frame) for c in caps)
+        self.capsule_radii = np.array([c.radius for c in caps])
+        self._p_from = np.array([c.p_from_in_frame for c in caps])
+        self._p_to = np.array([c.p_to_in_frame for c in caps])
+        self.shaft_index = self.capsule_names.index(SHAFT_CAPSULE_NAME)
+        s = len(caps)
+        # Frames whose placements each cycle needs: the capsules', the tip, the shaft base.
+        self._frames = tuple(
+            dict.fromkeys((*self.capsule_frame_ids, self.tip_frame_id, self.shaft_frame_id))
+        )
+        slot = {f: i for i, f in enumerate(self._frames)}
+        self._capsule_slot = np.array([slot[f] for f in self.capsule_frame_ids])
+        self._tip_slot, self._shaft_slot = slot[self.tip_frame_id], slot[self.shaft_frame_id]
+        # support[k, j] = 1 where joint velocity j moves capsule k (its ancestors).
+        self._capsule_support = np.array([self._support(f) for f in self.capsule_frame_ids])
+        self._H = np.zeros((len(self._frames), 4, 4))
+        self._J_world = np.zeros((6, self.nq))
+        self._segments = np.zeros((s, 2, 3))
+        self._q = None
+        home = description.home_q
+        self.home_q = None if home is None else self.check_q(home)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> RobotModel:
+        """Build from a robot description TOML file."""
+        return cls(RobotDescription.from_toml(path))
+
+    @classmethod
+    def from_urdf(
+        cls,
+        urdf_path: str | Path,
+        *,
+        tip_frame: str,
+        shaft_base_frame: str,
+        capsules: tuple[CapsuleSpec, ...],
+        home_q: np.ndarray | None = None,
+    ) -> RobotModel:
+        """Build from any URDF with named tip and shaft frames and your own capsules."""
+        return cls(
+            RobotDescription(
+                name=Path(urdf_path).stem,
+                urdf_path=Path(urdf_path),
+                tip_frame=tip_frame,
+                shaft_base_frame=shaft_base_frame,
+                capsules=tuple(capsules),
+                home_q=home_q,
+            )
+        )
+
+    def _frame_id(self, name: str) -> int:
+        if not self.model.existFrame(name):
+            names = sorted({f.name for f in self.model.frames})
+            raise RobotModelError(f"frame {name!r} is not in the URDF; frames are {names}")
+        return int(self.model.getFrameId(name))
+
+    def _support(self, frame_id: int) -> np.ndarray:
+        mask = np.zeros(self.nq)
+        for joint in self.model.supports[self.model.frames[frame_id].parentJoint]:
+            if joint > 0:
+                idx = self.model.joints[joint].idx_v
+                mask[idx : idx + self.model.joints[joint].nv] = 1.0
+        return mask
+
+    def check_q(self, q: np.ndarray) -> np.ndarray:
+        """Return ``q`` as a float array of shape (nq,), or raise InvalidInputError."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,) or not np.all(np.isfinite(q)):
+            raise InvalidInputError(
+                f"q must be {self.nq} finite joint angles [rad], got shape {q.shape}"
+            )
+        return q
+
+    def update(self, q: np.ndarray) -> None:
+        """Compute placements and Jacobians of every frame vfix uses at ``q`` [rad]."""
+        m, d = self.model, self.data
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        # One array read per frame; the joint Jacobians come out in the WORLD convention
+        # (spatial velocity at the base origin), so a point p moves at Jv + Jw x p.
+        self._H[:] = [d.oMf[f].homogeneous for f in self._frames]
+        self._J_world[:] = d.J
+        H = self._H[self._capsule_slot]
+        R, o = H[:, :3, :3], H[:, :3, 3]
+        self._segments[:, 0] = np.einsum("sij,sj->si", R, self._p_from) + o
+        self._segments[:, 1] = np.einsum("sij,sj->si", R, self._p_to) + o
+        self._q = q
+
+    # --- queries on the last update -------------------------------------------------
+    def tip_position(self) -> np.ndarray:
+        """Instrument tip position in the base frame [m], (3,)."""
+        return self._H[self._tip_slot, :3, 3].copy()
+
+    def tip_rotation(self) -> np.ndarray:
+        """Instrument tip orientation in the base frame, (3,3); column 2 along the shaft."""
+        return self._H[self._tip_slot, :3, :3].copy()
+
+    def shaft_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Shaft base frame: (rotation (3,3), origin (3,) [m]) in the base frame."""
+        H = self._H[self._shaft_slot]
+        return H[:3, :3].copy(), H[:3, 3].copy()
+
+    def capsule_segments(self) -> np.ndarray:
+        """Capsule axes in the base frame [m], (S,2,3). A view: copy to keep it."""
+        return self._segments
+
+    def point_velocity_jacobian(self, p_in_base: np.ndarray) -> np.ndarray:
+        r"""(3, nq) Jacobian of a point moving with the last link (the instrument) [m/s].
+
+        .. math:: J_p = J_v - [p]_\times J_\omega  \quad (WORLD-convention joint Jacobians)
+        """
+        Jv, Jw = self._J_world[:3], self._J_world[3:]
+        return Jv + _cross_columns(Jw, p_in_base)
+
+    def tip_jacobian(self) -> np.ndarray:
+        """(6, nq) Jacobian of the tip: rows 0:3 linear [m/s], 3:6 angular [rad/s], both
+        in the base frame (LOCAL_WORLD_ALIGNED)."""
+        return np.vstack(
+            [self.point_velocity_jacobian(self._H[self._tip_slot, :3, 3]), self._J_world[3:]]
+        )
+
+    def distance_rows(
+        self, capsule_index: np.ndarray, p_in_base: np.ndarray, normal: np.ndarray
+    ) -> np.ndarray:
+        r"""Rows :math:`n^T J_p` (K, nq): the rate at which each witness point ``p_in_base``
+        (K,3) [m], fixed to capsule ``capsule_index`` (K,), moves along the unit
+        ``normal`` (K,3) [m/s per rad/s].
+
+        With WORLD joint Jacobians (point velocity :math:`J_v + J_\omega \times p`):
+
+        .. math:: n^T J_p = \left(n^T J_v + (p \times n)^T J_\omega\right) \odot s_k
+
+        where :math:`s_k` masks the joints that do not move capsule k.
+        """
+        p, n = p_in_base, normal
+        pxn = np.empty_like(p)
+        pxn[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
+        pxn[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
+        pxn[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+        rows = n @ self._J_world[:3] + pxn @ self._J_world[3:]
+        return rows * self._capsule_support[capsule_index]
+
+    def rcm(self, trocar_in_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """RCM error r (3,) [m] and its Jacobian (3, nq) for the trocar point; see
+        :func:`vfix.robot.rcm.rcm_error_and_jacobian`."""
+        H = self._H[self._shaft_slot]
+        J = np.vstack([self.point_velocity_jacobian(H[:3, 3]), self._J_world[3:]])
+        return rcm_error_and_jacobian(H[:3, :3], H[:3, 3], J, trocar_in_base)
+
+    def shaft_inside_segment(self, trocar_in_base: np.ndarray) -> np.ndarray:
+        """The shaft axis from its point nearest the trocar to the tip [m], (2,3): the
+        paper's instrument segment QP (Q the fulcrum, P the tip)."""
+        seg = self._segments[self.shaft_index]
+        axis = seg[1] - seg[0]
+        length_sq = float(axis @ axis)
+        u = float(np.clip((trocar_in_base - seg[0]) @ axis / length_sq, 0.0, 1.0))
+        return np.stack([seg[0] + u * axis, seg[1]])
+
+
+def _cross_columns(Jw: np.ndarray, p: np.ndarray) -> np.ndarray:
+    r"""Columns of :math:`J_\omega \times p` for a (3, n) ``Jw`` and a point (3,)."""
+    return np.stack(
+        [
+            Jw[1] * p[2] - Jw[2] * p[1],
+            Jw[2] * p[0] - Jw[0] * p[2],
+            Jw[0] * p[1] - Jw[1] * p[0],
+        ]
+    )

@@ -1,0 +1,140 @@
+"""Robot model: Pinocchio vs MuJoCo kinematics, Jacobians vs finite differences."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from vfix.errors import InvalidInputError, RobotModelError
+from vfix.robot import CapsuleSpec, RobotModel, panda_lap_description, solve_tip_ik
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel(panda_lap_description())
+
+
+def _random_qs(robot: RobotModel, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(robot.q_lower, robot.q_upper, size=(n, robot.nq))
+
+
+def test_pinocchio_and_mujoco_agree_on_tip_pose(robot: RobotModel) -> None:
+    mj_model = mujoco.MjModel.from_xml_path(str(robot.description.urdf_path))
+    mj_data = mujoco.MjData(mj_model)
+    tip_body = mj_model.body(robot.description.tip_frame).id
+    worst_m = worst_rad = 0.0
+    for q in _random_qs(robot, 200, seed=0):
+        robot.update(q)
+        mj_data.qpos[:] = q
+        mujoco.mj_kinematics(mj_model, mj_data)
+        worst_m = max(worst_m, np.abs(robot.tip_position() - mj_data.xpos[tip_body]).max())
+        R_err = robot.tip_rotation().T @ mj_data.xmat[tip_body].reshape(3, 3)
+        # |sin(angle)| from the skew part: accurate for small angles, unlike arccos.
+        skew = (R_err - R_err.T) / 2.0
+        worst_rad = max(worst_rad, np.linalg.norm([skew[2, 1], skew[0, 2], skew[1, 0]]))
+        assert np.trace(R_err) > 0.0  # rules out a half-turn, where sin is small too
+    assert worst_m <= 1e-9
+    assert worst_rad <= 1e-9
+    assert mj_model.nq == robot.nq
+
+
+def _central_difference(f, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    cols = []
+    for j in range(q.size):
+        dq = np.zeros_like(q)
+        dq[j] = h
+        cols.append((f(q + dq) - f(q - dq)) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def test_jacobians_match_finite_differences(robot: RobotModel) -> None:
+    rng = np.random.default_rng(1)
+    trocar = robot.description.trocar_in_base
+    for q in _random_qs(robot, 20, seed=2):
+        n_caps = len(robot.capsule_names)
+        normals = rng.normal(size=(n_caps, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        u = rng.uniform(size=n_caps)
+
+        def witness(qq, u=u):
+            robot.update(qq)
+            seg = robot.capsule_segments()
+            return seg[:, 0] + u[:, None] * (seg[:, 1] - seg[:, 0])
+
+        robot.update(q)
+        p = witness(q)
+        robot.update(q)
+        rows = robot.distance_rows(np.arange(n_caps), p, normals)
+        tip_J = robot.tip_jacobian()
+        _, rcm_J = robot.rcm(trocar)
+
+        fd_points = _central_difference(witness, q)  # (S,3,nq)
+        fd_rows = np.einsum("si,sij->sj", normals, fd_points)
+        fd_tip = _central_difference(lambda qq: (robot.update(qq), robot.tip_position())[1], q)
+        fd_rcm = _central_difference(lambda qq: (robot.update(qq), robot.rcm(trocar)[0])[1], q)
+        assert np.abs(rows - fd_rows).max() < 1e-8
+        assert np.abs(tip_J[:3] - fd_tip).max() < 1e-8
+        assert np.abs(rcm_J - fd_rcm).max() < 1e-8
+
+
+def test_home_configuration_puts_the_shaft_through_the_trocar(robot: RobotModel) -> None:
+    robot.update(robot.home_q)
+    r, _ = robot.rcm(robot.description.trocar_in_base)
+    assert np.linalg.norm(r[:2]) < 1e-9
+    assert 0.0 < r[2] < 0.40  # the trocar lies on the shaft, between base and tip
+
+
+def test_ik_reaches_a_goal_with_the_rcm_held(robot: RobotModel) -> None:
+    trocar = robot.description.trocar_in_base
+    goal = trocar + np.array([0.05, -0.03, -0.2])
+    result = solve_tip_ik(robot, goal, trocar, robot.home_q)
+    assert result.converged
+    robot.update(result.q)
+    assert np.linalg.norm(robot.tip_position() - goal) < 1e-8
+    assert np.all(result.q >= robot.q_lower) and np.all(result.q <= robot.q_upper)
+
+
+def test_a_users_own_urdf_loads(tmp_path) -> None:
+    urdf = tmp_path / "two_link.urdf"
+    urdf.write_text(
+        """<robot name="two"><link name="base"/><link name="l1"/><link name="l2"/>
+        <link name="sb"/><link name="tip"/>
+        <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+        <axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+        <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+        <origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>
+        <limit lower="-2" upper="2" velocity="1" effort="1"/></joint>
+        <joint name="f1" type="fixed"><parent link="l2"/><child link="sb"/>
+        <origin xyz="0 0 0.1"/></joint>
+        <joint name="f2" type="fixed"><parent link="sb"/><child link="tip"/>
+        <origin xyz="0 0 0.2"/></joint></robot>"""
+    )
+    capsules = (
+        CapsuleSpec("l1", "l1", np.zeros(3), np.array([0, 0, 0.3]), 0.03),
+        CapsuleSpec("shaft", "sb", np.zeros(3), np.array([0, 0, 0.2]), 0.004),
+    )
+    robot = RobotModel.from_urdf(urdf, tip_frame="tip", shaft_base_frame="sb", capsules=capsules)
+    robot.update(np.zeros(2))
+    np.testing.assert_allclose(robot.tip_position(), [0, 0, 0.6], atol=1e-12)
+    assert robot.capsule_segments().shape == (2, 2, 3)
+    with pytest.raises(RobotModelError, match="frame 'nope'"):
+        RobotModel.from_urdf(urdf, tip_frame="nope", shaft_base_frame="sb", capsules=capsules)
+    with pytest.raises(RobotModelError, match="shaft"):
+        RobotModel.from_urdf(urdf, tip_frame="tip", shaft_base_frame="sb", capsules=capsules[:1])
+
+
+def test_bad_inputs_raise_typed_errors(robot: RobotModel, tmp_path) -> None:
+    with pytest.raises(RobotModelError, match="radius"):
+        CapsuleSpec("c", "panda_link1", np.zeros(3), np.ones(3), -0.1)
+    with pytest.raises(RobotModelError, match="finite"):
+        CapsuleSpec("c", "panda_link1", np.array([np.nan, 0, 0]), np.ones(3), 0.1)
+    with pytest.raises(InvalidInputError):
+        robot.check_q(np.zeros(3))
+    with pytest.raises(RobotModelError, match="not found"):
+        RobotModel.from_toml(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('urdf = "x.urdf"\n')
+    with pytest.raises(RobotModelError, match="missing key"):
+        RobotModel.from_toml(bad)
