@@ -1,7 +1,25 @@
-"""Geometry primitives: convex hulls and organ shapes (all lengths in metres)."""
+"""Geometry: convex hulls and organ shapes (lengths in metres, points float64 (N, 3))."""
 
 from __future__ import annotations
 
 from vfix.geometry.convex_hull import ConvexHull
+from vfix.geometry.shapes import (
+    Box,
+    Capsule,
+    ConvexMesh,
+    Ellipsoid,
+    Shape,
+    Sphere,
+    rotation_from_quaternion,
+)
 
-__all__ = ["ConvexHull"]
+__all__ = [
+    "Box",
+    "Capsule",
+    "ConvexHull",
+    "ConvexMesh",
+    "Ellipsoid",
+    "Shape",
+    "Sphere",
+    "rotation_from_quaternion",
+]

@@ -1,12 +1,9 @@
 """Convex hull of key points: the shape of one forbidden-region virtual fixture.
 
-Tang, Cao and Pan (2013) generate each virtual fixture as the convex hull of the key points
-the surgeon marked around an organ, then expand it "by a factor of 1.1 or 1.2" for safety.
-:class:`ConvexHull` stores that hull as a closed, outward-oriented triangle mesh together
-with the plane equations and the adjacency arrays (edges, vertex -> faces, vertex ->
-neighbours) the distance backends walk. All arrays are float64 / int64 and read-only, so a
-hull can be shared between threads and backends without copies.
-
+Tang, Cao and Pan (2013) build each fixture as the convex hull of the surgeon's key points,
+expanded "by a factor of 1.1 or 1.2". :class:`ConvexHull` stores it as a closed outward
+triangle mesh with plane equations and the adjacency arrays the distance backends walk. All
+arrays are float64 / int64 and read-only, so backends and threads share them without copies.
 Every array is derived deterministically from ``(vertices, triangles)`` by
 :meth:`ConvexHull.from_mesh`, so a hull saved as those two arrays loads back bit-equal.
 """
@@ -24,20 +21,17 @@ from vfix.errors import DegenerateHullError, InvalidInputError
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: A hull whose mean width (2 volume / area) is below this fraction of its bounding-box
-#: diagonal is rejected as flat: its planes would be numerically meaningless.
-FLAT_RTOL = 1e-7
-#: Largest height [fraction of the diagonal] a vertex may sit above a face plane in
-#: :meth:`ConvexHull.from_mesh` before the mesh is rejected as non-convex.
-CONVEX_RTOL = 1e-7
-# Triangles with |cross| below this fraction of diag^2 have no trustworthy normal (qhull's
-# triangulation of a merged coplanar facet can create them); they borrow a neighbour's.
+FLAT_RTOL = 1e-7  #: Hulls with mean width 2 volume / area below this x diagonal are flat.
+CONVEX_RTOL = 1e-7  #: Largest vertex height above a face plane in from_mesh, x diagonal.
+# |cross| below this x diag^2: no trustworthy normal. qhull's triangulation of a merged
+# coplanar facet can create such slivers; they take a neighbour's orientation and normal.
 _SLIVER_RTOL = 1e-12
+_HINT = "mark points at different depths around the organ."
 _BLOCK = 1 << 16  # points x faces per block in signed_distance, bounds temporary memory
 
 
-def _readonly(a: ArrayLike, dtype: type) -> NDArray:
-    out = np.array(a, dtype=dtype, copy=True)  # own copy: the caller cannot mutate the hull
+def _readonly(a: NDArray) -> NDArray:
+    out = np.array(a, copy=True)  # own copy: the caller cannot mutate the hull
     out.setflags(write=False)
     return out
 
@@ -50,47 +44,42 @@ def _csr(keys: IntArray, values: IntArray, n: int) -> tuple[IntArray, IntArray]:
     return ptr, values[order].astype(np.int64)
 
 
-def _check_points(points: ArrayLike, what: str) -> FloatArray:
+def _check_points(points: ArrayLike, what: str, err: type = DegenerateHullError) -> FloatArray:
+    """(N, 3) finite float64 points, or (3,) when ``err`` is InvalidInputError (queries)."""
     try:
         p = np.asarray(points, dtype=np.float64)
     except (TypeError, ValueError) as e:
-        raise DegenerateHullError(f"{what} must be a numeric (N, 3) array: {e}") from e
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise DegenerateHullError(f"{what} must have shape (N, 3), got {p.shape}.")
+        raise err(f"{what} must be a numeric (N, 3) array: {e}") from e
+    if p.shape[-1:] != (3,) or not (p.ndim == 2 or (p.ndim == 1 and err is InvalidInputError)):
+        raise err(f"{what} must have shape (N, 3), got {p.shape}.")
     if not np.all(np.isfinite(p)):
-        bad = np.flatnonzero(~np.all(np.isfinite(p), axis=1))
-        raise DegenerateHullError(f"{what} rows {bad[:10].tolist()} are NaN or inf; remove them.")
+        raise err(f"{what} contain NaN or inf; remove those rows.")
     return p
 
 
 def _orient_outward(v: FloatArray, tri: IntArray) -> IntArray:
     """Reorder each triangle counter-clockwise seen from outside (checked against centroid)."""
-    tri = tri.copy()
     a, b, c = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
     n = np.cross(b - a, c - a)
-    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
-    s = np.einsum("ij,ij->i", n, a - v.mean(axis=0))
-    sliver = np.linalg.norm(n, axis=1) <= _SLIVER_RTOL * diag**2
-    flip = (s < 0) & ~sliver
-    tri[flip] = tri[flip][:, [0, 2, 1]]
-    # A zero-area triangle has no orientation of its own: copy it from its neighbours so
-    # that every shared edge is walked once in each direction.
-    pending = set(np.flatnonzero(sliver).tolist())
-    directed = {(int(t[k]), int(t[(k + 1) % 3])) for t in tri[~sliver] for k in range(3)}
-    while pending:
-        done = []
-        for f in pending:
-            e = [(int(tri[f, k]), int(tri[f, (k + 1) % 3])) for k in range(3)]
-            if any(x in directed for x in e):
-                tri[f] = tri[f, [0, 2, 1]]
-            elif not any((j, i) in directed for i, j in e):
-                continue
-            directed.update((int(tri[f, k]), int(tri[f, (k + 1) % 3])) for k in range(3))
-            done.append(f)
-        if not done:
-            raise DegenerateHullError("qhull returned a hull made of zero-area triangles only.")
-        pending.difference_update(done)
-    return tri
+    sliver = np.linalg.norm(n, axis=1) <= _SLIVER_RTOL * np.sum(np.ptp(v, axis=0) ** 2)
+    flip = (np.einsum("ij,ij->i", n, a - v.mean(axis=0)) < 0) & ~sliver
+    tri = np.where(flip[:, None], tri[:, [0, 2, 1]], tri).tolist()
+    # A zero-area triangle has no orientation of its own: take it from a neighbour so that
+    # every shared edge is walked once in each direction.
+    walked = {(t[k], t[k - 2]) for f, t in enumerate(tri) if not sliver[f] for k in range(3)}
+    pending, stuck = list(np.flatnonzero(sliver)), 0
+    while pending and stuck <= len(pending):
+        f = pending.pop(0)
+        e = {(tri[f][k], tri[f][k - 2]) for k in range(3)}
+        if e & walked:
+            tri[f] = tri[f][::-1]
+        elif not {(j, i) for i, j in e} & walked:
+            pending.append(f)  # no oriented neighbour yet
+            stuck += 1
+            continue
+        walked.update((tri[f][k], tri[f][k - 2]) for k in range(3))
+        stuck = 0
+    return np.array(tri, dtype=np.int64)
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -138,21 +127,18 @@ class ConvexHull:
         """
         p = _check_points(points, "points")
         if len(p) < 4:
-            raise DegenerateHullError(
-                f"a 3-D hull needs at least 4 points, got {len(p)}; mark more points."
-            )
+            raise DegenerateHullError(f"a 3-D hull needs >= 4 points, got {len(p)}; {_HINT}")
         try:
             qh = scipy.spatial.ConvexHull(p)
         except scipy.spatial.QhullError as e:
-            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            why = " ".join(str(e).strip().splitlines()[:1])
             raise DegenerateHullError(
-                f"the {len(p)} points span no 3-D volume (coplanar or collinear; qhull: "
-                f"{first}); mark points at different depths around the organ."
+                f"the {len(p)} points span no 3-D volume (coplanar or collinear; qhull: {why}); "
+                + _HINT
             ) from e
-        used = np.asarray(qh.vertices, dtype=np.int64)
         remap = np.full(len(p), -1, dtype=np.int64)
-        remap[used] = np.arange(len(used))
-        v = p[used]
+        remap[qh.vertices] = np.arange(len(qh.vertices))
+        v = p[qh.vertices]
         return cls.from_mesh(v, _orient_outward(v, remap[qh.simplices]))
 
     @classmethod
@@ -192,7 +178,6 @@ class ConvexHull:
         edge_faces[inv[forward], 0] = face[forward]
         edge_faces[inv[~forward], 1] = face[~forward]
         face_edges = inv.reshape(nf, 3).astype(np.int64)
-
         centroid = v.mean(axis=0)
         diag = float(np.linalg.norm(np.ptp(v, axis=0)))
         a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
@@ -203,10 +188,7 @@ class ConvexHull:
             raise DegenerateHullError("some triangles face the centroid (inward or non-convex).")
         volume = float(np.einsum("ij,ij->", cross, a - centroid)) / 6.0
         if not volume > FLAT_RTOL * diag * float(area2.sum()) / 4.0:
-            raise DegenerateHullError(
-                "the hull is flat (coplanar or collinear points); mark points at different "
-                "depths around the organ."
-            )
+            raise DegenerateHullError(f"the hull is flat (coplanar or collinear points); {_HINT}")
         normals = np.zeros_like(cross)
         normals[ok] = cross[ok] / area2[ok, None]
         other = edge_faces[face_edges]  # (F, 3, 2): both faces of each edge of each face
@@ -214,30 +196,21 @@ class ConvexHull:
             nbr = np.where(other[:, :, 0] == np.arange(nf)[:, None], other[:, :, 1], other[:, :, 0])
             has = ok[nbr] & ~ok[:, None]
             pick = np.flatnonzero(has.any(axis=1))
+            if len(pick) == 0:
+                raise DegenerateHullError("a group of zero-area triangles has no neighbour.")
             normals[pick] = normals[nbr[pick, np.argmax(has[pick], axis=1)]]
             ok[pick] = True
-        heights = v @ normals.T  # (V, F)
-        offsets = heights.max(axis=0)
+        step = max(1, _BLOCK // nv)  # (V, step) blocks of heights bound the memory
+        offsets = np.concatenate(
+            [(v @ normals[i : i + step].T).max(axis=0) for i in range(0, nf, step)]
+        )
         if np.any(offsets - np.einsum("ij,ij->i", normals, a) > CONVEX_RTOL * diag):
             raise DegenerateHullError("the mesh is not convex: a vertex is above a face plane.")
         vf_ptr, vf_idx = _csr(t.ravel(), face, nv)
         both = np.concatenate([edges, edges[:, ::-1]])
         vn_ptr, vn_idx = _csr(both[:, 0], both[:, 1], nv)
-        arrays = {
-            "vertices": (v, np.float64),
-            "triangles": (t, np.int64),
-            "normals": (normals, np.float64),
-            "offsets": (offsets, np.float64),
-            "edges": (edges, np.int64),
-            "edge_faces": (edge_faces, np.int64),
-            "face_edges": (face_edges, np.int64),
-            "vertex_face_ptr": (vf_ptr, np.int64),
-            "vertex_face_idx": (vf_idx, np.int64),
-            "vertex_neighbor_ptr": (vn_ptr, np.int64),
-            "vertex_neighbor_idx": (vn_idx, np.int64),
-            "centroid": (centroid, np.float64),
-        }
-        return cls(**{k: _readonly(x, dt) for k, (x, dt) in arrays.items()})
+        fields = (v, t, normals, offsets, edges, edge_faces, face_edges)
+        return cls(*map(_readonly, (*fields, vf_ptr, vf_idx, vn_ptr, vn_idx, centroid)))
 
     def __repr__(self) -> str:
         return f"ConvexHull(V={len(self.vertices)}, F={len(self.triangles)})"
@@ -264,10 +237,10 @@ class ConvexHull:
             InvalidInputError: ``factor < 1``, ``margin < 0``, or either is not finite.
         """
         s, m = float(factor), float(margin)
-        if not (np.isfinite(s) and s >= 1.0):
-            raise InvalidInputError(f"factor must be finite and >= 1 (paper: 1.1-1.2), got {s}.")
-        if not (np.isfinite(m) and m >= 0.0):
-            raise InvalidInputError(f"margin must be finite and >= 0 [m], got {m}.")
+        if not (np.isfinite(s) and s >= 1.0 and np.isfinite(m) and m >= 0.0):
+            raise InvalidInputError(
+                f"need factor >= 1 (paper: 1.1-1.2) and margin >= 0 [m], got {s} and {m}."
+            )
         if s == 1.0 and m == 0.0:
             return self
         d = self.vertices - self.centroid
@@ -276,15 +249,9 @@ class ConvexHull:
         # some may stop being extreme: recompute the hull then.
         return ConvexHull.from_mesh(v, self.triangles) if m == 0.0 else ConvexHull.from_points(v)
 
-    def _points(self, points: ArrayLike) -> FloatArray:
-        p = np.asarray(points, dtype=np.float64)
-        if p.shape[-1:] != (3,) or p.ndim > 2 or not np.all(np.isfinite(p)):
-            raise InvalidInputError(f"points must be finite with shape (N, 3) or (3,), got {p.shape}")
-        return p
-
     def plane_distance(self, points: ArrayLike) -> FloatArray:
         """Largest plane distance :math:`\\max_f (n_f \\cdot x - o_f)` [m], shape (N,) or ()."""
-        p = self._points(points)
+        p = _check_points(points, "points", InvalidInputError)
         return (p @ self.normals.T - self.offsets).max(axis=-1)
 
     def contains(self, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
@@ -298,7 +265,7 @@ class ConvexHull:
         the exact distance to the closest point over all triangles (vectorised numpy, meant
         for set-up and tests, not for the control loop).
         """
-        p = self._points(points)
+        p = _check_points(points, "points", InvalidInputError)
         flat = np.atleast_2d(p)
         sd = np.atleast_1d(self.plane_distance(flat)).copy()
         out = np.flatnonzero(sd > 0.0)
@@ -310,27 +277,23 @@ class ConvexHull:
 
 
 def _min_sq_distance_to_triangles(x: FloatArray, hull: ConvexHull) -> FloatArray:
-    """Squared distance from each point (P, 3) to the closest hull triangle, (P,)."""
-    a, b, c = (hull.vertices[hull.triangles[:, k]] for k in range(3))
-    ab, ac = b - a, c - a
-    d00, d01, d11 = (np.einsum("ij,ij->i", u, w) for u, w in ((ab, ab), (ab, ac), (ac, ac)))
-    denom = d00 * d11 - d01 * d01
-    ap = x[:, None, :] - a[None]  # (P, F, 3)
-    d20 = np.einsum("pfk,fk->pf", ap, ab)
-    d21 = np.einsum("pfk,fk->pf", ap, ac)
-    good = denom > 0.0
-    inv = np.where(good, 1.0 / np.where(good, denom, 1.0), 0.0)
-    v = (d11 * d20 - d01 * d21) * inv
-    w = (d00 * d21 - d01 * d20) * inv
-    inside = good & (v >= 0) & (w >= 0) & (v + w <= 1)
+    """Squared distance from each point (P, 3) [m] to its closest hull triangle, (P,) [m^2]."""
+    tri = hull.vertices[hull.triangles]  # (F, 3 corners, 3)
+    a, ab, ac = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     n = np.cross(ab, ac)
     nn = np.einsum("ij,ij->i", n, n)
-    plane = np.einsum("pfk,fk->pf", ap, n) ** 2 / np.where(nn > 0, nn, 1.0)
-    best = np.where(inside, plane, np.inf)
-    for p0, e in ((a, ab), (b, c - b), (c, a - c)):
-        q = x[:, None, :] - p0[None]
+    good = nn > 0.0  # a zero-area triangle has no interior: only its edges count
+    nn = np.where(good, nn, 1.0)
+    ap = x[:, None, :] - a  # (P, F, 3)
+    # Barycentric weights of the projection: ap = v ab + w ac + h n  =>  v = ap.(ac x n)/|n|^2.
+    v = np.einsum("pfk,fk->pf", ap, np.cross(ac, n) / nn[:, None])
+    w = np.einsum("pfk,fk->pf", ap, np.cross(n, ab) / nn[:, None])
+    inside = good & (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
+    best = np.where(inside, np.einsum("pfk,fk->pf", ap, n) ** 2 / nn, np.inf)
+    for p0, e in ((tri[:, 0], ab), (tri[:, 1], tri[:, 2] - tri[:, 1]), (tri[:, 2], -ac)):
+        q = x[:, None, :] - p0
         ee = np.einsum("ij,ij->i", e, e)
-        s = np.clip(np.einsum("pfk,fk->pf", q, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
-        r = q - s[..., None] * e[None]
+        t = np.clip(np.einsum("pfk,fk->pf", q, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+        r = q - t[..., None] * e
         best = np.minimum(best, np.einsum("pfk,pfk->pf", r, r))
     return best.min(axis=1)

@@ -1,0 +1,152 @@
+"""The ``vfix`` command: demo, run, check, list, mark, bench."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from vfix.errors import VfixError
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_OUT = Path("out")
+
+
+def _cmd_mark(args: argparse.Namespace) -> int:
+    """Simulated marking on a box organ, then the fixture picture."""
+    import numpy as np
+
+    from vfix.fixtures import Fixture, coverage
+    from vfix.fixtures.marking import simulate_marking
+    from vfix.fixtures.picture import plot_fixture_generation
+    from vfix.geometry.shapes import Box
+    from vfix.robot import RobotModel, panda_lap_description
+
+    robot = RobotModel(panda_lap_description())
+    trocar = robot.description.trocar_in_base
+    organ = Box(
+        half_extents=np.array([0.03, 0.02, 0.015]), center_in_base=trocar + [0.02, 0.04, -0.24]
+    )
+    marked = simulate_marking(
+        robot, organ, trocar, n_points=args.points, noise_m=args.noise, seed=args.seed
+    )
+    fixture = Fixture.from_points(
+        marked.points, merge_radius=args.merge_radius, inflation=args.inflation, name="organ"
+    )
+    report = coverage(fixture, organ)
+    path = plot_fixture_generation(
+        args.out, marked, fixture, organ.sample_surface(1500, np.random.default_rng(args.seed))
+    )
+    print(
+        f"{len(marked.points)} marked points -> {len(fixture.key_points)} key points -> "
+        f"{len(fixture.triangles)} faces; coverage {report.fraction_inside:.1%}; wrote {path}"
+    )
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "distance":
+        from vfix.bench.distance_bench import run_distance_bench as run
+    else:
+        from vfix.bench.controller_bench import run_controller_bench as run
+    result = run(args.json, quick=args.quick)
+    if args.json is None:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    if args.what == "controllers":
+        from vfix.control.registry import CONTROLLER_NAMES
+
+        print("\n".join(CONTROLLER_NAMES))
+    else:
+        from vfix.scenarios import shipped_scenarios
+
+        print("\n".join(str(p) for p in shipped_scenarios()))
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from vfix.sim.outputs import run_and_write
+
+    metrics = run_and_write(args.scenario, args.controller, args.out, seed=args.seed)
+    print(json.dumps(metrics, indent=2))
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from vfix.sim.demo import run_demo
+
+    return run_demo(args.out)
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from vfix.sim.regression import check_scenarios
+
+    return check_scenarios(
+        args.scenarios, args.golden, controller=args.controller, update=args.update
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vfix", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("demo", help="the paper's box scene with APF, APF+guiding and the QP filter")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT / "demo")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("run", help="run one scenario with one controller")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--controller", default="qp")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT / "run")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("check", help="run scenarios and compare metrics with golden values")
+    p.add_argument("scenarios", type=Path, nargs="+")
+    p.add_argument("--golden", type=Path, required=True)
+    p.add_argument("--controller", default="qp")
+    p.add_argument("--update", action="store_true", help="rewrite the golden file")
+    p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser("list", help="shipped scenarios or controller names, one per line")
+    p.add_argument("what", choices=["scenarios", "controllers"])
+    p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("mark", help="simulated marking of a box organ and the fixture picture")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT / "fixture_generation.png")
+    p.add_argument("--points", type=int, default=60)
+    p.add_argument("--noise", type=float, default=0.0005, help="marking noise [m]")
+    p.add_argument("--merge-radius", type=float, default=0.008, help="[m]")
+    p.add_argument("--inflation", type=float, default=1.15)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_mark)
+
+    p = sub.add_parser("bench", help="benchmarks: medians and p99 with the peers in one run")
+    p.add_argument("what", choices=["distance", "controller"])
+    p.add_argument("--json", default=None, help="write the results to this JSON file")
+    p.add_argument("--quick", action="store_true", help="a short smoke run")
+    p.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.func(args) or 0)
+    except VfixError as e:
+        print(f"vfix {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

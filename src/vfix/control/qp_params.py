@@ -1,0 +1,119 @@
+"""Parameters of the QP velocity filter, validated at construction."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfix.errors import InvalidInputError
+
+RCM_MODES = ("equality", "band")
+
+
+@dataclass(frozen=True)
+class QPFilterParams:
+    r"""Gains and limits of :class:`~vfix.control.qp_filter.QPFilter`.
+
+    Attributes:
+        activation_distance_m: :math:`d_i`, a capsule-fixture pair closer than this gets
+            a constraint row [m].
+        safety_distance_m: :math:`d_s \ge 0`, the distance the damper converges to [m].
+        damper_speed_mps: :math:`\xi`, the approach speed allowed at :math:`d_i` [m/s].
+        capsules: Names of the capsules to constrain; ``None`` means every capsule
+            (whole arm). ``("shaft",)`` constrains the instrument only.
+        rcm_mode: ``"equality"`` (:math:`J_r \dot q = -K r`) or ``"band"``
+            (:math:`|r + \tau J_r \dot q| \le` ``rcm_band_m``).
+        rcm_gain_per_s: :math:`K`, drift correction of the RCM error [1/s].
+        rcm_band_m: Half-width of the RCM tolerance band [m] (band mode).
+        tracking_weight: Weight of the tip-velocity tracking term.
+        roll_weight: Weight of the roll-rate term about the shaft.
+        rcm_weight: Weight of a soft RCM term that also centres the shaft in band mode.
+        damping: Tikhonov regularisation :math:`\lambda \|\dot q\|^2`.
+        posture_weight: Weight of the null-space pull toward the home posture.
+        posture_gain_per_s: Gain of the posture pull [1/s].
+        joint_limit_margin_rad: Distance from a joint limit where the damper stops [rad].
+        joint_limit_gain_per_s: Joint-limit damper gain [1/s].
+        max_joint_accel_rad_s2: Limit on :math:`|\dot q_k - \dot q_{k-1}| / dt`.
+        max_distance_rows: Capacity of distance rows (the closest pairs win).
+        haptic: Render a proxy force on the master (the velocity the filter removed).
+        haptic_stiffness_n_per_m: Spring between commanded and filtered position [N/m].
+        haptic_leak_time_s: The spring's offset decays with this time constant [s].
+        haptic_max_offset_m: Clamp of the spring's offset [m].
+        solver_eps_abs: Absolute tolerance of the QP solver.
+    """
+
+    activation_distance_m: float = 0.04
+    safety_distance_m: float = 0.001
+    damper_speed_mps: float = 0.2
+    capsules: tuple[str, ...] | None = None
+    rcm_mode: str = "equality"
+    rcm_gain_per_s: float = 50.0
+    rcm_band_m: float = 0.5e-3
+    tracking_weight: float = 1.0
+    roll_weight: float = 1e-3
+    rcm_weight: float = 0.0
+    damping: float = 1e-5
+    posture_weight: float = 1e-4
+    posture_gain_per_s: float = 1.0
+    joint_limit_margin_rad: float = 0.05
+    joint_limit_gain_per_s: float = 10.0
+    max_joint_accel_rad_s2: float = 100.0
+    max_distance_rows: int = 24
+    haptic: bool = False
+    haptic_stiffness_n_per_m: float = 200.0
+    haptic_leak_time_s: float = 0.5
+    haptic_max_offset_m: float = 0.02
+    solver_eps_abs: float = 1e-9
+
+    def __post_init__(self) -> None:
+        positive = (
+            "activation_distance_m",
+            "damper_speed_mps",
+            "rcm_gain_per_s",
+            "rcm_band_m",
+            "tracking_weight",
+            "joint_limit_gain_per_s",
+            "max_joint_accel_rad_s2",
+            "haptic_leak_time_s",
+            "haptic_max_offset_m",
+            "solver_eps_abs",
+        )
+        non_negative = (
+            "safety_distance_m",
+            "roll_weight",
+            "rcm_weight",
+            "damping",
+            "posture_weight",
+            "posture_gain_per_s",
+            "joint_limit_margin_rad",
+            "haptic_stiffness_n_per_m",
+        )
+        for name in positive + non_negative:
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and np.isfinite(value)
+            ok = ok and (value > 0 if name in positive else value >= 0)
+            if not ok:
+                sign = "> 0" if name in positive else ">= 0"
+                raise InvalidInputError(
+                    f"QPFilterParams.{name} must be a finite number {sign}, got {value!r}"
+                )
+        if self.safety_distance_m >= self.activation_distance_m:
+            raise InvalidInputError(
+                "QPFilterParams: safety_distance_m must be below activation_distance_m "
+                f"({self.safety_distance_m} >= {self.activation_distance_m})"
+            )
+        if self.rcm_mode not in RCM_MODES:
+            raise InvalidInputError(
+                f"QPFilterParams.rcm_mode must be one of {RCM_MODES}, got {self.rcm_mode!r}"
+            )
+        if not (isinstance(self.max_distance_rows, int) and self.max_distance_rows >= 1):
+            raise InvalidInputError(
+                "QPFilterParams.max_distance_rows must be an int >= 1, "
+                f"got {self.max_distance_rows!r}"
+            )
+        if self.damping + self.posture_weight <= 0:
+            raise InvalidInputError(
+                "QPFilterParams: damping + posture_weight must be > 0 "
+                "(the QP needs a positive definite cost)"
+            )

@@ -1,0 +1,163 @@
+"""QP velocity filter: rows vs finite differences, optimality, feasibility, fallbacks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vfix.control import ControlStatus, QPFilter, QPFilterParams
+from vfix.distance import DistanceEngine
+from vfix.errors import InvalidInputError, UnknownBackendError
+from vfix.fixtures import Fixture, FixtureSet
+from vfix.robot import RobotModel, panda_lap_description
+
+DT = 1e-3
+
+
+def box_fixture(name: str, lo, hi) -> Fixture:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    return Fixture.from_points(corners, merge_radius=1e-4, inflation=1.0, name=name)
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel(panda_lap_description())
+
+
+@pytest.fixture
+def below_tip() -> FixtureSet:
+    # The home tip is at (0.45, 0, 0.12): this box's top face is 1.5 cm below it.
+    return FixtureSet([box_fixture("below", [0.40, -0.05, 0.0], [0.50, 0.05, 0.105])])
+
+
+def test_distance_rows_match_finite_differences(robot: RobotModel, below_tip: FixtureSet) -> None:
+    qp = QPFilter(robot, below_tip, robot.description.trocar_in_base)
+    rng = np.random.default_rng(0)
+    engine = DistanceEngine(below_tip, backend="brute")
+    shaft = robot.shaft_index
+    for _ in range(5):
+        q = robot.home_q + rng.normal(scale=0.02, size=robot.nq)
+        problem = qp.build(q, np.zeros(3), DT)
+        labels = qp.row_labels
+        assert labels and labels[0].startswith("distance[")
+        row = problem.G[0]  # first distance row: n^T J_p, and d' = -n^T J_p qdot
+        name = labels[0][len("distance[") : labels[0].index(",")]
+        s = robot.capsule_names.index(name)
+
+        def dist(qq, s=s):
+            robot.update(qq)
+            seg = robot.capsule_segments()[s : s + 1]
+            return engine.query(seg, robot.capsule_radii[s : s + 1]).distance[0, 0]
+
+        h = 1e-6
+        fd = np.array([(dist(q + h * e) - dist(q - h * e)) / (2 * h) for e in np.eye(robot.nq)])
+        np.testing.assert_allclose(-row, fd, atol=1e-7)
+        assert s == shaft or name.startswith("link")
+
+
+def test_without_active_rows_the_filter_returns_its_own_optimum(robot: RobotModel) -> None:
+    params = QPFilterParams(max_joint_accel_rad_s2=1e6)
+    qp = QPFilter(robot, FixtureSet(), robot.description.trocar_in_base, params=params)
+    q, v = robot.home_q, np.array([0.01, -0.02, 0.005])
+    problem = qp.build(q, v, DT)
+    n = robot.nq
+    kkt = np.block([[problem.P, problem.A.T], [problem.A, np.zeros((2, 2))]])
+    x_star = np.linalg.solve(kkt, np.concatenate([-problem.q, problem.b]))[:n]
+    assert np.all(x_star < problem.ub) and np.all(x_star > problem.lb)
+    out = qp.step(q, v, DT)
+    assert out.status is ControlStatus.OK
+    np.testing.assert_allclose(out.qdot, x_star, atol=1e-7)
+
+
+@pytest.mark.parametrize("solver", ["proxsuite", "daqp", "quadprog"])
+def test_every_command_satisfies_the_constraints(robot, below_tip, solver) -> None:
+    qp = QPFilter(robot, below_tip, robot.description.trocar_in_base, solver=solver)
+    rng = np.random.default_rng(1)
+    q = robot.home_q.copy()
+    for _ in range(200):
+        v = np.array([0.0, 0.0, -0.1]) + rng.normal(scale=0.05, size=3)
+        problem = qp.build(q, v, DT)
+        out = qp.step(q, v, DT)
+        assert out.status in (ControlStatus.OK, ControlStatus.CONSTRAINED)
+        if problem.G is not None:
+            assert np.all(problem.G @ out.qdot <= problem.h + 1e-6)
+        assert np.all(out.qdot <= problem.ub + 1e-6) and np.all(out.qdot >= problem.lb - 1e-6)
+        np.testing.assert_allclose(problem.A @ out.qdot, problem.b, atol=1e-6)
+        q = q + out.qdot * DT
+
+
+def _tip_descends_into(robot, fixtures, steps, params=None):
+    qp = QPFilter(robot, fixtures, robot.description.trocar_in_base, params=params)
+    q = robot.home_q.copy()
+    worst_rcm, min_d = 0.0, np.inf
+    for _ in range(steps):
+        out = qp.step(q, np.array([0.0, 0.0, -0.1]), DT)
+        q = q + out.qdot * DT
+        worst_rcm = max(worst_rcm, out.diagnostics.rcm_error_m)
+        min_d = min(min_d, out.diagnostics.min_distance_m)
+    return q, worst_rcm, min_d
+
+
+def test_pushing_into_a_fixture_stops_at_the_safety_distance(robot, below_tip) -> None:
+    _, worst_rcm, min_d = _tip_descends_into(robot, below_tip, 1500)
+    assert min_d > 0.0  # never touches: the damper converges to d_s = 1 mm
+    assert worst_rcm < 1e-3
+
+
+def test_started_inside_a_fixture_the_command_increases_the_distance(robot) -> None:
+    robot.update(robot.home_q)
+    tip = robot.tip_position()
+    fixtures = FixtureSet(
+        [box_fixture("around_tip", tip + [-0.03, -0.03, -0.03], tip + [0.03, 0.03, 0.005])]
+    )
+    qp = QPFilter(robot, fixtures, robot.description.trocar_in_base)
+    q = robot.home_q.copy()
+    out = qp.step(q, np.zeros(3), DT)
+    d0 = out.diagnostics.min_distance_m
+    assert d0 < 0
+    for _ in range(20):
+        q = q + out.qdot * DT
+        out = qp.step(q, np.zeros(3), DT)
+    assert out.diagnostics.min_distance_m > d0
+
+
+def test_a_forced_infeasible_case_holds_and_names_the_rows(robot) -> None:
+    robot.update(robot.home_q)
+    tip = robot.tip_position()
+    # Two slabs 2 cm apart pinch the shaft; with d_s = 3 cm both rows demand to move away.
+    left = box_fixture("left", tip + [-0.06, -0.05, -0.05], tip + [-0.01, 0.05, 0.05])
+    right = box_fixture("right", tip + [0.01, -0.05, -0.05], tip + [0.06, 0.05, 0.05])
+    params = QPFilterParams(safety_distance_m=0.03, activation_distance_m=0.05)
+    qp = QPFilter(robot, FixtureSet([left, right]), robot.description.trocar_in_base, params=params)
+    out = qp.step(robot.home_q, np.zeros(3), DT)
+    assert out.status is ControlStatus.HOLD
+    assert np.all(out.qdot == 0.0)
+    rows = out.diagnostics.conflicting_rows
+    assert any("left" in r for r in rows) and any("right" in r for r in rows)
+
+
+def test_bad_input_holds_and_bad_construction_raises(robot, below_tip) -> None:
+    qp = QPFilter(robot, below_tip, robot.description.trocar_in_base)
+    for q, v, dt in [
+        (np.full(robot.nq, np.nan), np.zeros(3), DT),
+        (robot.home_q, np.array([np.inf, 0, 0]), DT),
+        (robot.home_q, np.zeros(3), 0.0),
+        (robot.home_q[:3], np.zeros(3), DT),
+    ]:
+        out = qp.step(q, v, dt)
+        assert out.status is ControlStatus.INVALID_INPUT
+        assert np.all(np.isfinite(out.qdot)) and np.all(out.qdot == 0)
+    with pytest.raises(UnknownBackendError, match="nope"):
+        QPFilter(robot, below_tip, robot.description.trocar_in_base, solver="nope")
+    with pytest.raises(InvalidInputError, match="damper_speed_mps"):
+        QPFilterParams(damper_speed_mps=-1.0)
+    with pytest.raises(InvalidInputError, match="unknown capsules"):
+        QPFilter(
+            robot,
+            below_tip,
+            robot.description.trocar_in_base,
+            params=QPFilterParams(capsules=("wing",)),
+        )
