@@ -91,14 +91,18 @@ def test_adjacency_is_consistent(points):
     for v in range(V):
         faces = hull.vertex_face_idx[hull.vertex_face_ptr[v] : hull.vertex_face_ptr[v + 1]]
         assert faces.tolist() == np.flatnonzero((hull.triangles == v).any(axis=1)).tolist()
-        nbrs = hull.vertex_neighbor_idx[hull.vertex_neighbor_ptr[v] : hull.vertex_neighbor_ptr[v + 1]]
+        nbrs = hull.vertex_neighbor_idx[
+            hull.vertex_neighbor_ptr[v] : hull.vertex_neighbor_ptr[v + 1]
+        ]
         expected = sorted(set(hull.edges[(hull.edges == v).any(axis=1)].ravel().tolist()) - {v})
         assert nbrs.tolist() == expected
 
 
 def test_signed_distance_on_a_cube_is_exact():
     hull = ConvexHull.from_points(CUBE)
-    x = np.array([[2.0, 0.5, 0.5], [2.0, 2.0, 0.5], [2.0, 2.0, 2.0], [0.5, 0.5, 0.5], [0.1, 0.5, 0.5]])
+    x = np.array(
+        [[2.0, 0.5, 0.5], [2.0, 2.0, 0.5], [2.0, 2.0, 2.0], [0.5, 0.5, 0.5], [0.1, 0.5, 0.5]]
+    )
     expected = [1.0, np.sqrt(2.0), np.sqrt(3.0), -0.5, -0.1]
     assert np.allclose(hull.signed_distance(x), expected, atol=1e-15)
     assert hull.signed_distance(x[0]).shape == ()
@@ -199,7 +203,7 @@ def test_from_mesh_rebuilds_bit_equal_and_rejects_bad_meshes():
         "out of range": np.vstack([t[:-1], [[0, 1, len(hull.vertices)]]]),
         "floats": t.astype(float),
     }
-    for what, tri in bad.items():
+    for tri in bad.values():
         with pytest.raises(DegenerateHullError):
             ConvexHull.from_mesh(hull.vertices, tri)
     dent = hull.vertices.copy()

@@ -138,3 +138,21 @@ def test_bad_inputs_raise_typed_errors(robot: RobotModel, tmp_path) -> None:
     bad.write_text('urdf = "x.urdf"\n')
     with pytest.raises(RobotModelError, match="missing key"):
         RobotModel.from_toml(bad)
+
+
+def test_public_rcm_function_matches_the_model(robot: RobotModel) -> None:
+    import pinocchio as pin
+
+    from vfix.robot import rcm_error_and_jacobian
+
+    trocar = robot.description.trocar_in_base
+    for q in _random_qs(robot, 10, seed=3):
+        robot.update(q)
+        r_model, J_model = robot.rcm(trocar)
+        m, d, f = robot.model, robot.data, robot.shaft_frame_id
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        J_lwa = pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)
+        r, J = rcm_error_and_jacobian(d.oMf[f].rotation, d.oMf[f].translation, J_lwa, trocar)
+        np.testing.assert_allclose(r, r_model, atol=1e-14)
+        np.testing.assert_allclose(J, J_model, atol=1e-13)

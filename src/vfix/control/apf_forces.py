@@ -44,6 +44,7 @@ is treated as :math:`d =` ``min_distance_m`` with the same direction :math:`\hat
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,11 +78,11 @@ class APFForces:
 
 
 def _check_law(gain: float, threshold_m: float, min_distance_m: float) -> None:
-    if not (np.isfinite(gain) and gain >= 0.0):
+    if not (math.isfinite(gain) and gain >= 0.0):
         raise InvalidInputError(f"force gain must be a finite number >= 0, got {gain!r}")
-    if not (np.isfinite(threshold_m) and threshold_m > 0.0):
+    if not (math.isfinite(threshold_m) and threshold_m > 0.0):
         raise InvalidInputError(f"d_threshold must be a finite number > 0 [m], got {threshold_m!r}")
-    if not (np.isfinite(min_distance_m) and 0.0 < min_distance_m < threshold_m):
+    if not (math.isfinite(min_distance_m) and 0.0 < min_distance_m < threshold_m):
         raise InvalidInputError(
             f"min_distance_m must be in (0, d_threshold={threshold_m}) [m], got {min_distance_m!r}"
         )
@@ -89,7 +90,7 @@ def _check_law(gain: float, threshold_m: float, min_distance_m: float) -> None:
 
 def _shape(distance_m: float, threshold_m: float, min_distance_m: float) -> tuple[float, float]:
     """(clamped d, 1/d - 1/d_th), the common factor of both forces (0 beyond d_th)."""
-    if np.isnan(distance_m):
+    if math.isnan(distance_m):
         raise InvalidInputError("distance_m is NaN")
     d = max(float(distance_m), min_distance_m)
     return d, max(1.0 / d - 1.0 / threshold_m, 0.0)
@@ -178,11 +179,15 @@ def lever_ratio(
         p1: :math:`P_1`, the closest point, on the segment :math:`QP` [m], (3,).
         min_lever_arm_m: :math:`a_{min} > 0` [m].
     """
-    if not (np.isfinite(min_lever_arm_m) and min_lever_arm_m > 0.0):
+    if not (math.isfinite(min_lever_arm_m) and min_lever_arm_m > 0.0):
         raise InvalidInputError(f"min_lever_arm_m must be > 0 [m], got {min_lever_arm_m!r}")
-    pq = float(np.linalg.norm(np.asarray(p_tip, float) - p_fulcrum))
-    p1q = float(np.linalg.norm(np.asarray(p1, float) - p_fulcrum))
-    return max(1.0, pq / max(p1q, min_lever_arm_m))
+    p, q, p1 = (np.asarray(x, dtype=float) for x in (p_tip, p_fulcrum, p1))
+    return _lever_ratio(p, q, p1, min_lever_arm_m)
+
+
+def _lever_ratio(p: np.ndarray, q: np.ndarray, p1: np.ndarray, min_arm: float) -> float:
+    pq, p1q = p - q, p1 - q
+    return max(1.0, math.sqrt(pq @ pq) / max(math.sqrt(p1q @ p1q), min_arm))
 
 
 def apf_forces(
@@ -214,25 +219,52 @@ def apf_forces(
         min_distance_m: Clamp of :math:`d` [m].
         min_lever_arm_m: Clamp of :math:`|P_1 Q|` [m].
     """
-    k = lever_ratio(p_tip, p_fulcrum, p1, min_lever_arm_m=min_lever_arm_m)
-    f_r = repulsive_force(
-        distance_m,
-        unit_normal,
-        gain=repulsive_gain,
-        threshold_m=threshold_m,
-        min_distance_m=min_distance_m,
+    _check_law(repulsive_gain, threshold_m, min_distance_m)
+    _check_law(guiding_gain, threshold_m, min_distance_m)
+    if not (math.isfinite(min_lever_arm_m) and min_lever_arm_m > 0.0):
+        raise InvalidInputError(f"min_lever_arm_m must be > 0 [m], got {min_lever_arm_m!r}")
+    if math.isnan(distance_m):
+        raise InvalidInputError("distance_m is NaN")
+    p1, p_tip, p_fulcrum, n, v = (
+        np.asarray(x, dtype=float) for x in (p1, p_tip, p_fulcrum, unit_normal, v_tip)
     )
-    if guiding_gain > 0.0:
-        v_p1 = np.asarray(v_tip, dtype=float) / k
-        f_g = guiding_force(
-            distance_m,
-            unit_normal,
-            v_p1,
-            gain=guiding_gain,
-            threshold_m=threshold_m,
-            min_distance_m=min_distance_m,
-        )
+    return _apf_forces(
+        float(distance_m),
+        n,
+        p1,
+        p_tip,
+        p_fulcrum,
+        v,
+        repulsive_gain,
+        guiding_gain,
+        threshold_m,
+        min_distance_m,
+        min_lever_arm_m,
+    )
+
+
+def _apf_forces(
+    distance_m: float,
+    n: np.ndarray,
+    p1: np.ndarray,
+    p_tip: np.ndarray,
+    p_fulcrum: np.ndarray,
+    v_tip: np.ndarray,
+    lam: float,
+    gamma: float,
+    threshold_m: float,
+    min_distance_m: float,
+    min_arm_m: float,
+) -> APFForces:
+    """:func:`apf_forces` on validated float arrays: the control loop's path (the
+    controller validates its parameters once, at construction)."""
+    k = _lever_ratio(p_tip, p_fulcrum, p1, min_arm_m)
+    d = max(distance_m, min_distance_m)
+    s = max(1.0 / d - 1.0 / threshold_m, 0.0)  # 0 at and beyond d_th (and for NaN)
+    f_r = (-lam * s / (d * d)) * n
+    if gamma > 0.0 and s > 0.0:
+        v_p1 = v_tip / k
+        f_g = (gamma * s / d) * (v_p1 - (v_p1 @ n) * n)
     else:
-        _check_law(guiding_gain, threshold_m, min_distance_m)
         f_g = np.zeros(3)
-    return APFForces(f_r, f_g, (f_r + f_g) / k, k, float(distance_m))
+    return APFForces(f_r, f_g, (f_r + f_g) / k, k, distance_m)

@@ -11,6 +11,7 @@ the status.
 from __future__ import annotations
 
 import enum
+import math
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -113,16 +114,19 @@ class Controller(ABC):
             The command; on bad input or internal failure a zero-velocity hold.
         """
         t0 = time.perf_counter_ns()
-        q = np.asarray(q, dtype=float)
-        v_des = np.asarray(v_des, dtype=float)
-        if (
-            q.shape != (self.robot.nq,)
-            or v_des.shape != (3,)
-            or not np.all(np.isfinite(q))
-            or not np.all(np.isfinite(v_des))
-            or not (np.isfinite(dt) and dt > 0.0)
-            or not np.isfinite(roll_rate)
-        ):
+        try:
+            q = np.asarray(q, dtype=float)
+            v_des = np.asarray(v_des, dtype=float)
+            # One finiteness test for everything: NaN/inf propagate through the sums.
+            valid = (
+                q.shape == (self.robot.nq,)
+                and v_des.shape == (3,)
+                and math.isfinite(float(q @ q) + float(v_des @ v_des) + dt + roll_rate)
+                and dt > 0.0
+            )
+        except (TypeError, ValueError):  # strings, None, ragged lists
+            valid = False
+        if not valid:
             return self._hold(ControlStatus.INVALID_INPUT, "non-finite or mis-shaped input", t0)
         try:
             out = self._step(q, v_des, float(dt), float(roll_rate), t0)

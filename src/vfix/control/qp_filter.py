@@ -36,6 +36,7 @@ import proxsuite
 import qpsolvers
 
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
+from vfix.control.qp_kernels import assemble_cost, joint_bounds, max_violation, select_distance_rows
 from vfix.control.qp_params import QPFilterParams
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError, UnknownBackendError
@@ -45,6 +46,7 @@ from vfix.robot import RobotModel
 _INF = 1e20  # proxsuite's "no bound"
 _PLANE_MEMORY_CYCLES = 50
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+_FEASIBILITY_TOL = 1e-6  # accepted constraint violation of a solver's answer
 
 
 class QPFilter(Controller):
@@ -84,14 +86,16 @@ class QPFilter(Controller):
         unknown = [c for c in wanted if c not in names]
         if unknown:
             raise InvalidInputError(f"unknown capsules {unknown}; the robot has {list(names)}")
-        self._caps = np.array([names.index(c) for c in wanted])
+        self._caps = np.array([names.index(c) for c in wanted], dtype=np.int64)
         self._radii = robot.capsule_radii[self._caps].copy()
         self.engine = DistanceEngine(fixtures, backend=distance_backend)
 
         n = robot.nq
         self._n_eq = 2 if params.rcm_mode == "equality" else 0
+        self._n_band = 2 if params.rcm_mode == "band" else 0
         self._n_dist = params.max_distance_rows
-        self._n_in = self._n_dist + (2 if params.rcm_mode == "band" else 0)
+        self._n_in = self._n_band + self._n_dist
+        self._n_used = self._n_band
         self._H = np.zeros((n, n))
         self._g = np.zeros(n)
         self._A = np.zeros((self._n_eq, n))
@@ -103,24 +107,42 @@ class QPFilter(Controller):
         self._ub = np.zeros(n)
         self._base_lb = np.zeros(n)
         self._base_ub = np.zeros(n)
-        self._labels: list[str] = []
+        self._row_s = np.zeros(self._n_dist, dtype=np.int64)
+        self._row_m = np.zeros(self._n_dist, dtype=np.int64)
+        self._row_kind = np.zeros(self._n_dist, dtype=np.int64)
+        self._row_fixtures: tuple[str, ...] = ()
         self._home = (
             robot.home_q if robot.home_q is not None else (robot.q_lower + robot.q_upper) / 2
         )
-        self._qp = self._new_proxsuite() if solver == "proxsuite" else None
+        # proxsuite's cost grows with its row count, and the count is fixed per object:
+        # keep one warm-started object per capacity and use the smallest that fits.
+        self._capacities = sorted(
+            {min(self._n_band + c, self._n_in) for c in (2, 4, 8, 16)} | {self._n_in}
+        )
+        self._qps = {}
         self.reset(None)
 
     # --- state --------------------------------------------------------------------------
     def reset(self, q: np.ndarray | None) -> None:
-        """Forget the previous command, plane memory and haptic offset."""
+        """Forget the previous command, plane memory, warm starts and haptic offset."""
         self._qdot_prev = np.zeros(self.robot.nq)
         self._haptic_offset = np.zeros(3)
-        self._mem_valid = None  # (S,M) planes kept after a feature switch, sized lazily
-        self._prev_feature = None
-        self._warm = False
+        self._pair_state_shape = None  # per-pair state, sized on the first query
+        self._warm = set()
 
-    def _new_proxsuite(self):
-        qp = proxsuite.proxqp.dense.QP(self.robot.nq, self._n_eq, self._n_in, True)
+    def _pair_state(self, S: int, M: int) -> None:
+        if self._pair_state_shape == (S, M):
+            return
+        self._pair_state_shape = (S, M)
+        self._state_f = np.full((S, M), -1, dtype=np.int64)
+        self._state_n = np.zeros((S, M, 3))
+        self._state_off = np.zeros((S, M))
+        self._mem_count = np.zeros((S, M), dtype=np.int64)
+        self._mem_n = np.zeros((S, M, 3))
+        self._mem_off = np.zeros((S, M))
+
+    def _new_proxsuite(self, n_in: int):
+        qp = proxsuite.proxqp.dense.QP(self.robot.nq, self._n_eq, n_in, True)
         qp.settings.eps_abs = self.params.solver_eps_abs
         qp.settings.eps_rel = 0.0
         # 0.8.0's default 1e-4 reports feasible centimetre-scale QPs as infeasible.
@@ -134,7 +156,8 @@ class QPFilter(Controller):
     # --- build --------------------------------------------------------------------------
     def build(self, q: np.ndarray, v_des: np.ndarray, dt: float, roll_rate: float = 0.0):
         """Assemble this cycle's QP and return it as a ``qpsolvers.Problem`` (active rows
-        only) without solving. Same inputs as :meth:`step`; raises InvalidInputError."""
+        only) without solving. Same inputs as :meth:`step`; raises InvalidInputError.
+        Building advances the filter's per-pair state like a step does."""
         q = self.robot.check_q(q)
         v_des = np.asarray(v_des, dtype=float)
         if v_des.shape != (3,) or not np.all(np.isfinite(v_des)) or not dt > 0:
@@ -144,137 +167,71 @@ class QPFilter(Controller):
 
     @property
     def row_labels(self) -> tuple[str, ...]:
-        """Labels of the inequality rows in the last built problem."""
-        return tuple(self._labels)
+        """Labels of the inequality rows of the last built problem, in row order."""
+        band = ("rcm_band_x", "rcm_band_y") if self._n_band else ()
+        names = self.robot.capsule_names
+        k = self._n_used - self._n_band
+        return band + tuple(
+            f"{'plane' if kind else 'distance'}[{names[self._caps[s]]},{self._row_fixtures[m]}]"
+            for s, m, kind in zip(self._row_s[:k], self._row_m[:k], self._row_kind[:k], strict=True)
+        )
 
     def _assemble(self, q, v_des, dt, roll_rate) -> tuple[float, float, int]:
         p, robot = self.params, self.robot
         robot.update(q)
-        J_tip = robot.tip_jacobian()
-        Jv, Jw = J_tip[:3], J_tip[3:]
-        z_shaft = robot.tip_rotation()[:, 2]
-        roll_row = z_shaft @ Jw
+        J_tip_v = robot.point_velocity_jacobian(robot.tip_position())
+        roll_row = robot.tip_rotation()[:, 2] @ robot.J_world[3:]
         r, J_r = robot.rcm(self.trocar_in_base)
         r2, Jr2 = r[:2], J_r[:2]
-
-        H, g = self._H, self._g
-        np.matmul(Jv.T, Jv, out=H)
-        H *= p.tracking_weight
-        H += p.roll_weight * np.outer(roll_row, roll_row)
-        H += p.rcm_weight * (Jr2.T @ Jr2)
-        H.flat[:: robot.nq + 1] += p.damping + p.posture_weight
-        g[:] = -p.tracking_weight * (Jv.T @ v_des) - p.roll_weight * roll_rate * roll_row
-        g += p.rcm_weight * p.rcm_gain_per_s * (Jr2.T @ r2)
-        g -= p.posture_weight * p.posture_gain_per_s * (self._home - q)
-
+        assemble_cost(
+            J_tip_v, roll_row, Jr2, r2, v_des, roll_rate, q, self._home,
+            p.tracking_weight, p.roll_weight, p.rcm_weight, p.rcm_gain_per_s,
+            p.damping, p.posture_weight, p.posture_gain_per_s, self._H, self._g,
+        )  # fmt: skip
         if self._n_eq:
             self._A[:] = Jr2
             self._b[:] = -p.rcm_gain_per_s * r2
-        n_rows, min_distance = self._distance_rows(dt)
-        if p.rcm_mode == "band":
+        else:
             tau = 1.0 / p.rcm_gain_per_s
-            k = self._n_dist
-            self._C[k : k + 2] = Jr2
-            self._l[k : k + 2] = (-p.rcm_band_m - r2) / tau
-            self._u[k : k + 2] = (p.rcm_band_m - r2) / tau
-        self._bounds(q, dt)
-        return min_distance, float(np.linalg.norm(r2)), n_rows
+            self._C[:2] = Jr2
+            self._l[:2] = (-p.rcm_band_m - r2) / tau
+            self._u[:2] = (p.rcm_band_m - r2) / tau
+        n_rows, min_distance = self._distance_rows()
+        joint_bounds(
+            q, robot.q_lower, robot.q_upper, robot.v_max, self._qdot_prev,
+            p.joint_limit_margin_rad, p.joint_limit_gain_per_s, p.max_joint_accel_rad_s2 * dt,
+            self._base_lb, self._base_ub, self._lb, self._ub,
+        )  # fmt: skip
+        return min_distance, float(np.hypot(r2[0], r2[1])), n_rows
 
-    def _distance_rows(self, dt: float) -> tuple[int, float]:
-        p, robot = self.params, self.robot
-        C, lower, u = self._C, self._l, self._u
-        C[: self._n_dist] = 0.0
-        lower[: self._n_dist] = -_INF
-        u[: self._n_dist] = _INF
-        self._labels = []
+    def _distance_rows(self) -> tuple[int, float]:
+        p, b = self.params, self._n_band
+        self._C[b:] = 0.0
+        self._u[b:] = _INF
+        self._n_used = b
         if len(self.fixtures) == 0:
-            self._mem_valid = None
             return 0, float("inf")
-        segments = robot.capsule_segments()[self._caps]
+        segments = self.robot.capsule_segments()[self._caps]
         res = self.engine.query(segments, self._radii)
-        d = res.distance
-        S, M = d.shape
-        if self._mem_valid is None or self._mem_valid.shape != (S, M):
-            self._mem_valid = np.zeros((S, M), dtype=np.int64)
-            self._mem_normal = np.zeros((S, M, 3))
-            self._mem_offset = np.zeros((S, M))
-            self._prev_feature = None
-        active = d < p.activation_distance_m
-        # A switched feature keeps last cycle's supporting plane (a valid lower bound of
-        # the distance on a convex fixture) as a second row for a few cycles.
-        feature = res.feature_type.astype(np.int64) * 1_000_000 + res.feature_index
-        if self._prev_feature is not None:
-            switched = active & (feature != self._prev_feature)
-            if switched.any():
-                self._mem_valid[switched] = _PLANE_MEMORY_CYCLES
-                self._mem_normal[switched] = self._prev_normal[switched]
-                self._mem_offset[switched] = self._prev_offset[switched]
-        self._mem_valid[~active] = 0
-        self._prev_feature = feature
-        self._prev_normal = res.normal.copy()
-        self._prev_offset = np.einsum("smi,smi->sm", res.normal, res.point_on_fixture)
-
-        s_idx, m_idx = np.nonzero(active)
-        dist = d[s_idx, m_idx]
-        points = res.point_on_segment[s_idx, m_idx]
-        normals = res.normal[s_idx, m_idx]
-        kinds = np.zeros(s_idx.size, dtype=np.int64)
-        ms_idx, mm_idx = np.nonzero(self._mem_valid > 0)
-        if ms_idx.size:
-            n_mem = self._mem_normal[ms_idx, mm_idx]
-            seg = segments[ms_idx]
-            ends = np.where(
-                (np.einsum("ki,ki->k", n_mem, seg[:, 1] - seg[:, 0]) > 0)[:, None],
-                seg[:, 1],
-                seg[:, 0],
-            )
-            d_plane = self._mem_offset[ms_idx, mm_idx] - np.einsum("ki,ki->k", n_mem, ends)
-            d_plane -= self._radii[ms_idx]
-            keep = d_plane > p.safety_distance_m  # an expired plane must never push
-            s_idx = np.concatenate([s_idx, ms_idx[keep]])
-            m_idx = np.concatenate([m_idx, mm_idx[keep]])
-            dist = np.concatenate([dist, d_plane[keep]])
-            points = np.concatenate([points, ends[keep]])
-            normals = np.concatenate([normals, n_mem[keep]])
-            kinds = np.concatenate([kinds, np.ones(int(keep.sum()), dtype=np.int64)])
-            self._mem_valid[self._mem_valid > 0] -= 1
-        if dist.size > self._n_dist:
-            order = np.argsort(dist)[: self._n_dist]
-            s_idx, m_idx, dist, points, normals, kinds = (
-                a[order] for a in (s_idx, m_idx, dist, points, normals, kinds)
-            )
-        k = dist.size
-        if k:
-            C[:k] = robot.distance_rows(self._caps[s_idx], points, normals)
-            u[:k] = (
-                p.damper_speed_mps
-                * (dist - p.safety_distance_m)
-                / (p.activation_distance_m - p.safety_distance_m)
-            )
-            names, fixtures = robot.capsule_names, res.fixture_names
-            self._labels = [
-                f"{'plane' if kind else 'distance'}[{names[self._caps[s]]},{fixtures[m]}]"
-                for s, m, kind in zip(s_idx, m_idx, kinds, strict=True)
-            ]
-        return k, float(d.min()) if d.size else float("inf")
-
-    def _bounds(self, q: np.ndarray, dt: float) -> None:
-        p, robot = self.params, self.robot
-        vmax = robot.v_max
-        lo = (robot.q_lower + p.joint_limit_margin_rad - q) * p.joint_limit_gain_per_s
-        hi = (robot.q_upper - p.joint_limit_margin_rad - q) * p.joint_limit_gain_per_s
-        np.maximum(-vmax, np.minimum(lo, vmax), out=self._base_lb)
-        np.minimum(vmax, np.maximum(hi, -vmax), out=self._base_ub)
-        step = p.max_joint_accel_rad_s2 * dt
-        np.maximum(self._base_lb, self._qdot_prev - step, out=self._lb)
-        np.minimum(self._base_ub, self._qdot_prev + step, out=self._ub)
-        crossed = self._lb > self._ub  # the rate limit cannot be met: keep the safe box
-        self._lb[crossed] = self._base_lb[crossed]
-        self._ub[crossed] = self._base_ub[crossed]
+        self._pair_state(*res.distance.shape)
+        k, d_min = select_distance_rows(
+            res.distance, res.point_on_segment, res.normal, res.point_on_fixture,
+            res.feature_type.astype(np.int64), res.feature_index.astype(np.int64),
+            segments, self._radii,
+            self._state_f, self._state_n, self._state_off,
+            self._mem_count, self._mem_n, self._mem_off,
+            p.activation_distance_m, p.safety_distance_m, p.damper_speed_mps,
+            _PLANE_MEMORY_CYCLES, self._n_dist,
+            self.robot.J_world, self.robot.capsule_support, self._caps,
+            self._C[b:], self._u[b:], self._row_s, self._row_m, self._row_kind,
+        )  # fmt: skip
+        self._row_fixtures = res.fixture_names
+        self._n_used = b + k
+        return k, d_min
 
     # --- solve --------------------------------------------------------------------------
     def _problem(self, lb, ub, A, b) -> qpsolvers.Problem:
-        rows = np.flatnonzero((self._u < _INF) | (self._l > -_INF))
+        rows = np.arange(self._n_used)
         G = np.vstack([self._C[rows], -self._C[rows]])
         h = np.concatenate([self._u[rows], -self._l[rows]])
         finite = h < _INF
@@ -290,27 +247,21 @@ class QPFilter(Controller):
         )
 
     def _solve(self, lb, ub, A, b) -> np.ndarray | None:
-        if self._qp is not None:
-            qp = self._qp
-            if not self._warm:
-                qp.init(self._H, self._g, A, b, self._C, self._l, self._u, lb, ub)
-                self._warm = True
+        if self.solver == "proxsuite":
+            cap = next(c for c in self._capacities if c >= self._n_used)
+            qp = self._qps.get(cap) or self._qps.setdefault(cap, self._new_proxsuite(cap))
+            C, lower, u = self._C[:cap], self._l[:cap], self._u[:cap]
+            if cap not in self._warm:
+                qp.init(self._H, self._g, A, b, C, lower, u, lb, ub)
+                self._warm.add(cap)
             else:
                 qp.update(
-                    H=self._H,
-                    g=self._g,
-                    A=A,
-                    b=b,
-                    C=self._C,
-                    l=self._l,
-                    u=self._u,
-                    l_box=lb,
-                    u_box=ub,
+                    H=self._H, g=self._g, A=A, b=b, C=C, l=lower, u=u, l_box=lb, u_box=ub,
                     update_preconditioner=False,
-                )
+                )  # fmt: skip
             qp.solve()
             if qp.results.info.status != _SOLVED:
-                self._warm = False  # restart cleanly next time
+                self._warm.discard(cap)  # restart cleanly next time
                 return None
             x = qp.results.x
         else:
@@ -318,15 +269,8 @@ class QPFilter(Controller):
             if not solution.found or solution.x is None:
                 return None
             x = solution.x
-        return x.copy() if self._feasible(x, lb, ub, A, b) else None
-
-    def _feasible(self, x, lb, ub, A, b, tol: float = 1e-6) -> bool:
-        if not np.all(np.isfinite(x)):
-            return False
-        Cx = self._C @ x
-        ok = np.all(Cx <= self._u + tol) and np.all(Cx >= self._l - tol)
-        ok = ok and np.all(x <= ub + tol) and np.all(x >= lb - tol)
-        return bool(ok and (A.size == 0 or np.all(np.abs(A @ x - b) <= tol)))
+        violation = max_violation(x, self._C, self._l, self._u, lb, ub, A, b, self._n_used)
+        return x.copy() if violation <= _FEASIBILITY_TOL else None
 
     def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
         min_d, rcm_err, n_rows = self._assemble(q, v_des, dt, roll_rate)
@@ -337,12 +281,11 @@ class QPFilter(Controller):
             x = self._solve(self._base_lb, self._base_ub, self._A, self._b)
         if x is None and self._n_eq:
             status, message = ControlStatus.RCM_RELAXED, "infeasible with the RCM: fixtures kept"
-            x = self._solve(
-                self._base_lb, self._base_ub, np.zeros_like(self._A), np.zeros_like(self._b)
-            )
+            no_rcm = np.zeros_like(self._A), np.zeros_like(self._b)
+            x = self._solve(self._base_lb, self._base_ub, *no_rcm)
         if x is None:
             self._qdot_prev[:] = 0.0
-            conflicting = tuple(self._labels) + (("rcm_x", "rcm_y") if self._n_eq else ())
+            conflicting = self.row_labels + (("rcm_x", "rcm_y") if self._n_eq else ())
             return self._hold(ControlStatus.HOLD, "QP infeasible: holding", t0, conflicting)
         self._qdot_prev[:] = x
         force = self._haptic_force(x, v_des, dt)

@@ -107,31 +107,36 @@ def rcm_tracking_qdot(
     p = params or _DEFAULT
     J_tip = robot.tip_jacobian()
     r, J_r = robot.rcm(trocar_in_base)
-    rows = [J_tip[:3], p.rcm_weight * J_r[:2]]
-    target = [v_tip_in_base, -p.rcm_weight * p.rcm_gain_per_s * r[:2]]
-    if p.roll_weight > 0.0:
+    n_rows = 6 if p.roll_weight > 0.0 else 5
+    # Filled in place: vstack/concatenate cost a few µs each in the 1 kHz loop.
+    J, e = np.empty((n_rows, robot.nq)), np.empty(n_rows)
+    J[:3], e[:3] = J_tip[:3], v_tip_in_base
+    np.multiply(J_r[:2], p.rcm_weight, out=J[3:5])
+    np.multiply(r[:2], -p.rcm_weight * p.rcm_gain_per_s, out=e[3:5])
+    if n_rows == 6:
         z_shaft = robot.tip_rotation()[:, 2]
-        rows.append(p.roll_weight * (z_shaft @ J_tip[3:])[None, :])
-        target.append(np.array([p.roll_weight * roll_rate]))
-    J = np.vstack(rows)
-    e = np.concatenate(target)
+        np.matmul(z_shaft, J_tip[3:], out=J[5])
+        J[5] *= p.roll_weight
+        e[5] = p.roll_weight * roll_rate
     JJt = J @ J.T
-    JJt.flat[:: JJt.shape[0] + 1] += p.damping
+    JJt.flat[:: n_rows + 1] += p.damping
     qdot = J.T @ np.linalg.solve(JJt, e)
     scale = _limit_scale(robot, q, qdot, p)
-    return RCMTrackingResult(qdot * scale, float(math.hypot(r[0], r[1])), scale)
+    if scale < 1.0:
+        qdot *= scale
+    return RCMTrackingResult(qdot, float(math.hypot(r[0], r[1])), scale)
 
 
-def _limit_scale(
-    robot: RobotModel, q: np.ndarray, qdot: np.ndarray, p: RCMTrackingParams
-) -> float:
+def _limit_scale(robot: RobotModel, q: np.ndarray, qdot: np.ndarray, p: RCMTrackingParams) -> float:
     """Largest s in [0, 1] with lo <= s qdot <= hi; the box always contains 0."""
     g, m = p.joint_limit_gain_per_s, p.joint_limit_margin_rad
     hi = np.clip(g * (robot.q_upper - m - q), 0.0, robot.v_max)
     lo = np.clip(g * (robot.q_lower + m - q), -robot.v_max, 0.0)
+    if np.all(qdot <= hi) and np.all(qdot >= lo):  # the usual case, no division
+        return 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(qdot > 0, hi / qdot, np.where(qdot < 0, lo / qdot, np.inf))
-    return float(min(1.0, ratio.min())) if ratio.size else 1.0
+    return float(min(1.0, ratio.min()))
 
 
 _DEFAULT = RCMTrackingParams()

@@ -9,6 +9,11 @@ result reports is the global one minus the fixture's start.
 
 A pack is immutable and remembers the set's ``version``; the engine re-packs when the
 version changes.
+
+Kernels receive the pack as two 2-D buffers, ``fblob`` (float64) and ``iblob`` (int64),
+and slice the named views out with :func:`unpack` inside numba: a numba call pays ~60 ns
+per array argument to unbox it (measured here), so 15 arrays would cost ~1 µs per control
+cycle, two cost ~0.1 µs.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from vfix.errors import InvalidInputError
@@ -43,6 +49,7 @@ class PackedFixtures:
         vn_ptr, vn_idx: CSR vertex -> adjacent vertices (global).
         vert_ptr, face_ptr, edge_ptr: (M+1,) start of each fixture's vertices/faces/edges.
         centroids: (M, 3) strictly interior point of each hull [m].
+        fblob, iblob: The same arrays flattened for the kernels (see :func:`unpack`).
     """
 
     version: int
@@ -63,31 +70,17 @@ class PackedFixtures:
     face_ptr: IntArray
     edge_ptr: IntArray
     centroids: FloatArray
+    fblob: FloatArray
+    iblob: IntArray
 
     @property
     def n_fixtures(self) -> int:
         """Number of fixtures M."""
         return len(self.names)
 
-    def kernel_args(self) -> tuple[NDArray, ...]:
-        """The arrays in the order every distance kernel takes them (see ``brute.py``)."""
-        return (
-            self.vertices,
-            self.triangles,
-            self.normals,
-            self.offsets,
-            self.edges,
-            self.edge_faces,
-            self.face_edges,
-            self.vf_ptr,
-            self.vf_idx,
-            self.vn_ptr,
-            self.vn_idx,
-            self.vert_ptr,
-            self.face_ptr,
-            self.edge_ptr,
-            self.centroids,
-        )
+    def geo(self) -> tuple[NDArray, ...]:
+        """The named arrays in :func:`unpack` order (for calling kernels from Python)."""
+        return tuple(getattr(self, k) for k in _GEO_ORDER)
 
     @classmethod
     def from_fixtures(cls, fixtures: Iterable[Any], version: int = 0) -> PackedFixtures:
@@ -141,26 +134,128 @@ class PackedFixtures:
 
         vf_ptr, vf_idx = csr("vertex_face_ptr", "vertex_face_idx", face_ptr)
         vn_ptr, vn_idx = csr("vertex_neighbor_ptr", "vertex_neighbor_idx", vert_ptr)
-        centroids = (
-            np.array([h.centroid for h in hulls], dtype=np.float64).reshape(-1, 3).copy()
-        )
+        arrays = {
+            "vertices": cat("vertices", None, 3, np.float64),
+            "triangles": cat("triangles", vert_ptr, 3, np.int64),
+            "normals": cat("normals", None, 3, np.float64),
+            "offsets": cat("offsets", None, 0, np.float64),
+            "edges": cat("edges", vert_ptr, 2, np.int64),
+            "edge_faces": cat("edge_faces", face_ptr, 2, np.int64),
+            "face_edges": cat("face_edges", edge_ptr, 3, np.int64),
+            "vf_ptr": vf_ptr,
+            "vf_idx": vf_idx,
+            "vn_ptr": vn_ptr,
+            "vn_idx": vn_idx,
+            "vert_ptr": vert_ptr.astype(np.int64),
+            "face_ptr": face_ptr.astype(np.int64),
+            "edge_ptr": edge_ptr.astype(np.int64),
+            "centroids": np.array([h.centroid for h in hulls], np.float64).reshape(-1, 3),
+        }
+        fblob, iblob = _blobs(arrays)
+        for x in arrays.values():
+            x.setflags(write=False)
         return cls(
             version=int(version),
             names=names,
             hulls=hulls,
-            vertices=cat("vertices", None, 3, np.float64),
-            triangles=cat("triangles", vert_ptr, 3, np.int64),
-            normals=cat("normals", None, 3, np.float64),
-            offsets=cat("offsets", None, 0, np.float64),
-            edges=cat("edges", vert_ptr, 2, np.int64),
-            edge_faces=cat("edge_faces", face_ptr, 2, np.int64),
-            face_edges=cat("face_edges", edge_ptr, 3, np.int64),
-            vf_ptr=vf_ptr,
-            vf_idx=vf_idx,
-            vn_ptr=vn_ptr,
-            vn_idx=vn_idx,
-            vert_ptr=vert_ptr.astype(np.int64),
-            face_ptr=face_ptr.astype(np.int64),
-            edge_ptr=edge_ptr.astype(np.int64),
-            centroids=centroids,
+            fblob=fblob,
+            iblob=iblob,
+            **arrays,
         )
+
+
+_GEO_ORDER = (
+    "vertices",
+    "triangles",
+    "normals",
+    "offsets",
+    "edges",
+    "edge_faces",
+    "face_edges",
+    "vf_ptr",
+    "vf_idx",
+    "vn_ptr",
+    "vn_idx",
+    "vert_ptr",
+    "face_ptr",
+    "edge_ptr",
+    "centroids",
+)
+
+
+def _blobs(x: dict[str, NDArray]) -> tuple[FloatArray, IntArray]:
+    """Stack the arrays as row blocks of ``fblob`` (R, 4) and ``iblob`` (R, 6).
+
+    ``fblob``: vertices | 0, normals | offsets, centroids | 0. ``iblob``: a header row
+    (V, F, E, M), triangles | face_edges, edges | edge_faces, vf_ptr | vn_ptr,
+    vf_idx | vn_idx (both 3F long on a closed triangle mesh), vert | face | edge ptr.
+    """
+    nv, nf, ne, nm = len(x["vertices"]), len(x["triangles"]), len(x["edges"]), len(x["vert_ptr"])
+    if not len(x["vf_idx"]) == len(x["vn_idx"]) == 3 * nf:
+        raise InvalidInputError("a hull is not a closed triangle mesh (3F != 2E).")
+    fblob = np.zeros((nv + nf + nm - 1, 4))
+    fblob[:nv, :3] = x["vertices"]
+    fblob[nv : nv + nf, :3] = x["normals"]
+    fblob[nv : nv + nf, 3] = x["offsets"]
+    fblob[nv + nf :, :3] = x["centroids"]
+    iblob = np.zeros((1 + nf + ne + nv + 1 + 3 * nf + nm, 6), dtype=np.int64)
+    iblob[0, :4] = nv, nf, ne, nm - 1
+    k = 1
+    for rows, cols in (
+        (nf, ("triangles", "face_edges")),
+        (ne, ("edges", "edge_faces")),
+        (nv + 1, ("vf_ptr", "vn_ptr")),
+        (3 * nf, ("vf_idx", "vn_idx")),
+        (nm, ("vert_ptr", "face_ptr", "edge_ptr")),
+    ):
+        c = 0
+        for key in cols:
+            block = x[key][:, None] if x[key].ndim == 1 else x[key]
+            iblob[k : k + rows, c : c + block.shape[1]] = block
+            c += block.shape[1]
+        k += rows
+    return fblob, iblob
+
+
+@njit(cache=True)
+def unpack(fblob, iblob):
+    """Named views of the blobs, in this order (slices, no copies):
+
+    ``(V, tri, nrm, off, edges, edge_faces, face_edges, vf_ptr, vf_idx, vn_ptr, vn_idx,
+    vert_ptr, face_ptr, edge_ptr, centroids)`` -- see :class:`PackedFixtures`. Slicing
+    costs ~2 ns per view in numba; reshaping a flat buffer cost ~50 ns per view.
+    """
+    nv, nf, ne, nm = iblob[0, 0], iblob[0, 1], iblob[0, 2], iblob[0, 3]
+    k = 1
+    tri = iblob[k : k + nf, 0:3]
+    face_edges = iblob[k : k + nf, 3:6]
+    k += nf
+    edges = iblob[k : k + ne, 0:2]
+    edge_faces = iblob[k : k + ne, 2:4]
+    k += ne
+    vf_ptr = iblob[k : k + nv + 1, 0]
+    vn_ptr = iblob[k : k + nv + 1, 1]
+    k += nv + 1
+    vf_idx = iblob[k : k + 3 * nf, 0]
+    vn_idx = iblob[k : k + 3 * nf, 1]
+    k += 3 * nf
+    vert_ptr = iblob[k : k + nm + 1, 0]
+    face_ptr = iblob[k : k + nm + 1, 1]
+    edge_ptr = iblob[k : k + nm + 1, 2]
+    return (
+        fblob[0:nv, 0:3],
+        tri,
+        fblob[nv : nv + nf, 0:3],
+        fblob[nv : nv + nf, 3],
+        edges,
+        edge_faces,
+        face_edges,
+        vf_ptr,
+        vf_idx,
+        vn_ptr,
+        vn_idx,
+        vert_ptr,
+        face_ptr,
+        edge_ptr,
+        fblob[nv + nf : nv + nf + nm, 0:3],
+    )

@@ -1,19 +1,19 @@
-"""Penetration depth of a segment in a convex polytope (separating-axis / EPA depth).
+r"""Penetration depth of a segment in a convex polytope (separating-axis / EPA depth).
 
 When the instrument axis :math:`S = [a, b]` intersects the fixture :math:`P`, the
 translational penetration depth is the distance from the origin to the boundary of the
-Minkowski difference :math:`P \\ominus S = P + (-S)` (what EPA computes):
+Minkowski difference :math:`P \ominus S = P + (-S)` (what EPA computes):
 
-.. math:: \\delta = \\min_{\\lVert n \\rVert = 1} h_P(n) - \\min(n \\cdot a, n \\cdot b),
-          \\qquad h_P(n) = \\max_{v \\in P} n \\cdot v .
+.. math:: \delta = \min_{\lVert n \rVert = 1} h_P(n) - \min(n \cdot a, n \cdot b),
+          \qquad h_P(n) = \max_{v \in P} n \cdot v .
 
-Every direction gives an upper bound (the supporting plane of :math:`P \\ominus S` in
+Every direction gives an upper bound (the supporting plane of :math:`P \ominus S` in
 direction :math:`n` is at distance :math:`h(n)` from the origin), and the minimum is
-attained at a facet normal of :math:`P \\ominus S`: a face normal of :math:`P`, or
-:math:`\\pm (b - a) \\times e` for an edge :math:`e` of :math:`P`, oriented outward (away
+attained at a facet normal of :math:`P \ominus S`: a face normal of :math:`P`, or
+:math:`\pm (b - a) \times e` for an edge :math:`e` of :math:`P`, oriented outward (away
 from the centroid). So the minimum over those candidates is exact. Translating the
-segment by :math:`\\delta n` makes it touch :math:`P`; the capsule's signed distance is
-:math:`-\\delta - r`.
+segment by :math:`\delta n` makes it touch :math:`P`; the capsule's signed distance is
+:math:`-\delta - r`.
 """
 
 from __future__ import annotations
@@ -27,41 +27,22 @@ from vfix.geometry.closest_points import _cross, _dot, _sub, segment_segment
 #: Edge axes with :math:`\\sin^2` of the segment-edge angle below this are skipped: the
 #: facet they span degenerates and the adjacent face normals already bound it.
 PARALLEL_SIN2 = 1e-20
+#: Slack of the normal-cone test (sine); an axis this close to the cone has
+#: :math:`h_P(n) - n \cdot v_e` below ``CONE_TOL`` times the hull size.
+CONE_TOL = 1e-12
 #: Plane-height difference [m] under which both endpoints count as equally deep.
 TIE_HEIGHT = 1e-12
 
 
 @njit(cache=True)
-def support_value(n, v0, V, vn_ptr, vn_idx):
-    """:math:`h_P(n) = \\max_v n \\cdot v` by steepest ascent over the vertex graph.
+def segment_depth(a, b, m, V, nrm, off, edges, edge_faces, face_ptr, edge_ptr):
+    r"""Penetration depth of segment ``[a, b]`` in fixture ``m`` and its escape direction.
 
-    A vertex none of whose neighbours is higher is a global maximum on a convex polytope
-    (the polytope lies in the cone of its edges), so the climb is exact.
-
-    Args:
-        n: Direction (3-tuple). v0: Global start vertex. V, vn_ptr, vn_idx: Packed arrays.
-
-    Returns:
-        ``(h, v)``: the support value [m] and a maximising global vertex.
-    """
-    v = v0
-    hv = n[0] * V[v, 0] + n[1] * V[v, 1] + n[2] * V[v, 2]
-    while True:
-        best = v
-        for k in range(vn_ptr[v], vn_ptr[v + 1]):
-            w = vn_idx[k]
-            hw = n[0] * V[w, 0] + n[1] * V[w, 1] + n[2] * V[w, 2]
-            if hw > hv:
-                hv = hw
-                best = w
-        if best == v:
-            return hv, v
-        v = best
-
-
-@njit(cache=True)
-def segment_depth(a, b, m, V, nrm, off, edges, vn_ptr, vn_idx, face_ptr, edge_ptr, centroids):
-    """Penetration depth of segment ``[a, b]`` in fixture ``m`` and its escape direction.
+    An edge axis :math:`n = \pm (b - a) \times e` is a facet normal of
+    :math:`P \ominus S` only if it lies in the normal cone of the edge, the wedge between
+    its two face normals :math:`n_1, n_2`; then the edge supports :math:`P` in direction
+    :math:`n` and :math:`h_P(n) = n \cdot v_e` needs no search. Other edge axes are
+    skipped (they only give upper bounds), as are axes nearly parallel to the edge.
 
     Returns:
         ``(depth, n_out, s, face)``: the depth [m] (negative if the segment is in fact
@@ -81,7 +62,6 @@ def segment_depth(a, b, m, V, nrm, off, edges, vn_ptr, vn_idx, face_ptr, edge_pt
         depth = off[f] - min(_dot(n, a), _dot(n, b))
         if depth < best:
             best, bn, bface = depth, n, f
-    c = (centroids[m, 0], centroids[m, 1], centroids[m, 2])
     for e in range(edge_ptr[m], edge_ptr[m + 1]):
         i0 = edges[e, 0]
         v0 = (V[i0, 0], V[i0, 1], V[i0, 2])
@@ -91,12 +71,21 @@ def segment_depth(a, b, m, V, nrm, off, edges, vn_ptr, vn_idx, face_ptr, edge_pt
         xx = _dot(x, x)
         if xx <= PARALLEL_SIN2 * dd * _dot(ev, ev) or xx == 0.0:
             continue
+        f1 = edge_faces[e, 0]
+        f2 = edge_faces[e, 1]
+        n1 = (nrm[f1, 0], nrm[f1, 1], nrm[f1, 2])
+        n2 = (nrm[f2, 0], nrm[f2, 1], nrm[f2, 2])
+        c = _cross(n1, n2)
+        cc = math.sqrt(_dot(c, c))
+        if cc <= CONE_TOL:  # flat edge between coplanar faces: the face axis covers it
+            continue
         inv = 1.0 / math.sqrt(xx)
         n = (x[0] * inv, x[1] * inv, x[2] * inv)
-        if _dot(n, _sub(v0, c)) < 0.0:  # the facet normal points away from the interior
+        if _dot(n, n1) + _dot(n, n2) < 0.0:  # the wedge (< pi) holds at most one of +-n
             n = (-n[0], -n[1], -n[2])
-        h, _ = support_value(n, i0, V, vn_ptr, vn_idx)
-        depth = h - min(_dot(n, a), _dot(n, b))
+        if _dot(_cross(n1, n), c) < -CONE_TOL * cc or _dot(_cross(n, n2), c) < -CONE_TOL * cc:
+            continue
+        depth = _dot(n, v0) - min(_dot(n, a), _dot(n, b))
         if depth < best:
             best, bn, bface, bedge = depth, n, -1, e
     if bedge >= 0:

@@ -1,4 +1,4 @@
-"""Closest-feature tracking (the paper's acceleration, Figure 9), certified every cycle.
+r"""Closest-feature tracking (the paper's acceleration, Figure 9), certified every cycle.
 
 Per (segment, fixture) pair the tracker remembers the feature of the fixture that held the
 closest point in the previous cycle and only searches the triangles around it:
@@ -8,14 +8,14 @@ closest point in the previous cycle and only searches the triangles around it:
 * a vertex: the faces around it.
 
 The local answer :math:`(p, x)` (axis point, fixture point) is then *certified*: with the
-outward normal :math:`n = (p - x) / \\lVert p - x \\rVert` (the face normal on a face),
-the plane :math:`n \\cdot y = n \\cdot x` separates the fixture from the segment iff every
+outward normal :math:`n = (p - x) / \lVert p - x \rVert` (the face normal on a face),
+the plane :math:`n \cdot y = n \cdot x` separates the fixture from the segment iff every
 vertex :math:`w` adjacent to a vertex of the new closest feature satisfies
-:math:`n \\cdot w \\le n \\cdot x + \\varepsilon`. A vertex with no higher neighbour
+:math:`n \cdot w \le n \cdot x + \varepsilon`. A vertex with no higher neighbour
 maximises a linear function over a convex polytope (the polytope lies in the cone of its
-edges), so the check proves :math:`\\max_P n \\cdot y = n \\cdot x`, and since :math:`p`
+edges), so the check proves :math:`\max_P n \cdot y = n \cdot x`, and since :math:`p`
 is the closest point of the segment to :math:`x`, the segment lies beyond the plane:
-:math:`d(S, P) \\ge n \\cdot (p - x) = \\lVert p - x \\rVert`. The answer is exact.
+:math:`d(S, P) \ge n \cdot (p - x) = \lVert p - x \rVert`. The answer is exact.
 
 When the certificate fails, on contact or penetration, on the first call and after the
 fixture set changed, the pair falls back to the full search of ``brute.py`` (counted).
@@ -24,6 +24,7 @@ fixture set changed, the pair falls back to the full search of ``brute.py`` (cou
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 from numba import njit
@@ -35,11 +36,14 @@ from vfix.distance.brute import (
     PENETRATING,
     VERTEX,
     global_feature,
+    inputs_ok,
     separated_normal,
     solve_pair,
     triangle_distance,
     write_separated,
 )
+from vfix.distance.packed_fixtures import PackedFixtures, unpack
+from vfix.geometry.closest_points import point_segment, segment_segment
 
 #: Certificate slack [m]: a neighbour may rise this far above the separating plane
 #: (round-off of the witness and normal); far below the 1e-9 m agreement of backends.
@@ -91,13 +95,50 @@ def _local_best(a, b, t, g, V, tri, nrm, edge_faces, vf_ptr, vf_idx):
 
 
 @njit(cache=True)
-def tracker_kernel(seg, radii, geo, out, st_type, st_index):
-    """Track all (S, M) pairs; ``st_type``/``st_index`` (global) are read and updated.
+def _feature_first(a, b, t, g, V, edges):
+    """Distance to the previous vertex or edge itself: (d2, s, x, type, global index)."""
+    if t == VERTEX:
+        x = (V[g, 0], V[g, 1], V[g, 2])
+        d2, s = point_segment(x, a, b)
+        return d2, s, x, VERTEX, g
+    i0, i1 = edges[g, 0], edges[g, 1]
+    e0 = (V[i0, 0], V[i0, 1], V[i0, 2])
+    e1 = (V[i1, 0], V[i1, 1], V[i1, 2])
+    d2, s, te = segment_segment(a, b, e0, e1)
+    x = (e0[0] + te * (e1[0] - e0[0]), e0[1] + te * (e1[1] - e0[1]), e0[2] + te * (e1[2] - e0[2]))
+    if te <= 0.0:
+        return d2, s, x, VERTEX, i0
+    if te >= 1.0:
+        return d2, s, x, VERTEX, i1
+    return d2, s, x, EDGE, g
+
+
+@njit(cache=True)
+def _outward(a, b, s, x, d2, gtype, g, nrm):
+    """Unit normal capsule -> fixture ``n`` and the certificate's outward ``-n``."""
+    n = separated_normal(a, b, s, x, d2, gtype, g, nrm)
+    return n, (-n[0], -n[1], -n[2])
+
+
+@njit(cache=True)
+def tracker_kernel(fblob, iblob, fout, ftype, iout, seg, radii):
+    """Track all (S, M) pairs; the state ``iout[..., 1:]`` (type, global index) is updated.
+
+    Arguments as :func:`~vfix.distance.brute.brute_kernel`.
+
+    Per pair, in order, each step certified before it is accepted: the previous vertex or
+    edge itself; the triangles around the previous feature (Figure 9); the full search
+    (culled exactly, seeded with the local candidate), which also handles penetration.
 
     Returns:
-        The number of pairs that fell back to the full search in this call.
+        The number of pairs that fell back to the full search in this call, or -1
+        (nothing computed) if an input is NaN/inf or a radius negative.
     """
-    V, tri, nrm, off, edges, edge_faces, face_edges, vf_ptr, vf_idx = geo[:9]
+    if not inputs_ok(seg, radii):
+        return -1
+    geo = unpack(fblob, iblob)
+    out = (fout, ftype, iout)
+    V, tri, nrm, _, edges, edge_faces, face_edges, vf_ptr, vf_idx = geo[:9]
     vn_ptr, vn_idx = geo[9], geo[10]
     n_fix = geo[11].shape[0] - 1
     fallbacks = 0
@@ -106,27 +147,53 @@ def tracker_kernel(seg, radii, geo, out, st_type, st_index):
         b = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
         r = radii[i]
         for m in range(n_fix):
-            t = st_type[i, m]
-            if t == FACE or t == EDGE or t == VERTEX:
-                d2, s, x, f, feat = _local_best(
-                    a, b, t, st_index[i, m], V, tri, nrm, edge_faces, vf_ptr, vf_idx
-                )
+            t = iout[i, m, 1]
+            g0 = iout[i, m, 2]
+            best = math.inf
+            s, x, f, feat = 0.0, a, -1, 0
+            if t in (VERTEX, EDGE):
+                d2, s1, x1, gtype, g = _feature_first(a, b, t, g0, V, edges)
                 if d2 > CONTACT_D2:
-                    gtype, g = global_feature(f, feat, tri, face_edges)
-                    n = separated_normal(a, b, s, x, d2, gtype, g, nrm)
-                    # n points capsule -> fixture; the certificate uses the outward -n.
-                    if _certified((-n[0], -n[1], -n[2]), x, gtype, g, V, tri, edges, vn_ptr, vn_idx):
-                        write_separated(i, m, a, b, r, d2, s, x, gtype, g, n, out)
-                        st_type[i, m] = gtype
-                        st_index[i, m] = g
+                    n, n_out = _outward(a, b, s1, x1, d2, gtype, g, nrm)
+                    if _certified(n_out, x1, gtype, g, V, tri, edges, vn_ptr, vn_idx):
+                        write_separated(i, m, a, b, r, d2, s1, x1, gtype, g, n, geo, out)
+                        iout[i, m, 1] = gtype
+                        iout[i, m, 2] = g
                         continue
+            if t in (FACE, EDGE, VERTEX):
+                best, s, x, f, feat = _local_best(
+                    a, b, t, g0, V, tri, nrm, edge_faces, vf_ptr, vf_idx
+                )
+                if best > CONTACT_D2:
+                    gtype, g = global_feature(f, feat, tri, face_edges)
+                    n, n_out = _outward(a, b, s, x, best, gtype, g, nrm)
+                    if _certified(n_out, x, gtype, g, V, tri, edges, vn_ptr, vn_idx):
+                        write_separated(i, m, a, b, r, best, s, x, gtype, g, n, geo, out)
+                        iout[i, m, 1] = gtype
+                        iout[i, m, 2] = g
+                        continue
+                else:
+                    best = math.inf  # contact: let the full search find the penetration
             fallbacks += 1
-            gtype, g = solve_pair(i, m, a, b, r, geo, out)
-            st_type[i, m] = gtype if gtype != PENETRATING else UNKNOWN
-            st_index[i, m] = g
+            gtype, g = solve_pair(i, m, a, b, r, geo, out, True, best, s, x, f, feat)
+            iout[i, m, 1] = gtype if gtype != PENETRATING else UNKNOWN
+            iout[i, m, 2] = g
     return fallbacks
 
 
-def empty_state(n_seg: int, n_fix: int) -> tuple[np.ndarray, np.ndarray]:
-    """Tracker state (type int8, global index int64), all pairs unknown (full search)."""
-    return np.full((n_seg, n_fix), UNKNOWN, dtype=np.int8), np.zeros((n_seg, n_fix), np.int64)
+class TrackerBackend:
+    """Per-pair closest-feature tracking with certificates (see the module docstring).
+
+    The state lives in the result buffers (``iout[..., 1:]``); fresh buffers, i.e. the
+    first query, a new number of capsules or a changed fixture set, start from "unknown",
+    so every pair is searched in full once.
+    """
+
+    name = "tracker"
+
+    def __init__(self, packed: PackedFixtures) -> None:
+        self.packed = packed
+
+    def bind(self, fout: np.ndarray, ftype: np.ndarray, iout: np.ndarray):
+        """``run(seg, radii) -> fallbacks`` writing into these buffers (-1 on bad input)."""
+        return partial(tracker_kernel, self.packed.fblob, self.packed.iblob, fout, ftype, iout)

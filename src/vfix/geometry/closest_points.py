@@ -66,10 +66,10 @@ def _clamp01(x):
 
 @njit(cache=True)
 def point_segment(p, a, b):
-    """Closest point of segment :math:`a + t (b - a)`, :math:`t \\in [0, 1]`, to ``p``.
+    r"""Closest point of segment :math:`a + t (b - a)`, :math:`t \in [0, 1]`, to ``p``.
 
-    .. math:: t^* = \\operatorname{clamp}\\left(\\frac{(p - a) \\cdot (b - a)}
-              {\\lVert b - a \\rVert^2}, 0, 1\\right)
+    .. math:: t^* = \operatorname{clamp}\left(\frac{(p - a) \cdot (b - a)}
+              {\lVert b - a \rVert^2}, 0, 1\right)
 
     Args:
         p, a, b: Points [m] as 3-tuples; ``a == b`` (zero length) is allowed.
@@ -86,14 +86,15 @@ def point_segment(p, a, b):
 
 @njit(cache=True)
 def segment_segment(p0, p1, q0, q1):
-    """Closest points of segments :math:`p(s) = p_0 + s d_1` and :math:`q(t) = q_0 + t d_2`.
+    r"""Closest points of segments :math:`p(s) = p_0 + s d_1` and :math:`q(t) = q_0 + t d_2`.
 
-    Minimises the convex quadratic :math:`\\lVert p(s) - q(t) \\rVert^2` over
-    :math:`[0, 1]^2`: the stationary point of the lines
-    :math:`s = (b f - c e) / (a e - b^2)` (Figure 6) clamped, then :math:`t` re-optimised
-    for that :math:`s` and :math:`s` for a clamped :math:`t` (the endpoint cases of
-    Figure 7). Exact for zero-length segments (point-segment) and for parallel segments
-    (:math:`a e - b^2 = 0`: any :math:`s` is optimal before the re-optimisation, take 0).
+    Minimises the convex quadratic :math:`\lVert p(s) - q(t) \rVert^2` over
+    :math:`[0, 1]^2`: the common perpendicular of the lines (Figure 6),
+    :math:`s = ((q_0 - p_0) \times d_2) \cdot n / \lVert n \rVert^2` with
+    :math:`n = d_1 \times d_2`, clamped, then :math:`t` re-optimised for that :math:`s`
+    and :math:`s` for a clamped :math:`t` (the endpoint cases of Figure 7). Exact for
+    zero-length segments (point-segment) and for parallel segments (:math:`n = 0`: any
+    :math:`s` is optimal before the re-optimisation, take 0).
 
     Returns:
         ``(d2, s, t)``: squared distance [m^2] and both segment parameters in [0, 1].
@@ -117,10 +118,12 @@ def segment_segment(p0, p1, q0, q1):
             s = _clamp01(-c / a)
         else:
             b = _dot(d1, d2)
-            denom = a * e - b * b
-            # Near-parallel: s is ill-conditioned but the distance is flat in s, so
-            # the error stays at round-off; exactly parallel: any s, take 0.
-            s = _clamp01((b * f - c * e) / denom) if denom > 0.0 else 0.0
+            # Stationary point of the lines from cross products, not (b f - c e) /
+            # (a e - b^2): that difference of near-equal products loses all digits for
+            # near-parallel segments (|d1 x d2|^2 = a e - b^2 without the cancellation).
+            n = _cross(d1, d2)
+            nn = _dot(n, n)
+            s = _clamp01(_dot(_cross(_sub(q0, p0), d2), n) / nn) if nn > 0.0 else 0.0
             t = (b * s + f) / e
             if t < 0.0:
                 t = 0.0
@@ -205,7 +208,7 @@ def _edge_feature(t, edge_code, vertex_start, vertex_end):
 
 @njit(cache=True)
 def segment_triangle(p0, p1, a, b, c, n):
-    """Closest points of segment :math:`p_0 p_1` and triangle :math:`abc` (unit normal ``n``).
+    r"""Closest points of segment :math:`p_0 p_1` and triangle :math:`abc` (unit normal ``n``).
 
     The five candidates of the paper plus the crossing case:
 

@@ -47,7 +47,11 @@ def _csr(keys: IntArray, values: IntArray, n: int) -> tuple[IntArray, IntArray]:
 def _check_points(points: ArrayLike, what: str, err: type = DegenerateHullError) -> FloatArray:
     """(N, 3) finite float64 points, or (3,) when ``err`` is InvalidInputError (queries)."""
     try:
-        p = np.asarray(points, dtype=np.float64)
+        raw = np.asarray(points)
+        # bool, complex and str would cast silently (complex drops its imaginary part).
+        if raw.dtype.kind not in "fiuO":
+            raise TypeError(f"dtype {raw.dtype} is not a real number type")
+        p = raw.astype(np.float64)
     except (TypeError, ValueError) as e:
         raise err(f"{what} must be a numeric (N, 3) array: {e}") from e
     if p.shape[-1:] != (3,) or not (p.ndim == 2 or (p.ndim == 1 and err is InvalidInputError)):
@@ -55,6 +59,20 @@ def _check_points(points: ArrayLike, what: str, err: type = DegenerateHullError)
     if not np.all(np.isfinite(p)):
         raise err(f"{what} contain NaN or inf; remove those rows.")
     return p
+
+
+def real_number(value: object, what: str) -> float:
+    """``value`` as a float; bools, strings, complex numbers and arrays raise.
+
+    Raises:
+        InvalidInputError: ``value`` is not one real number (says which argument).
+    """
+    if isinstance(value, bool | str | bytes) or np.iscomplexobj(value):
+        raise InvalidInputError(f"{what} must be a real number, got {value!r}.")
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"{what} must be a real number, got {value!r}.") from e
 
 
 def _orient_outward(v: FloatArray, tri: IntArray) -> IntArray:
@@ -153,7 +171,10 @@ class ConvexHull:
             DegenerateHullError: The arrays do not describe such a mesh (says which check).
         """
         v = _check_points(vertices, "vertices")
-        t = np.asarray(triangles)
+        try:
+            t = np.asarray(triangles)
+        except ValueError as e:  # ragged nested lists
+            raise DegenerateHullError(f"triangles must be an (F, 3) int array: {e}") from e
         if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
             raise DegenerateHullError(f"triangles must be an (F, 3) int array, got {t.shape}.")
         t = t.astype(np.int64)
@@ -234,9 +255,10 @@ class ConvexHull:
         :meth:`signed_distance` when an exact clearance matters.
 
         Raises:
-            InvalidInputError: ``factor < 1``, ``margin < 0``, or either is not finite.
+            InvalidInputError: ``factor < 1``, ``margin < 0``, either is not finite or not
+                a real number.
         """
-        s, m = float(factor), float(margin)
+        s, m = real_number(factor, "inflation factor"), real_number(margin, "margin")
         if not (np.isfinite(s) and s >= 1.0 and np.isfinite(m) and m >= 0.0):
             raise InvalidInputError(
                 f"need factor >= 1 (paper: 1.1-1.2) and margin >= 0 [m], got {s} and {m}."
@@ -255,8 +277,15 @@ class ConvexHull:
         return (p @ self.normals.T - self.offsets).max(axis=-1)
 
     def contains(self, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
-        """True where a point [m] is inside or within ``tol`` [m] of every face plane."""
-        return self.plane_distance(points) <= tol
+        """True where a point [m] is inside or within ``tol`` [m] of every face plane.
+
+        Raises:
+            InvalidInputError: Bad points, or ``tol`` is not a finite number.
+        """
+        t = real_number(tol, "tol")
+        if not np.isfinite(t):  # NaN would silently report every point outside
+            raise InvalidInputError(f"tol must be finite [m], got {tol!r}.")
+        return self.plane_distance(points) <= t
 
     def signed_distance(self, points: ArrayLike) -> FloatArray:
         """Signed Euclidean distance [m] to the hull surface, shape (N,) or ().

@@ -19,19 +19,30 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vfix.errors import InvalidInputError
-from vfix.geometry.convex_hull import ConvexHull
+from vfix.geometry.convex_hull import ConvexHull, real_number
 
 FloatArray = NDArray[np.float64]
 
 #: Largest entry of :math:`|R^T R - I|` accepted for a rotation matrix.
 ORTHONORMAL_TOL = 1e-9
+#: Most surface samples one call draws; far beyond any use, it stops absurd requests
+#: with a clear error instead of a MemoryError (or numpy's overflow) deep inside.
+MAX_SURFACE_SAMPLES = 10_000_000
+
+
+def _real_array(x: ArrayLike, what: str) -> FloatArray:
+    """A float64 copy of ``x``; bool, complex and str arrays raise (they cast silently)."""
+    try:
+        raw = np.array(x)
+        if raw.dtype.kind not in "fiuO":
+            raise TypeError(f"dtype {raw.dtype} is not a real number type")
+        return raw.astype(np.float64)
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"{what} must be real numbers: {e}") from e
 
 
 def _vector(x: ArrayLike, shape: tuple[int, ...], what: str, positive: bool = False) -> FloatArray:
-    try:
-        a = np.array(x, dtype=np.float64)  # a copy: callers cannot mutate a frozen shape
-    except (TypeError, ValueError) as e:
-        raise InvalidInputError(f"{what} must be numeric with shape {shape}: {e}") from e
+    a = _real_array(x, f"{what} (shape {shape})")  # a copy: callers cannot mutate a shape
     if a.shape != shape or not np.all(np.isfinite(a)):
         raise InvalidInputError(f"{what} must be finite with shape {shape}, got {a!r}.")
     if positive and not np.all(a > 0.0):
@@ -92,7 +103,7 @@ class Shape:
 
     def to_shape(self, points_in_base: ArrayLike) -> FloatArray:
         """Points (N, 3) or (3,) [m] from the base frame to the shape frame."""
-        p = np.asarray(points_in_base, dtype=np.float64)
+        p = _real_array(points_in_base, "points")
         if p.shape[-1:] != (3,) or p.ndim > 2 or not np.all(np.isfinite(p)):
             raise InvalidInputError(f"points must be finite, shape (N, 3) or (3,), got {p.shape}.")
         return (p - self.center_in_base) @ self.R_base_shape
@@ -108,17 +119,29 @@ class Shape:
         return self._sd(self.to_shape(points_in_base))
 
     def contains(self, points_in_base: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
-        """True where a point [m] is inside the shape or within ``tol`` [m] of it."""
-        return self.signed_distance(points_in_base) <= tol
+        """True where a point [m] is inside the shape or within ``tol`` [m] of it.
+
+        Raises:
+            InvalidInputError: Bad points, or ``tol`` is not a finite number.
+        """
+        t = real_number(tol, "tol")
+        if not np.isfinite(t):  # NaN would silently report every point outside
+            raise InvalidInputError(f"tol must be finite [m], got {tol!r}.")
+        return self.signed_distance(points_in_base) <= t
 
     def sample_surface(self, n: int, rng: np.random.Generator) -> FloatArray:
         """``n`` surface points (n, 3) in the base frame [m], roughly uniform in area.
 
         Raises:
-            InvalidInputError: ``n`` is not a positive int or ``rng`` not a numpy Generator.
+            InvalidInputError: ``n`` is not an int in [1, ``MAX_SURFACE_SAMPLES``] or ``rng``
+                not a numpy Generator.
         """
-        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-            raise InvalidInputError(f"n must be a positive int, got {n!r}.")
+        if (
+            isinstance(n, bool)
+            or not isinstance(n, int | np.integer)
+            or not 1 <= n <= MAX_SURFACE_SAMPLES
+        ):
+            raise InvalidInputError(f"n must be an int in [1, {MAX_SURFACE_SAMPLES}], got {n!r}.")
         if not isinstance(rng, np.random.Generator):
             raise InvalidInputError("rng must be a numpy Generator: np.random.default_rng(seed).")
         return self.to_base(self._sample(int(n), rng))
@@ -251,7 +274,7 @@ class ConvexMesh(Shape):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        v = np.asarray(self.vertices, dtype=np.float64)
+        v = _real_array(self.vertices, "vertices")
         if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
             raise InvalidInputError(f"vertices must be finite with shape (N, 3), got {v.shape}.")
         hull = ConvexHull.from_points(v)

@@ -15,7 +15,11 @@ import numpy as np
 from vfix.errors import InvalidInputError, RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
 from vfix.robot.description import RobotDescription
-from vfix.robot.rcm import rcm_error_and_jacobian
+from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, warm_up
+from vfix.robot.rcm import rcm_kernel
+
+_IDENTITY = np.eye(3)
+_LAST_LINK = np.zeros(3, dtype=np.int64)
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)  # pinocchio's hppfcl notice
@@ -64,14 +68,17 @@ class RobotModel:
             dict.fromkeys((*self.capsule_frame_ids, self.tip_frame_id, self.shaft_frame_id))
         )
         slot = {f: i for i, f in enumerate(self._frames)}
-        self._capsule_slot = np.array([slot[f] for f in self.capsule_frame_ids])
+        self._capsule_slot = np.array([slot[f] for f in self.capsule_frame_ids], dtype=np.int64)
         self._tip_slot, self._shaft_slot = slot[self.tip_frame_id], slot[self.shaft_frame_id]
         # support[k, j] = 1 where joint velocity j moves capsule k (its ancestors).
         self._capsule_support = np.array([self._support(f) for f in self.capsule_frame_ids])
+        self._instrument_support = self._support(self.tip_frame_id)[None, :]
         self._H = np.zeros((len(self._frames), 4, 4))
         self._J_world = np.zeros((6, self.nq))
         self._segments = np.zeros((s, 2, 3))
+        self._point3 = np.zeros((3, 3))
         self._q = None
+        warm_up()
         home = description.home_q
         self.home_q = None if home is None else self.check_q(home)
 
@@ -132,12 +139,10 @@ class RobotModel:
         pin.updateFramePlacements(m, d)
         # One array read per frame; the joint Jacobians come out in the WORLD convention
         # (spatial velocity at the base origin), so a point p moves at Jv + Jw x p.
-        self._H[:] = [d.oMf[f].homogeneous for f in self._frames]
+        oMf = d.oMf
+        self._H[:] = [oMf[f].homogeneous for f in self._frames]
         self._J_world[:] = d.J
-        H = self._H[self._capsule_slot]
-        R, o = H[:, :3, :3], H[:, :3, 3]
-        self._segments[:, 0] = np.einsum("sij,sj->si", R, self._p_from) + o
-        self._segments[:, 1] = np.einsum("sij,sj->si", R, self._p_to) + o
+        capsule_axes(self._H, self._capsule_slot, self._p_from, self._p_to, self._segments)
         self._q = q
 
     # --- queries on the last update -------------------------------------------------
@@ -159,12 +164,17 @@ class RobotModel:
         return self._segments
 
     def point_velocity_jacobian(self, p_in_base: np.ndarray) -> np.ndarray:
-        r"""(3, nq) Jacobian of a point moving with the last link (the instrument) [m/s].
-
-        .. math:: J_p = J_v - [p]_\times J_\omega  \quad (WORLD-convention joint Jacobians)
-        """
-        Jv, Jw = self._J_world[:3], self._J_world[3:]
-        return Jv + _cross_columns(Jw, p_in_base)
+        r"""(3, nq) Jacobian of a point moving with the last link (the instrument) [m/s]:
+        :math:`J_p = J_v + J_\omega \times p` (WORLD-convention joint Jacobians)."""
+        points = np.broadcast_to(p_in_base, (3, 3))
+        return normal_velocity_rows(
+            self._J_world,
+            self._instrument_support,
+            _LAST_LINK,
+            points,
+            _IDENTITY,
+            np.empty((3, self.nq)),
+        )
 
     def tip_jacobian(self) -> np.ndarray:
         """(6, nq) Jacobian of the tip: rows 0:3 linear [m/s], 3:6 angular [rad/s], both
@@ -176,30 +186,34 @@ class RobotModel:
     def distance_rows(
         self, capsule_index: np.ndarray, p_in_base: np.ndarray, normal: np.ndarray
     ) -> np.ndarray:
-        r"""Rows :math:`n^T J_p` (K, nq): the rate at which each witness point ``p_in_base``
+        """Rows :math:`n^T J_p` (K, nq): the rate at which each witness point ``p_in_base``
         (K,3) [m], fixed to capsule ``capsule_index`` (K,), moves along the unit
-        ``normal`` (K,3) [m/s per rad/s].
+        ``normal`` (K,3) [m/s per rad/s]; see :mod:`vfix.robot.point_rows`."""
+        capsule_index = np.asarray(capsule_index, dtype=np.int64)
+        out = np.empty((capsule_index.size, self.nq))
+        return normal_velocity_rows(
+            self._J_world, self._capsule_support, capsule_index, p_in_base, normal, out
+        )
 
-        With WORLD joint Jacobians (point velocity :math:`J_v + J_\omega \times p`):
+    @property
+    def J_world(self) -> np.ndarray:
+        """(6, nq) joint Jacobians of the last update, WORLD convention (read-only use)."""
+        return self._J_world
 
-        .. math:: n^T J_p = \left(n^T J_v + (p \times n)^T J_\omega\right) \odot s_k
-
-        where :math:`s_k` masks the joints that do not move capsule k.
-        """
-        p, n = p_in_base, normal
-        pxn = np.empty_like(p)
-        pxn[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
-        pxn[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
-        pxn[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
-        rows = n @ self._J_world[:3] + pxn @ self._J_world[3:]
-        return rows * self._capsule_support[capsule_index]
+    @property
+    def capsule_support(self) -> np.ndarray:
+        """(S, nq) 0/1: which joints move each capsule."""
+        return self._capsule_support
 
     def rcm(self, trocar_in_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """RCM error r (3,) [m] and its Jacobian (3, nq) for the trocar point; see
-        :func:`vfix.robot.rcm.rcm_error_and_jacobian`."""
+        :mod:`vfix.robot.rcm`. Fresh arrays each call."""
         H = self._H[self._shaft_slot]
-        J = np.vstack([self.point_velocity_jacobian(H[:3, 3]), self._J_world[3:]])
-        return rcm_error_and_jacobian(H[:3, :3], H[:3, 3], J, trocar_in_base)
+        r, J_r = np.empty(3), np.empty((3, self.nq))
+        rcm_kernel(
+            H[:3, :3], H[:3, 3], self._J_world, self._instrument_support[0], trocar_in_base, r, J_r
+        )
+        return r, J_r
 
     def shaft_inside_segment(self, trocar_in_base: np.ndarray) -> np.ndarray:
         """The shaft axis from its point nearest the trocar to the tip [m], (2,3): the
@@ -209,14 +223,3 @@ class RobotModel:
         length_sq = float(axis @ axis)
         u = float(np.clip((trocar_in_base - seg[0]) @ axis / length_sq, 0.0, 1.0))
         return np.stack([seg[0] + u * axis, seg[1]])
-
-
-def _cross_columns(Jw: np.ndarray, p: np.ndarray) -> np.ndarray:
-    r"""Columns of :math:`J_\omega \times p` for a (3, n) ``Jw`` and a point (3,)."""
-    return np.stack(
-        [
-            Jw[1] * p[2] - Jw[2] * p[1],
-            Jw[2] * p[0] - Jw[0] * p[2],
-            Jw[0] * p[1] - Jw[1] * p[0],
-        ]
-    )

@@ -11,11 +11,34 @@ the trocar :math:`t`, all in the base frame:
 :math:`r_{0:2}` is the lateral error (zero when the shaft passes through the trocar),
 :math:`r_2` the insertion depth of the trocar along the shaft, and :math:`J_r` maps
 joint velocities to :math:`\dot r` (verified against finite differences in the tests).
+Here :math:`J_v` is the shaft origin's velocity Jacobian (LOCAL_WORLD_ALIGNED). In
+Pinocchio's WORLD convention, where column j is :math:`(v_j, \omega_j)` at the base
+origin and :math:`J_v = v + \omega \times p`, this simplifies to
+:math:`J_{r,j} = R^T (t \times \omega_j - v_j)`, which is what is computed.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def rcm_kernel(R, p, J_world, support, trocar, r_out, J_out):  # pragma: no cover
+    """RCM error ``r_out`` (3,) [m] and Jacobian ``J_out`` (3, n) from WORLD-convention
+    joint Jacobians ``J_world`` (6, n); ``support`` (n,) masks joints that do not move
+    the shaft."""
+    d0, d1, d2 = trocar[0] - p[0], trocar[1] - p[1], trocar[2] - p[2]
+    for a in range(3):
+        r_out[a] = R[0, a] * d0 + R[1, a] * d1 + R[2, a] * d2
+    t0, t1, t2 = trocar[0], trocar[1], trocar[2]
+    for j in range(J_world.shape[1]):
+        w0, w1, w2 = J_world[3, j], J_world[4, j], J_world[5, j]
+        c0 = t1 * w2 - t2 * w1 - J_world[0, j]
+        c1 = t2 * w0 - t0 * w2 - J_world[1, j]
+        c2 = t0 * w1 - t1 * w0 - J_world[2, j]
+        for a in range(3):
+            J_out[a, j] = (R[0, a] * c0 + R[1, a] * c1 + R[2, a] * c2) * support[j]
 
 
 def rcm_error_and_jacobian(
@@ -32,11 +55,11 @@ def rcm_error_and_jacobian(
         J_shaft: (6, nq) LOCAL_WORLD_ALIGNED Jacobian of the shaft frame.
         trocar_in_base: Trocar point in the base frame [m], (3,).
     """
-    d = trocar_in_base - p_shaft_in_base
-    r = R_base_shaft.T @ d
-    Jv, Jw = J_shaft[:3], J_shaft[3:]
-    # [d]x Jw, written out (cheaper than building the skew matrix).
-    dx = np.stack(
-        [d[1] * Jw[2] - d[2] * Jw[1], d[2] * Jw[0] - d[0] * Jw[2], d[0] * Jw[1] - d[1] * Jw[0]]
-    )
-    return r, R_base_shaft.T @ (dx - Jv)
+    R = np.ascontiguousarray(R_base_shaft, dtype=float)
+    p = np.ascontiguousarray(p_shaft_in_base, dtype=float)
+    J = np.asarray(J_shaft, dtype=float)
+    # LOCAL_WORLD_ALIGNED -> WORLD: v_world = v_p - w x p.
+    J_world = np.vstack([J[:3] - np.cross(J[3:].T, p).T, J[3:]])
+    r, J_r = np.empty(3), np.empty((3, J.shape[1]))
+    rcm_kernel(R, p, J_world, np.ones(J.shape[1]), np.asarray(trocar_in_base, float), r, J_r)
+    return r, J_r

@@ -1,0 +1,203 @@
+r"""The paper's controller: artificial potential field forces on the instrument, rendered
+on the master, with the slave tracking the operator's command through the trocar.
+
+Each cycle (Tang, Cao, Pan 2013, "Spatial motion constrained method design"):
+
+1. the instrument inside the body, the segment :math:`QP` from the shaft point nearest
+   the trocar to the tip (:meth:`RobotModel.shaft_inside_segment`), is queried against
+   every fixture (a capsule of the shaft's radius, so distances are to its surface);
+2. for the closest fixture (the paper), or every fixture within :math:`d_{th}`
+   (``aggregation="sum"``), the repulsive force and, in mode ``"repulsive+guiding"``,
+   the assistive guiding force act on :math:`P_1`
+   (:mod:`vfix.control.apf_forces`); their tip equivalents :math:`F/k` are summed to
+   :math:`F_{tip}`, saturated at ``max_force_n`` and returned as the master force;
+3. the joints track :math:`v = v^* + K_a F_{tip}` with the RCM held
+   (:func:`vfix.control.rcm_tracking.rcm_tracking_qdot`). With the default
+   :math:`K_a = 0` the slave follows the operator exactly and the forces act only
+   through the operator's hand, as in the paper; :math:`K_a > 0` [m/(N·s)] adds an
+   admittance so the slave itself yields to the forces (no master in the loop).
+
+The guiding force needs the velocity of the tool end; the controller uses the operator's
+commanded tip velocity :math:`v^*` (the slave follows it), which avoids an algebraic
+loop with the admittance term.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vfix.control.apf_forces import MIN_DISTANCE_M, MIN_LEVER_ARM_M, APFForces, _apf_forces
+from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
+from vfix.control.rcm_tracking import RCMTrackingParams, rcm_tracking_qdot
+from vfix.distance import DistanceEngine
+from vfix.errors import InvalidInputError
+from vfix.fixtures import FixtureSet
+from vfix.robot import RobotModel
+
+APF_MODES = ("repulsive", "repulsive+guiding")
+AGGREGATIONS = ("closest", "sum")
+
+
+@dataclass(frozen=True)
+class APFParams:
+    r"""Parameters of :class:`APFController`.
+
+    Attributes:
+        mode: ``"repulsive"`` or ``"repulsive+guiding"``.
+        threshold_m: :math:`d_{th}`, distance below which forces act [m] (paper: 0.1 in
+            the first experiment, 0.01 in the second).
+        repulsive_gain: :math:`\lambda` [N·m³]; the default gives 3 N on :math:`P_1` at
+            :math:`d = d_{th}/4`.
+        guiding_gain: :math:`\gamma` [N·m·s] (used in mode ``"repulsive+guiding"``).
+        aggregation: ``"closest"`` (the paper: the closest fixture's pair only) or
+            ``"sum"`` (every fixture within :math:`d_{th}`).
+        admittance_gain: :math:`K_a \ge 0` [m/(N·s)], the slave tracks
+            :math:`v^* + K_a F_{tip}`.
+        max_force_n: Saturation of :math:`|F_{tip}|` (the master's force range) [N].
+        min_distance_m: Clamp of :math:`|D|` in the force law [m].
+        min_lever_arm_m: Clamp of :math:`|P_1 Q|` in :math:`k` [m].
+        tracking: Gains of the RCM-holding tip-velocity tracker.
+    """
+
+    mode: str = "repulsive"
+    threshold_m: float = 0.02
+    repulsive_gain: float = 5e-7
+    guiding_gain: float = 2e-3
+    aggregation: str = "closest"
+    admittance_gain: float = 0.0
+    max_force_n: float = 20.0
+    min_distance_m: float = MIN_DISTANCE_M
+    min_lever_arm_m: float = MIN_LEVER_ARM_M
+    tracking: RCMTrackingParams = field(default_factory=RCMTrackingParams)
+
+    def __post_init__(self) -> None:
+        if self.mode not in APF_MODES:
+            raise InvalidInputError(f"APFParams.mode must be one of {APF_MODES}, got {self.mode!r}")
+        if self.aggregation not in AGGREGATIONS:
+            raise InvalidInputError(
+                f"APFParams.aggregation must be one of {AGGREGATIONS}, got {self.aggregation!r}"
+            )
+        for name, positive in (
+            ("threshold_m", True),
+            ("repulsive_gain", False),
+            ("guiding_gain", False),
+            ("admittance_gain", False),
+            ("max_force_n", True),
+            ("min_distance_m", True),
+            ("min_lever_arm_m", True),
+        ):
+            value = getattr(self, name)
+            ok = isinstance(value, int | float) and math.isfinite(value)
+            if not (ok and (value > 0 if positive else value >= 0)):
+                raise InvalidInputError(
+                    f"APFParams.{name} must be a finite number {'> 0' if positive else '>= 0'}, "
+                    f"got {value!r}"
+                )
+        if self.min_distance_m >= self.threshold_m:
+            raise InvalidInputError(
+                f"APFParams.min_distance_m ({self.min_distance_m}) must be below threshold_m "
+                f"({self.threshold_m})"
+            )
+        if not isinstance(self.tracking, RCMTrackingParams):
+            raise InvalidInputError("APFParams.tracking must be an RCMTrackingParams")
+
+
+class APFController(Controller):
+    """Repulsive (+ guiding) potential-field forces and RCM-holding velocity tracking.
+
+    Args:
+        robot: Kinematic model.
+        fixtures: Live fixture set (changes are picked up by the distance engine).
+        trocar_in_base: Trocar point [m], (3,).
+        params: Force law and tracking gains.
+        distance_backend: :class:`~vfix.distance.DistanceEngine` backend name.
+
+    Attributes:
+        last_forces: The per-fixture :class:`APFForces` used in the last step (empty
+            when no fixture is within :math:`d_{th}`).
+    """
+
+    name = "apf"
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        fixtures: FixtureSet,
+        trocar_in_base: np.ndarray,
+        *,
+        params: APFParams | None = None,
+        distance_backend: str = "tracker",
+    ) -> None:
+        super().__init__(robot, fixtures, trocar_in_base)
+        self.params = params or APFParams()
+        self.engine = DistanceEngine(fixtures, backend=distance_backend)
+        self._radii = robot.capsule_radii[[robot.shaft_index]].copy()
+        self._segment = np.zeros((1, 2, 3))
+        self.last_forces: tuple[APFForces, ...] = ()
+
+    def forces(self, v_tip_in_base: np.ndarray) -> tuple[np.ndarray, tuple[APFForces, ...], float]:
+        """Master force [N] (3,), per-fixture forces and the minimum distance [m] at the
+        configuration of the last ``robot.update``, for a tool-end velocity [m/s]."""
+        p = self.params
+        if len(self.fixtures) == 0:
+            return np.zeros(3), (), math.inf
+        self._segment[0] = self.robot.shaft_inside_segment(self.trocar_in_base)
+        q_fulcrum, p_tip = self._segment[0]
+        res = self.engine.query(self._segment, self._radii)
+        d = res.distance[0]
+        if d.size == 0:
+            return np.zeros(3), (), math.inf
+        if p.aggregation == "closest":
+            pairs = [int(np.argmin(d))]
+        else:
+            pairs = np.flatnonzero(d <= p.threshold_m).tolist()
+        gamma = p.guiding_gain if p.mode == "repulsive+guiding" else 0.0
+        used = []
+        for m in pairs:
+            if not d[m] <= p.threshold_m:  # also rejects NaN
+                continue
+            used.append(
+                _apf_forces(  # validated once, in APFParams
+                    float(d[m]),
+                    res.normal[0, m],
+                    res.point_on_segment[0, m],
+                    p_tip,
+                    q_fulcrum,
+                    v_tip_in_base,
+                    p.repulsive_gain,
+                    gamma,
+                    p.threshold_m,
+                    p.min_distance_m,
+                    p.min_lever_arm_m,
+                )
+            )
+        f_tip = np.zeros(3)
+        for f in used:
+            f_tip += f.at_tip
+        norm = float(np.linalg.norm(f_tip))
+        if norm > p.max_force_n:  # the master saturates; keep the direction
+            f_tip *= p.max_force_n / norm
+        return f_tip, tuple(used), float(np.min(d))
+
+    def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
+        p = self.params
+        self.robot.update(q)
+        f_tip, used, min_d = self.forces(v_des)
+        self.last_forces = used
+        v_cmd = v_des + p.admittance_gain * f_tip if p.admittance_gain > 0.0 else v_des
+        track = rcm_tracking_qdot(
+            self.robot, q, self.trocar_in_base, v_cmd, roll_rate, params=p.tracking
+        )
+        status = ControlStatus.CONSTRAINED if used else ControlStatus.OK
+        diagnostics = ControlDiagnostics(
+            active_constraints=len(used),
+            min_distance_m=min_d,
+            rcm_error_m=track.rcm_error_m,
+            solve_time_us=(time.perf_counter_ns() - t0) / 1e3,
+            message="" if track.scale >= 1.0 else f"scaled to joint limits (x{track.scale:.3f})",
+        )
+        return ControlOutput(track.qdot, f_tip, status, diagnostics)

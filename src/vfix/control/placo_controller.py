@@ -1,0 +1,275 @@
+r"""The same task, solved by placo's :class:`placo.KinematicsSolver` (a peer to compare).
+
+placo loads the robot's own URDF (``robot.description.urdf_path``) into its own
+Pinocchio model and solves, each cycle, for :math:`\Delta q = \dot q\,dt`:
+
+* tip velocity: a soft ``PositionTask`` on the tip frame with target
+  :math:`p_{tip} + v^* dt` (weight ``tracking_weight``);
+* roll about the shaft: a soft ``OrientationTask`` on the tip frame masked to its local
+  z axis, target :math:`R_{tip} R_z(\rho^* dt)` (weight ``roll_weight``);
+* joint position limits and velocity limits: placo's own
+  (``enable_joint_limits``, ``enable_velocity_limits`` with ``solver.dt``);
+* fixtures: placo's ``AvoidSelfCollisionsKinematicsConstraint`` (hard). Its collision
+  model is the robot's capsules (``coal.Capsule`` on their links) plus one
+  ``coal.Convex`` per fixture on the universe joint, with one collision pair per
+  (capsule, fixture). For pairs closer than ``activation_distance_m`` it adds
+  :math:`d + n^T(J_B - J_A)\Delta q \ge d_s`; it is rebuilt when the FixtureSet changes;
+* RCM: a hard ``JointSpaceHalfSpacesConstraint``
+  :math:`|r_{0:2} + J_{r,0:2}\Delta q| \le b`, re-linearised each cycle from placo's own
+  shaft-frame Jacobian (:func:`vfix.robot.rcm.rcm_error_and_jacobian`).
+
+What placo cannot express (0.10.2), found by reading its API and trying:
+
+* **No RCM task.** There is no "point on a body-fixed line stays at a world point"
+  task or constraint. Tasks and constraints cannot be written in Python
+  (``placo.Task`` and ``placo.KinematicsConstraint`` "cannot be instantiated from
+  Python"), so the RCM enters only as externally computed linear half-spaces in joint
+  space, hence only as a band (two inequalities per axis, no equality) that the solver
+  does not centre. ``AxisAlignTask`` re-aimed at the trocar each cycle is the closest
+  native substitute, but its Jacobian ignores the translation of the shaft: measured
+  here, 11 mm of lateral RCM error on a 5 cm/s circle (soft, weight 100), and
+  infeasible as a hard task. ``DistanceConstraint`` only bounds distances between
+  frame origins (the trocar is no frame).
+* **No world obstacles.** Collision avoidance exists only as *self*-collision between
+  objects of the robot's collision model; fixtures become avoidable only by inserting
+  them into that model as geometry on the universe joint (done here). One margin and
+  one trigger for every pair; no velocity damper (the linearised distance may reach the
+  margin in a single step); the constraint rebuilds coal's ``GeometryData`` for every
+  pair at every solve, and a pair at exactly zero distance has no normal.
+* **No feedback.** No master force and no report of which rows conflicted: an
+  infeasible problem raises ``RuntimeError("QPError: ...")``; the controller then drops
+  the RCM band (status ``RCM_RELAXED``), then holds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+import placo
+
+from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
+from vfix.errors import ControllerError, InvalidInputError
+from vfix.fixtures import FixtureSet
+from vfix.robot import RobotModel
+from vfix.robot.rcm import rcm_error_and_jacobian
+
+_FBASE_Q, _FBASE_V = 7, 6  # placo always adds a floating base: (xyz, quaternion)
+
+
+@dataclass(frozen=True)
+class PlacoParams:
+    """Parameters of :class:`PlacoController`.
+
+    Attributes:
+        capsules: Capsules paired with every fixture; ``None``: all (whole arm).
+        activation_distance_m: placo's ``self_collisions_trigger`` [m], > margin.
+        safety_distance_m: placo's ``self_collisions_margin`` [m], >= 0.
+        rcm_band_m: Half-width of the RCM band per shaft axis [m], > 0 (a box: the
+            lateral distance from the trocar can reach √2 times it).
+        tracking_weight: Weight of the tip position task, > 0.
+        roll_weight: Weight of the roll task (0: no roll task), >= 0.
+        compute_min_distance: Fill ``diagnostics.min_distance_m`` (one more coal pass).
+    """
+
+    capsules: tuple[str, ...] | None = None
+    activation_distance_m: float = 0.04
+    safety_distance_m: float = 0.001
+    rcm_band_m: float = 2e-5
+    tracking_weight: float = 1.0
+    roll_weight: float = 1e-3
+    compute_min_distance: bool = True
+
+    def __post_init__(self) -> None:
+        for name, positive in (
+            ("activation_distance_m", True),
+            ("safety_distance_m", False),
+            ("rcm_band_m", True),
+            ("tracking_weight", True),
+            ("roll_weight", False),
+        ):
+            value = getattr(self, name)
+            ok = isinstance(value, int | float) and math.isfinite(value)
+            if not (ok and (value > 0 if positive else value >= 0)):
+                raise InvalidInputError(
+                    f"PlacoParams.{name} must be a finite number {'> 0' if positive else '>= 0'}"
+                    f", got {value!r}"
+                )
+        if self.safety_distance_m >= self.activation_distance_m:
+            raise InvalidInputError(
+                "PlacoParams: safety_distance_m must be below activation_distance_m "
+                f"({self.safety_distance_m} >= {self.activation_distance_m})"
+            )
+
+
+class PlacoController(Controller):
+    """Tip-velocity tracking with RCM band and fixture avoidance in placo.
+
+    Args:
+        robot: Kinematic model (its URDF is loaded again by placo; capsules from it).
+        fixtures: Live fixture set.
+        trocar_in_base: Trocar point [m], (3,).
+        params: Task weights and distances.
+    """
+
+    name = "placo"
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        fixtures: FixtureSet,
+        trocar_in_base: np.ndarray,
+        *,
+        params: PlacoParams | None = None,
+    ) -> None:
+        super().__init__(robot, fixtures, trocar_in_base)
+        self.params = p = params or PlacoParams()
+        names = robot.capsule_names
+        wanted = names if p.capsules is None else p.capsules
+        unknown = [c for c in wanted if c not in names]
+        if unknown:
+            raise InvalidInputError(f"unknown capsules {unknown}; the robot has {list(names)}")
+        desc = robot.description
+        try:
+            self.placo_robot = placo.RobotWrapper(
+                str(desc.urdf_path), placo.Flags.ignore_collisions
+            )
+        except RuntimeError as e:
+            raise ControllerError(f"placo could not load {desc.urdf_path}: {e}") from e
+        pr = self.placo_robot
+        if pr.model.nq != robot.nq + _FBASE_Q:
+            raise ControllerError(f"placo sees {pr.model.nq - _FBASE_Q} joints, vfix {robot.nq}")
+        self._tip_frame, self._shaft_frame = desc.tip_frame, desc.shaft_base_frame
+        self._capsule_ids = self._add_capsules([desc.capsules[names.index(c)] for c in wanted])
+        self._fixture_ids: list[int] = []
+        self._fixture_version = -1
+
+        s = self.solver = placo.KinematicsSolver(pr)
+        s.mask_fbase(True)
+        s.enable_joint_limits(True)
+        s.enable_velocity_limits(True)
+        self._tip_task = s.add_position_task(self._tip_frame, np.zeros(3))
+        self._tip_task.configure("tip", "soft", p.tracking_weight)
+        self._roll_task = None
+        if p.roll_weight > 0:
+            self._roll_task = s.add_orientation_task(self._tip_frame, np.eye(3))
+            self._roll_task.configure("roll", "soft", p.roll_weight)
+            self._roll_task.mask.set_axises("z", "local")
+        self._rcm_A = np.zeros((4, pr.model.nq))
+        self._rcm_b = np.ones(4)
+        self._rcm = s.add_joint_space_half_spaces_constraint(self._rcm_A, self._rcm_b)
+        self._rcm.configure("rcm", "hard")
+        self._collisions = s.add_avoid_self_collisions_constraint()
+        self._collisions.configure("fixtures", "hard")
+        self._collisions.self_collisions_margin = p.safety_distance_m
+        self._collisions.self_collisions_trigger = p.activation_distance_m
+
+    # --- collision model ----------------------------------------------------------------
+    def _add_capsules(self, specs) -> list[int]:
+        pr, ids = self.placo_robot, []
+        for c in specs:
+            fid = pr.model.getFrameId(c.frame)
+            frame = pr.model.frames[fid]
+            axis = c.p_to_in_frame - c.p_from_in_frame
+            length = float(np.linalg.norm(axis))
+            # coal's capsule is centred on its frame, along z.
+            R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis / length)
+            local = pin.SE3(R.matrix(), (c.p_from_in_frame + c.p_to_in_frame) / 2)
+            geom = pin.GeometryObject(
+                f"capsule_{c.name}",
+                frame.parentJoint,
+                fid,
+                frame.placement * local,
+                coal.Capsule(c.radius, length),
+            )
+            ids.append(pr.collision_model.addGeometryObject(geom))
+        return ids
+
+    def _sync_fixtures(self) -> None:
+        """Mirror the FixtureSet into placo's collision model when its version changed."""
+        version, fixtures = self.fixtures.snapshot()
+        if version == self._fixture_version:
+            return
+        cm = self.placo_robot.collision_model
+        cm.removeAllCollisionPairs()
+        for name in [cm.geometryObjects[i].name for i in self._fixture_ids]:
+            cm.removeGeometryObject(name)
+        self._fixture_ids = []
+        for fixture in fixtures:
+            points = coal.StdVec_Vec3s()
+            for v in fixture.vertices:
+                points.append(v)
+            hull = coal.Convex.convexHull(points, True, None)
+            geom = pin.GeometryObject(f"fixture_{fixture.name}", 0, 0, pin.SE3.Identity(), hull)
+            self._fixture_ids.append(cm.addGeometryObject(geom))
+        for i in self._capsule_ids:
+            for j in self._fixture_ids:
+                cm.addCollisionPair(pin.CollisionPair(i, j))
+        self._fixture_version = version
+
+    # --- step ---------------------------------------------------------------------------
+    def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
+        p, pr, s = self.params, self.placo_robot, self.solver
+        self._sync_fixtures()
+        pr.state.q[_FBASE_Q:] = q
+        pr.update_kinematics()
+        s.dt = dt
+        T_tip = pr.get_T_world_frame(self._tip_frame)
+        self._tip_task.target_world = T_tip[:3, 3] + v_des * dt
+        if self._roll_task is not None:
+            c, sn = math.cos(roll_rate * dt), math.sin(roll_rate * dt)
+            Rz = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+            self._roll_task.R_world_frame = T_tip[:3, :3] @ Rz
+        r2 = self._rcm_rows(q)
+        status = ControlStatus.OK
+        dq = self._solve()
+        if dq is None:
+            self._rcm_A[:] = 0.0  # 0 <= 1: the band is dropped, the fixtures kept
+            self._rcm_b[:] = 1.0
+            self._rcm.A, self._rcm.b = self._rcm_A, self._rcm_b
+            status, dq = ControlStatus.RCM_RELAXED, self._solve()
+        if dq is None:
+            return self._hold(ControlStatus.HOLD, "placo QP infeasible: holding", t0)
+        qdot = dq[_FBASE_V:] / dt
+        n_active, min_d = 0, math.inf
+        if p.compute_min_distance and self._fixture_ids:
+            distances = [x.min_distance for x in pr.distances()]
+            min_d = min(distances)
+            n_active = sum(d < p.activation_distance_m for d in distances)
+            if status is ControlStatus.OK and n_active:
+                status = ControlStatus.CONSTRAINED
+        diagnostics = ControlDiagnostics(
+            active_constraints=n_active,
+            min_distance_m=min_d,
+            rcm_error_m=float(math.hypot(r2[0], r2[1])),
+            solve_time_us=(time.perf_counter_ns() - t0) / 1e3,
+            conflicting_rows=("rcm_x", "rcm_y") if status is ControlStatus.RCM_RELAXED else (),
+        )
+        return ControlOutput(qdot, np.zeros(3), status, diagnostics)
+
+    def _rcm_rows(self, q: np.ndarray) -> np.ndarray:
+        """Set the band :math:`-b \\le r + J_r \\Delta q \\le b` as A (q + Δq) <= rhs;
+        return the lateral RCM error :math:`r_{0:2}` [m]."""
+        pr = self.placo_robot
+        T = pr.get_T_world_frame(self._shaft_frame)
+        J = pr.frame_jacobian(self._shaft_frame, "local_world_aligned")[:, _FBASE_V:]
+        r, J_r = rcm_error_and_jacobian(T[:3, :3], T[:3, 3], J, self.trocar_in_base)
+        r2, Jr2 = r[:2], J_r[:2]
+        band, Jq = self.params.rcm_band_m, J_r[:2] @ q
+        self._rcm_A[:2, _FBASE_Q:] = Jr2
+        self._rcm_A[2:, _FBASE_Q:] = -Jr2
+        self._rcm_b[:2] = band - r2 + Jq
+        self._rcm_b[2:] = band + r2 - Jq
+        self._rcm.A, self._rcm.b = self._rcm_A, self._rcm_b
+        return r2
+
+    def _solve(self) -> np.ndarray | None:
+        try:
+            dq = self.solver.solve(False)
+        except RuntimeError:  # placo's QPError: infeasible
+            return None
+        return dq if np.all(np.isfinite(dq)) else None

@@ -1,0 +1,176 @@
+"""One distance interface over three backends: ``"tracker"``, ``"brute"`` and ``"coal"``.
+
+:class:`DistanceEngine` turns capsules (segment + radius) and a live
+:class:`~vfix.fixtures.FixtureSet` into :class:`ClosestPairs`. It polls the set's
+``version`` at every query and re-packs the fixtures when it changed (add, remove or
+replace is picked up by the next query, no other call needed). Kernels are compiled (or
+loaded from numba's cache) in the constructor, result buffers are reused, and the hot path
+is a version check, a few attribute checks, one input scan and one kernel call.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vfix._log import logger
+from vfix.distance.brute import BruteBackend, empty_outputs
+from vfix.distance.closest_pairs import ClosestPairs
+from vfix.distance.coal_backend import CoalBackend
+from vfix.distance.packed_fixtures import PackedFixtures
+from vfix.distance.tracker import TrackerBackend
+from vfix.errors import InvalidInputError, UnknownBackendError
+
+#: Valid backend names.
+BACKENDS: tuple[str, ...] = ("brute", "coal", "tracker")
+_CLASSES = {"brute": BruteBackend, "coal": CoalBackend, "tracker": TrackerBackend}
+_F64 = np.dtype(np.float64)
+
+
+def _snapshot(fixtures: Any) -> tuple[int, tuple[Any, ...]]:
+    if hasattr(fixtures, "snapshot"):
+        return fixtures.snapshot()
+    return fixtures.version, tuple(fixtures)
+
+
+class DistanceEngine:
+    """Signed distances between capsules and every fixture of a set.
+
+    Args:
+        fixtures: A :class:`~vfix.fixtures.FixtureSet` (anything with ``version`` and
+            iteration over fixtures with ``name`` and ``hull``); watched, not copied.
+        backend: ``"tracker"`` (closest-feature tracking, certified exact, fastest),
+            ``"brute"`` (the paper's traversal of every face) or ``"coal"`` (GJK/EPA).
+        n_segments: Optional number of capsules to prepare buffers (and coal's model) for,
+            so that the first query allocates nothing.
+
+    Raises:
+        UnknownBackendError: ``backend`` is not one of :data:`BACKENDS`.
+        InvalidInputError: ``fixtures`` is not a fixture set.
+
+    Attributes:
+        fallback_count: Total number of (capsule, fixture) pairs the tracker searched in
+            full (first query, fixture changes, failed certificates, contact); 0 for the
+            other backends.
+        last_fallback_count: The same for the last query only.
+    """
+
+    def __init__(self, fixtures: Any, backend: str = "tracker", n_segments: int | None = None):
+        if not isinstance(backend, str) or backend not in BACKENDS:
+            raise UnknownBackendError(
+                f"unknown distance backend {backend!r}; valid names: {list(BACKENDS)}."
+            )
+        if not hasattr(fixtures, "version"):
+            raise InvalidInputError(
+                f"fixtures must be a FixtureSet (with a version), got {type(fixtures).__name__}."
+            )
+        self.backend = backend
+        self.fallback_count = 0
+        self.last_fallback_count = 0
+        self._fixtures = fixtures
+        self._rebuild()
+        self._warm_up()
+        if n_segments is not None:
+            self._allocate(int(n_segments))
+
+    @property
+    def fixture_names(self) -> tuple[str, ...]:
+        """Names of the fixtures of the current pack (result columns)."""
+        return self._packed.names
+
+    @property
+    def packed(self) -> PackedFixtures:
+        """The fixtures as packed for the kernels (rebuilt when the set's version changes)."""
+        return self._packed
+
+    def _rebuild(self) -> None:
+        version, items = _snapshot(self._fixtures)
+        self._packed = PackedFixtures.from_fixtures(items, version)
+        self._version = version
+        self._impl = _CLASSES[self.backend](self._packed)
+        self._n_seg = -1
+        logger.debug(
+            "distance engine (%s): packed %d fixtures, version %d",
+            self.backend,
+            len(items),
+            version,
+        )
+
+    def _allocate(self, n_seg: int) -> None:
+        """Fresh buffers (and tracker state) for ``n_seg`` capsules."""
+        fout, ftype, iout = empty_outputs(n_seg, self._packed.n_fixtures)
+        self._result = ClosestPairs.from_buffers(fout, ftype, iout, self._packed.names)
+        self._run = self._impl.bind(fout, ftype, iout)
+        self._n_seg = n_seg
+
+    def _warm_up(self) -> None:
+        """Compile (or load from numba's cache) every kernel now, never in a control cycle."""
+        seg = np.zeros((1, 2, 3))
+        seg[0, 1, 2] = 1.0
+        self._impl.bind(*empty_outputs(1, self._packed.n_fixtures))(seg, np.zeros(1))
+
+    def query(self, segments: ArrayLike, radii: ArrayLike) -> ClosestPairs:
+        """Closest pairs between capsules and all fixtures, in fixture order.
+
+        Args:
+            segments: (S, 2, 3) capsule axis endpoints [m], base frame.
+            radii: (S,) capsule radii [m], >= 0.
+
+        Returns:
+            The engine's :class:`ClosestPairs` (views overwritten by the next query).
+
+        Raises:
+            InvalidInputError: Wrong shape, NaN/inf coordinates or negative radii.
+            DistanceError: The coal backend failed.
+        """
+        if self._fixtures.version != self._version:
+            self._rebuild()
+        seg, r = segments, radii
+        # Hot path: the kernels take float64 C-contiguous writeable arrays as they are
+        # (anything else would make numba compile a new specialisation); copy otherwise.
+        if type(seg) is not np.ndarray or seg.dtype is not _F64 or not _plain(seg):
+            seg = _as_input(seg)
+        if type(r) is not np.ndarray or r.dtype is not _F64 or not _plain(r):
+            r = _as_input(r)
+        shape = seg.shape
+        n = shape[0] if len(shape) == 3 else -1
+        if shape[1:] != (2, 3) or r.shape != (n,):
+            raise InvalidInputError(
+                f"segments must be (S, 2, 3) and radii (S,) [m], got {shape} and {r.shape}."
+            )
+        if n != self._n_seg:
+            self._allocate(n)
+        f = self._run(seg, r)
+        if f < 0:
+            raise _bad_values(seg, r)
+        self.last_fallback_count = f
+        self.fallback_count += f
+        return self._result
+
+
+def _plain(x: np.ndarray) -> bool:
+    flags = x.flags
+    return flags.c_contiguous and flags.writeable
+
+
+def _as_input(x: ArrayLike) -> NDArray[np.float64]:
+    """A float64 C-contiguous writeable copy of ``x``."""
+    try:
+        return np.array(x, dtype=np.float64, order="C")
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"segments and radii must be numeric arrays [m]: {e}") from e
+
+
+def _bad_values(seg: NDArray[np.float64], r: NDArray[np.float64]) -> InvalidInputError:
+    bad_seg = np.flatnonzero(~np.isfinite(seg).all(axis=(1, 2)))
+    if bad_seg.size:
+        return InvalidInputError(
+            f"segments {bad_seg[:10].tolist()} contain NaN or inf; check the kinematics."
+        )
+    bad_r = np.flatnonzero(~(np.isfinite(r) & (r >= 0.0)))
+    return InvalidInputError(
+        f"radii must be finite and >= 0 [m]; capsules {bad_r[:10].tolist()} have "
+        f"{r[bad_r[:10]].tolist()}."
+    )

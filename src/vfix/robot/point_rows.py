@@ -1,0 +1,67 @@
+r"""Compiled rows :math:`n^T J_p`: how fast points fixed to the arm move along directions.
+
+With the joint Jacobians in Pinocchio's WORLD convention (the spatial velocity of each
+joint at the base origin, :math:`J = [J_v; J_\omega]`), a point :math:`p` fixed to a
+link moves at :math:`\dot p = (J_v + J_\omega \times p)\dot q`, so
+
+.. math:: n^T J_p = \left(n^T J_v + (p \times n)^T J_\omega\right) \odot s
+
+where :math:`s` masks the joints that do not move the link. One compiled call serves
+every row of a cycle (a numpy expression per row costs ~1 µs per call here).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def normal_velocity_rows(J_world, support, owner, points, normals, out):  # pragma: no cover
+    """Write rows :math:`n_k^T J_{p_k}` into ``out`` (K, n).
+
+    Args:
+        J_world: (6, n) joint Jacobians, WORLD convention.
+        support: (L, n) 0/1 mask of the joints that move each link.
+        owner: (K,) link (row of ``support``) of each point.
+        points: (K, 3) points in the base frame [m].
+        normals: (K, 3) directions (unit for distance rates).
+        out: (K, n) output rows [m/s per rad/s].
+    """
+    n = J_world.shape[1]
+    for k in range(points.shape[0]):
+        px, py, pz = points[k, 0], points[k, 1], points[k, 2]
+        nx, ny, nz = normals[k, 0], normals[k, 1], normals[k, 2]
+        cx, cy, cz = py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx
+        for j in range(n):
+            v = nx * J_world[0, j] + ny * J_world[1, j] + nz * J_world[2, j]
+            v += cx * J_world[3, j] + cy * J_world[4, j] + cz * J_world[5, j]
+            out[k, j] = v * support[owner[k], j]
+    return out
+
+
+@njit(cache=True)
+def capsule_axes(H, slot, p_from, p_to, out):  # pragma: no cover
+    """Capsule axis end points in the base frame: ``out[k] = H[slot[k]] @ [p_from[k],
+    p_to[k]]`` with ``H`` (F,4,4) frame placements and ``p_*`` (S,3) in the frames [m]."""
+    for k in range(slot.size):
+        T = H[slot[k]]
+        for a in range(3):
+            out[k, 0, a] = (
+                T[a, 0] * p_from[k, 0] + T[a, 1] * p_from[k, 1] + T[a, 2] * p_from[k, 2] + T[a, 3]
+            )
+            out[k, 1, a] = (
+                T[a, 0] * p_to[k, 0] + T[a, 1] * p_to[k, 1] + T[a, 2] * p_to[k, 2] + T[a, 3]
+            )
+    return out
+
+
+_IDENTITY = np.eye(3)
+_ZERO3 = np.zeros(3, dtype=np.int64)
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) before the first control cycle."""
+    normal_velocity_rows(
+        np.zeros((6, 2)), np.ones((1, 2)), _ZERO3, np.zeros((3, 3)), _IDENTITY, np.zeros((3, 2))
+    )

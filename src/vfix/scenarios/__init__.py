@@ -1,0 +1,28 @@
+"""Scenario files: the TOML schema (``scenarios/README.md``), its loader, shipped files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from vfix.scenarios.loader import load_scenario
+from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
+
+#: The repository folder holding the shipped scenario files.
+SCENARIO_DIR = Path(__file__).resolve().parents[3] / "scenarios"
+
+
+def shipped_scenarios() -> list[Path]:
+    """Paths of the shipped scenario files, sorted by name."""
+    return sorted(SCENARIO_DIR.glob("*.toml"))
+
+
+__all__ = [
+    "SCENARIO_DIR",
+    "FixtureDef",
+    "OperatorDef",
+    "OrganDef",
+    "Scenario",
+    "SimDef",
+    "load_scenario",
+    "shipped_scenarios",
+]

@@ -1,0 +1,288 @@
+"""Read a scenario TOML file into a :class:`~vfix.scenarios.schema.Scenario`.
+
+Every key is checked: an unknown key, a missing required key or a value of the wrong type
+raises :class:`~vfix.errors.ScenarioError` naming the file, the key path (for example
+``organs[2].radius_m``) and what was expected. The format is in ``scenarios/README.md``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vfix.errors import InvalidInputError, RobotModelError, ScenarioError
+from vfix.geometry.shapes import (
+    Box,
+    Capsule,
+    ConvexMesh,
+    Ellipsoid,
+    Shape,
+    Sphere,
+    rotation_from_quaternion,
+)
+from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solve_tip_ik
+from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
+from vfix.sim.operator import Goal, OperatorParams
+
+_NUMBER = (int, float)
+#: Per shape: its size keys (TOML key -> shape constructor argument).
+SHAPE_KEYS: dict[str, dict[str, str]] = {
+    "box": {"half_extents_m": "half_extents"},
+    "sphere": {"radius_m": "radius"},
+    "ellipsoid": {"radii_m": "radii"},
+    "capsule": {"radius_m": "radius", "half_length_m": "half_length"},
+    "convex_mesh": {"vertices_m": "vertices"},
+}
+_SHAPE_CLASSES = {"box": Box, "sphere": Sphere, "ellipsoid": Ellipsoid, "capsule": Capsule}
+_SHAPE_CLASSES["convex_mesh"] = ConvexMesh
+_FIXTURE_KEYS = {
+    "name": (str, None),
+    "source": (str, "marking"),
+    "organ": (str, None),
+    "merge_radius_m": (_NUMBER, 0.008),
+    "inflation": (_NUMBER, 1.15),
+    "margin_m": (_NUMBER, 0.0),
+    "n_points": (int, 60),
+    "n_key_positions": (int, 8),
+    "key_positions_m": (list, None),
+    "cluster_radius_m": (_NUMBER, 0.002),
+    "noise_m": (_NUMBER, 0.0005),
+    "points_m": (list, None),
+}
+_TYPE_NAMES = {str: "a string", int: "an integer", bool: "true/false", list: "an array"}
+
+
+class _Table:
+    """A TOML table being read: typed getters that name the key path on errors."""
+
+    def __init__(self, data: Any, where: str, file: str) -> None:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{file}: {where or 'the file'} must be a table, got {data!r}")
+        self.data, self.where, self.file, self.used = data, where, file, set()
+
+    def _key(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def error(self, key: str, expected: str, value: Any = None) -> ScenarioError:
+        got = "" if value is None else f", got {value!r}"
+        return ScenarioError(f"{self.file}: {self._key(key)}: expected {expected}{got}")
+
+    def get(self, key: str, kind: Any, default: Any = None, *, required: bool = False) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise ScenarioError(f"{self.file}: missing required key {self._key(key)!r}")
+            return default
+        value = self.data[key]
+        is_bool = isinstance(value, bool)
+        if (is_bool and kind is not bool) or not isinstance(value, kind):
+            names = kind if isinstance(kind, tuple) else (kind,)
+            expected = "a number" if kind is _NUMBER else _TYPE_NAMES.get(names[0], str(kind))
+            raise self.error(key, expected, value)
+        return float(value) if kind is _NUMBER else value
+
+    def positive(self, key: str, default: float | None = None, *, zero_ok: bool = False) -> float:
+        value = self.get(key, _NUMBER, default, required=default is None)
+        if not (np.isfinite(value) and (value >= 0 if zero_ok else value > 0)):
+            raise self.error(key, "a number >= 0" if zero_ok else "a number > 0", value)
+        return value
+
+    def array(self, key: str, shape: tuple[int | None, ...], default: Any = None) -> Any:
+        value = self.get(key, list, default, required=default is None)
+        if value is default:
+            return default
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            a = np.empty(0)
+        ok = a.ndim == len(shape) and all(
+            n is None or n == m for n, m in zip(shape, a.shape, strict=False)
+        )
+        if not (ok and a.size and np.all(np.isfinite(a))):
+            dims = "x".join("N" if n is None else str(n) for n in shape)
+            raise self.error(key, f"a {dims} array of finite numbers", value)
+        return a
+
+    def table(self, key: str) -> _Table:
+        self.used.add(key)
+        return _Table(self.data.get(key, {}), self._key(key), self.file)
+
+    def tables(self, key: str) -> list[_Table]:
+        self.used.add(key)
+        items = self.data.get(key, [])
+        if not isinstance(items, list):
+            raise self.error(key, "an array of tables ([[...]])", items)
+        return [_Table(t, f"{self._key(key)}[{i}]", self.file) for i, t in enumerate(items)]
+
+    def finish(self, allowed_extra: tuple[str, ...] = ()) -> None:
+        """Raise on keys nobody read (a typo would otherwise be silently ignored)."""
+        unknown = sorted(set(self.data) - self.used - set(allowed_extra))
+        if unknown:
+            raise ScenarioError(
+                f"{self.file}: unknown key {self._key(unknown[0])!r}; "
+                f"known keys here: {sorted(self.used | set(allowed_extra))}"
+            )
+
+
+def _shape(t: _Table) -> Shape:
+    kind = t.get("shape", str, required=True)
+    if kind not in SHAPE_KEYS:
+        raise t.error("shape", f"one of {sorted(SHAPE_KEYS)}", kind)
+    kwargs: dict[str, Any] = {"center_in_base": t.array("center_m", (3,))}
+    quat = t.array("quat_wxyz", (4,), default=np.array([1.0, 0, 0, 0]))
+    for key, arg in SHAPE_KEYS[kind].items():
+        if key in ("radius_m", "half_length_m"):  # scalars; a capsule may be a sphere
+            kwargs[arg] = t.positive(key, zero_ok=key == "half_length_m")
+        else:
+            kwargs[arg] = t.array(key, (None, 3) if kind == "convex_mesh" else (3,))
+    try:
+        kwargs["R_base_shape"] = rotation_from_quaternion(quat)
+        return _SHAPE_CLASSES[kind](**kwargs)
+    except (InvalidInputError, ValueError) as e:
+        raise ScenarioError(f"{t.file}: {t.where}: invalid {kind}: {e}") from e
+
+
+def _organ(t: _Table) -> OrganDef:
+    rgba = t.array("rgba", (4,), default=False)
+    organ = OrganDef(
+        name=t.get("name", str, required=True),
+        shape=_shape(t),
+        protected=t.get("protected", bool, True),
+        rgba=None if rgba is False else tuple(float(x) for x in rgba),
+    )
+    t.finish()
+    return organ
+
+
+def _fixture(t: _Table, scheduled: bool) -> FixtureDef:
+    kwargs: dict[str, Any] = {}
+    for key, (kind, default) in _FIXTURE_KEYS.items():
+        if kind is list:
+            kwargs[key] = t.array(key, (None, 3), default=False)
+            kwargs[key] = None if kwargs[key] is False else kwargs[key]
+        elif kind is _NUMBER:
+            kwargs[key] = t.positive(key, default, zero_ok=key != "merge_radius_m")
+        else:
+            kwargs[key] = t.get(key, kind, default, required=key == "name")
+    if kwargs["inflation"] < 1.0:
+        raise t.error("inflation", "a factor >= 1 (paper: 1.1-1.2)", kwargs["inflation"])
+    kwargs["t_s"] = t.positive("t_s", zero_ok=True) if scheduled else None
+    t.finish()
+    try:
+        return FixtureDef(**kwargs)
+    except ScenarioError as e:
+        raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
+
+
+def _operator(t: _Table) -> OperatorDef:
+    fields = OperatorParams.__dataclass_fields__
+    kwargs = {k: t.get(k, str if k == "mode" else _NUMBER) for k in fields if k in t.data}
+    goals = []
+    for g in t.tables("goals"):
+        goals.append(Goal(g.array("position_m", (3,)), g.positive("t_s", zero_ok=True)))
+        g.finish()
+    if not goals:
+        raise t.error("goals", "at least one [[operator.goals]] table")
+    tolerance = t.positive("goal_tolerance_m", 0.005)
+    t.finish()
+    try:
+        return OperatorDef(OperatorParams(**kwargs), tuple(goals), tolerance)
+    except InvalidInputError as e:
+        raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
+
+
+def _sim(t: _Table) -> SimDef:
+    kwargs: dict[str, Any] = {}
+    for key, f in SimDef.__dataclass_fields__.items():
+        if key in t.data:
+            kind = {str: str, bool: bool, int: int}.get(type(f.default), _NUMBER)
+            kwargs[key] = t.get(key, kind)
+    t.finish()
+    return SimDef(**kwargs)
+
+
+def _robot(t: _Table, base: Path) -> tuple[RobotDescription, np.ndarray, np.ndarray]:
+    ref = t.get("description", str, "panda_lap")
+    try:
+        if ref == "panda_lap":
+            desc = panda_lap_description()
+        else:
+            desc = RobotDescription.from_toml(base / ref)
+    except RobotModelError as e:
+        raise ScenarioError(f"{t.file}: robot.description: {e}") from e
+    default_trocar = desc.trocar_in_base if desc.trocar_in_base is not None else None
+    trocar = t.array("trocar_in_base_m", (3,), default=default_trocar)
+    if trocar is None:
+        raise t.error("trocar_in_base_m", "the trocar point (the robot file has none)")
+    home = t.array("home_q_rad", (None,), default=False)
+    t.finish()
+    if home is False:
+        if desc.home_q is None:
+            raise t.error("home_q_rad", "a start configuration (the robot file has none)")
+        home = desc.home_q
+        if not np.allclose(trocar, desc.trocar_in_base):
+            # A moved trocar: put the tip 0.18 m straight below it, shaft through it.
+            robot = RobotModel(desc)
+            ik = solve_tip_ik(robot, trocar - [0, 0, 0.18], trocar, home, tolerance_m=1e-8)
+            if not ik.converged:
+                raise t.error("trocar_in_base_m", "a trocar the arm can reach", trocar.tolist())
+            home = ik.q
+    return desc, np.asarray(home, dtype=float), np.asarray(trocar, dtype=float)
+
+
+def _controller(t: _Table) -> tuple[float, dict[str, dict[str, Any]]]:
+    threshold = t.positive("threshold_m")
+    overrides = {}
+    for key, value in t.data.items():
+        if key == "threshold_m":
+            continue
+        if not isinstance(value, dict):
+            raise t.error(key, "a [controller.<name>] table of overrides", value)
+        overrides[key] = dict(value)
+    return threshold, overrides
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file.
+
+    Raises:
+        ScenarioError: Unreadable file, invalid TOML, unknown/missing key, bad value.
+    """
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise ScenarioError(f"cannot read scenario {path}: {e}") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from e
+    top = _Table(raw, "", str(path))
+    description, home, trocar = _robot(top.table("robot"), path.parent)
+    threshold, overrides = _controller(top.table("controller"))
+    fixtures = [_fixture(f, False) for f in top.tables("fixtures")]
+    fixtures += [_fixture(f, True) for f in top.tables("fixtures_added")]
+    metrics = top.table("metrics")
+    hysteresis = metrics.positive("oscillation_hysteresis_m", 0.001)
+    metrics.finish()
+    scenario = Scenario(
+        name=top.get("name", str, path.stem),
+        description=top.get("description", str, ""),
+        seed=top.get("seed", int, 0),
+        duration_s=top.positive("duration_s"),
+        dt_s=top.positive("dt_s", 1e-3),
+        robot=description,
+        home_q=home,
+        trocar_in_base=trocar,
+        organs=tuple(_organ(o) for o in top.tables("organs")),
+        fixtures=tuple(fixtures),
+        operator=_operator(top.table("operator")),
+        threshold_m=threshold,
+        controller_overrides=overrides,
+        sim=_sim(top.table("sim")),
+        oscillation_hysteresis_m=hysteresis,
+        source_path=path,
+    )
+    top.finish()
+    return scenario

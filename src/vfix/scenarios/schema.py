@@ -1,0 +1,206 @@
+"""The scenario: a validated, immutable description of one simulated experiment.
+
+:func:`vfix.scenarios.load_scenario` builds it from a TOML file (documented in
+``scenarios/README.md``); the dataclasses can also be built in code. Lengths in metres,
+times in seconds, all positions in the robot base frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vfix.errors import ScenarioError
+from vfix.geometry.shapes import Shape
+from vfix.robot import RobotDescription
+from vfix.sim.operator import Goal, OperatorParams
+
+FIXTURE_SOURCES = ("marking", "surface", "points")
+ACTUATIONS = ("servo", "kinematic")
+
+
+@dataclass(frozen=True)
+class OrganDef:
+    """An organ: a shape with its pose; the judge watches it when ``protected``."""
+
+    name: str
+    shape: Shape
+    protected: bool = True
+    rgba: tuple[float, float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class FixtureDef:
+    """How a fixture's points are obtained, and the hull parameters.
+
+    Attributes:
+        name: Fixture name.
+        source: ``"marking"`` (simulated marking of ``organ`` with the instrument),
+            ``"surface"`` (``n_points`` points sampled on ``organ``'s surface, for regions the
+            instrument cannot reach, e.g. near the arm's links) or ``"points"`` (``points_m``).
+        organ: Organ name (marking and surface sources).
+        merge_radius_m: Marked points closer than this become one key point [m].
+        inflation: Hull scale factor (paper: 1.1-1.2); ``margin_m`` extra push [m].
+        n_points: Number of marks (marking) or samples (surface).
+        n_key_positions: Key positions the marks cluster around (marking).
+        key_positions_m: (K,3) explicit key positions [m] or None (marking).
+        cluster_radius_m: Scatter of the marks about a key position [m] (marking).
+        noise_m: Standard deviation of the marking error [m] (marking).
+        points_m: (N,3) explicit points [m] (points source).
+        t_s: Task time at which it is added [s]; None: before the task starts.
+    """
+
+    name: str
+    source: str
+    organ: str | None = None
+    merge_radius_m: float = 0.008
+    inflation: float = 1.15
+    margin_m: float = 0.0
+    n_points: int = 60
+    n_key_positions: int = 8
+    key_positions_m: np.ndarray | None = None
+    cluster_radius_m: float = 0.002
+    noise_m: float = 0.0005
+    points_m: np.ndarray | None = None
+    t_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.source not in FIXTURE_SOURCES:
+            raise ScenarioError(
+                f"fixture {self.name!r}: source must be one of {FIXTURE_SOURCES}, "
+                f"got {self.source!r}"
+            )
+        if self.source == "points" and self.points_m is None:
+            raise ScenarioError(f"fixture {self.name!r}: source 'points' needs points_m")
+        if self.source != "points" and not self.organ:
+            raise ScenarioError(f"fixture {self.name!r}: source {self.source!r} needs an organ")
+
+
+@dataclass(frozen=True)
+class OperatorDef:
+    """The simulated surgeon: hand parameters, goals and the goal tolerance [m]."""
+
+    params: OperatorParams
+    goals: tuple[Goal, ...]
+    goal_tolerance_m: float = 0.005
+
+
+@dataclass(frozen=True)
+class SimDef:
+    """Simulation settings.
+
+    Attributes:
+        actuation: ``"servo"`` or ``"kinematic"`` (see :mod:`vfix.sim.scene`).
+        kp_nm_per_rad, kv_nms_per_rad, armature_kgm2: Servo gains and rotor inertia.
+        body_wall: Draw the abdominal wall.
+        marking_phase: Drive the arm through the marked configurations in the loop before
+            the task (otherwise marked fixtures exist from the start).
+        marking_transit_s: Time between two marks of one key position [s];
+            ``marking_speed_m_s`` mean tip speed between key positions (lift-off, transit,
+            descent) [m/s].
+        marking_lift_m: Retraction toward the trocar between key positions [m].
+        judge_band_m: Distance below which the judge measures a pair every cycle [m].
+        judge_full_every: The judge measures every pair at least this often [cycles].
+    """
+
+    actuation: str = "servo"
+    kp_nm_per_rad: float = 10000.0
+    kv_nms_per_rad: float = 300.0
+    armature_kgm2: float = 0.1
+    body_wall: bool = True
+    marking_phase: bool = True
+    marking_transit_s: float = 0.1
+    marking_speed_m_s: float = 0.1
+    marking_lift_m: float = 0.02
+    judge_band_m: float = 0.02
+    judge_full_every: int = 50
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment.
+
+    Attributes:
+        name: Scenario name; ``description`` free text.
+        seed: Seed of every random choice (marking, operator noise).
+        duration_s: Task duration after marking [s]; ``dt_s`` the control period [s].
+        robot: The arm; ``home_q`` its start [rad] with the shaft through ``trocar_in_base``.
+        organs: The organs; ``fixtures`` fixture definitions (``t_s`` None: before the task,
+            else added at that task time).
+        operator: The simulated surgeon.
+        threshold_m: The scene's :math:`d_{th}` [m] (paper: 0.10 box scene, 0.01 stomach).
+        controller_overrides: Controller name -> keyword overrides for ``make_controller``.
+        sim: Simulation settings.
+        oscillation_hysteresis_m: Distance reversal counted as an oscillation [m].
+        source_path: The file it was loaded from, or None.
+    """
+
+    name: str
+    seed: int
+    duration_s: float
+    robot: RobotDescription
+    home_q: np.ndarray
+    trocar_in_base: np.ndarray
+    organs: tuple[OrganDef, ...]
+    fixtures: tuple[FixtureDef, ...]
+    operator: OperatorDef
+    threshold_m: float
+    controller_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    sim: SimDef = field(default_factory=SimDef)
+    description: str = ""
+    dt_s: float = 1e-3
+    oscillation_hysteresis_m: float = 0.001
+    source_path: Path | None = None
+
+    def __post_init__(self) -> None:
+        organ_names = [o.name for o in self.organs]
+        names = organ_names + [f.name for f in self.fixtures]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ScenarioError(f"{self._where}: organ/fixture names must be unique: {duplicates}")
+        for f in self.fixtures:
+            if f.organ is not None and f.organ not in organ_names:
+                raise ScenarioError(
+                    f"{self._where}: fixture {f.name!r} refers to organ {f.organ!r}; "
+                    f"organs are {organ_names}"
+                )
+            if f.t_s is not None and not 0.0 <= f.t_s < self.duration_s:
+                raise ScenarioError(
+                    f"{self._where}: fixture {f.name!r} t_s = {f.t_s} must be within "
+                    f"[0, duration_s = {self.duration_s}) [s]"
+                )
+        if not (self.duration_s > 0 and 0 < self.dt_s <= 0.01 and self.threshold_m > 0):
+            raise ScenarioError(
+                f"{self._where}: need duration_s > 0, 0 < dt_s <= 0.01 and threshold_m > 0 "
+                f"(got {self.duration_s}, {self.dt_s}, {self.threshold_m})"
+            )
+        if self.sim.actuation not in ACTUATIONS:
+            raise ScenarioError(f"{self._where}: sim.actuation must be one of {ACTUATIONS}")
+
+    @property
+    def _where(self) -> str:
+        return str(self.source_path or f"scenario {self.name!r}")
+
+    @property
+    def initial_fixtures(self) -> tuple[FixtureDef, ...]:
+        """Fixtures present before the task starts."""
+        return tuple(f for f in self.fixtures if f.t_s is None)
+
+    @property
+    def scheduled_fixtures(self) -> tuple[FixtureDef, ...]:
+        """Fixtures added during the task, by time."""
+        return tuple(sorted((f for f in self.fixtures if f.t_s is not None), key=lambda f: f.t_s))
+
+    def organ(self, name: str) -> OrganDef:
+        """The organ called ``name``."""
+        for o in self.organs:
+            if o.name == name:
+                return o
+        raise ScenarioError(f"{self._where}: no organ {name!r}")
+
+    def overrides_for(self, controller_name: str) -> dict[str, Any]:
+        """Keyword overrides for ``make_controller(controller_name, ...)`` (a copy)."""
+        return dict(self.controller_overrides.get(controller_name, {}))

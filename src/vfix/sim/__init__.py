@@ -1,0 +1,47 @@
+"""MuJoCo simulation: scene, simulated surgeon, independent judge, episodes, metrics, plots.
+
+``run_episode(scenario, controller_name, seed=...)`` runs one scenario file with one
+controller; :func:`write_metrics`, :func:`plot_episode` and :func:`save_png` turn the
+result into ``metrics.json``, plots and renders.
+"""
+
+from vfix.sim.episode import run_episode
+from vfix.sim.judge import CapsuleOdometer, JudgeReport, PairJudge
+from vfix.sim.marking_phase import build_fixture, run_marking_phase
+from vfix.sim.metrics import EpisodeMetrics, compute_metrics, count_oscillations, write_metrics
+from vfix.sim.operator import Goal, Operator, OperatorParams
+from vfix.sim.plots import plot_distance, plot_episode, plot_force, plot_trajectory
+from vfix.sim.render import render_image, save_png
+from vfix.sim.results import STATUS_NAMES, EpisodeLog, EpisodeResult, MarkingSummary
+from vfix.sim.scene import OrganSpec, Scene, SceneConfig
+from vfix.sim.scene_spec import build_spec
+
+__all__ = [
+    "STATUS_NAMES",
+    "CapsuleOdometer",
+    "EpisodeLog",
+    "EpisodeMetrics",
+    "EpisodeResult",
+    "Goal",
+    "JudgeReport",
+    "MarkingSummary",
+    "Operator",
+    "OperatorParams",
+    "OrganSpec",
+    "PairJudge",
+    "Scene",
+    "SceneConfig",
+    "build_fixture",
+    "build_spec",
+    "compute_metrics",
+    "count_oscillations",
+    "plot_distance",
+    "plot_episode",
+    "plot_force",
+    "plot_trajectory",
+    "render_image",
+    "run_episode",
+    "run_marking_phase",
+    "save_png",
+    "write_metrics",
+]

@@ -1,0 +1,242 @@
+"""One episode: marking in the loop, then the task at 1 kHz, judged by MuJoCo.
+
+Fixtures are built first (marked, sampled or given; see :mod:`vfix.sim.marking_phase`),
+all pre-allocated in the scene; ``[[fixtures_added]]`` ones too, since simulated marking
+is kinematic, so adding one mid-run costs the loop only the set change. The marking phase
+drives the arm through the marks; then each task cycle runs ``mj_step1`` (kinematics) ->
+judge -> read q and tip -> hand command -> ``Controller.step`` -> ``mj_step2`` -> hand
+dynamics under the haptic force.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vfix._log import logger
+from vfix.control.controller import Controller, ControlStatus
+from vfix.control.registry import CONTROLLER_NAMES, make_controller
+from vfix.errors import UnknownBackendError
+from vfix.fixtures import FixtureSet
+from vfix.robot import RobotModel
+from vfix.sim.judge import CapsuleOdometer, PairJudge
+from vfix.sim.marking_phase import build_fixture, fixture_seed, run_marking_phase
+from vfix.sim.operator import Operator
+from vfix.sim.results import EpisodeLog, EpisodeResult
+from vfix.sim.scene import OrganSpec, Scene, SceneConfig
+
+if TYPE_CHECKING:
+    from vfix.scenarios.schema import Scenario
+
+_STATUS_CODE = {s: i for i, s in enumerate(ControlStatus)}
+#: Fields the scene's d_th is written to, in the first one a controller's params have.
+THRESHOLD_FIELDS = ("threshold_m", "activation_distance_m")
+
+
+class _Runner:
+    """The state of one episode while it runs (scene, judges, live fixture set)."""
+
+    def __init__(self, scenario: Scenario, controller_name: str, seed: int) -> None:
+        self.scenario, self.seed = scenario, seed
+        self.robot = RobotModel(scenario.robot)
+        built = [
+            build_fixture(scenario, self.robot, f, fixture_seed(seed, i))
+            for i, f in enumerate(scenario.fixtures)
+        ]
+        self.fixtures = {f.name: fx for f, (fx, _) in zip(scenario.fixtures, built, strict=True)}
+        self.marks = {f.name: qs for f, (_, qs) in zip(scenario.fixtures, built, strict=True)}
+        sim = scenario.sim
+        config = SceneConfig(
+            organs=tuple(OrganSpec(o.name, o.shape, o.protected, o.rgba) for o in scenario.organs),
+            trocar_in_base=scenario.trocar_in_base,
+            fixtures=tuple(self.fixtures.values()),
+            actuation=sim.actuation,
+            kp_nm_per_rad=sim.kp_nm_per_rad,
+            kv_nms_per_rad=sim.kv_nms_per_rad,
+            armature_kgm2=sim.armature_kgm2,
+            timestep_s=scenario.dt_s,
+            body_wall=sim.body_wall,
+        )
+        self.scene = Scene(scenario.robot, config)
+        self.scene.set_q(scenario.home_q)
+        self.odometer = CapsuleOdometer(self.scene)
+        # Distances are exact below max(judge band, d_th), so the logged curves are exact
+        # wherever the controller acts (and oscillations are counted there).
+        band = dict(
+            band_m=max(sim.judge_band_m, scenario.threshold_m), full_every=sim.judge_full_every
+        )
+        self.organ_judge = PairJudge(
+            self.scene, self.odometer, self.scene.protected_geom_ids, self.scene.protected_names,
+            **band,
+        )  # fmt: skip
+        names = tuple(self.fixtures)
+        ids = np.array([self.scene.fixture_geom_ids[n] for n in names], dtype=int)
+        self.fixture_judge = PairJudge(self.scene, self.odometer, ids, names, **band)
+        self.fixture_judge.active[:] = False
+        self.fixture_set = FixtureSet()
+        if controller_name not in CONTROLLER_NAMES:  # fail before marking, not after it
+            raise UnknownBackendError(
+                f"unknown controller {controller_name!r}; choose one of {list(CONTROLLER_NAMES)}"
+            )
+        self.controller_name = controller_name
+        self.controller: Controller | None = None
+
+    def make_controller(self) -> Controller:
+        """Build the controller on the live fixture set (after marking: the distance
+        engine is built from the fixtures present)."""
+        s, overrides = self.scenario, self.scenario.overrides_for(self.controller_name)
+        for _ in range(2):  # built again if the scene's d_th has to go into its params
+            c = make_controller(
+                self.controller_name, self.robot, self.fixture_set, s.trocar_in_base, **overrides
+            )
+            fields = getattr(type(c.params), "__dataclass_fields__", {})
+            key = next((k for k in THRESHOLD_FIELDS if k in fields), None)
+            if key is None or key in overrides:  # an explicit override wins
+                break
+            overrides[key] = s.threshold_m
+        self.controller = c
+        return c
+
+    def add_fixture(self, name: str) -> None:
+        self.fixture_set.add(self.fixtures[name])
+        self.scene.show_fixture(name)
+        self.fixture_judge.set_active(list(self.fixtures).index(name))
+
+    def run_task(self, progress: bool) -> tuple[EpisodeLog, tuple[tuple[float, str], ...], float]:
+        """The task loop; returns the log, the fixture events and the loop's wall time [s]."""
+        s, scene, controller = self.scenario, self.scene, self.make_controller()
+        n = round(s.duration_s / s.dt_s)
+        log = {k: np.zeros((n, 3)) for k in ("tip", "tip_reference", "v_des", "force")}
+        for k in ("fixture_distance", "controller_distance", "clearance", "rcm_error"):
+            log[k] = np.zeros(n)
+        log.update(q=np.zeros((n, scene.nq)), status=np.zeros(n, np.int8))
+        log.update(step_time_us=np.zeros(n), cycle_time_us=np.zeros(n))
+        scene.begin_cycle()
+        for reset in (self.odometer.reset, self.organ_judge.reset, self.fixture_judge.reset):
+            reset()
+        controller.reset(scene.data.qpos.copy())
+        hand = Operator(s.operator.params, s.operator.goals, scene.tip_position(), seed=self.seed)
+        steps = range(n)
+        if progress:
+            from tqdm import tqdm
+
+            steps = tqdm(steps, desc=f"{s.name}/{controller.name}", unit="cycle", mininterval=0.5)
+        # The loop makes no cyclic garbage: a collector pause would only add jitter.
+        gc.collect()
+        gc_was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            events, wall = self._loop(steps, log, hand, controller)
+        finally:
+            if gc_was_enabled:
+                gc.enable()
+        scene.begin_cycle()  # the final state's kinematics, for rendering
+        return EpisodeLog(t=np.arange(n) * s.dt_s, **log), events, wall
+
+    def _loop(
+        self, steps, log: dict[str, np.ndarray], hand: Operator, controller: Controller
+    ) -> tuple[tuple[tuple[float, str], ...], float]:
+        scene, dt = self.scene, self.scenario.dt_s
+        pending = list(self.scenario.scheduled_fixtures)
+        events: list[tuple[float, str]] = []
+        data, tip_id, clock = scene.data, scene.tip_body_id, time.perf_counter_ns
+        start = clock()
+        for k in steps:
+            t0 = clock()
+            t = k * dt
+            while pending and pending[0].t_s <= t:
+                name = pending.pop(0).name
+                self.add_fixture(name)
+                events.append((t, name))
+            scene.begin_cycle()  # mj_step1: qpos, xpos and geom poses now agree
+            self.odometer.update()
+            clearance = self.organ_judge.measure(t)
+            fixture_d = self.fixture_judge.measure(t)
+            q = data.qpos.copy()
+            tip = data.xpos[tip_id].copy()
+            v_des = hand.command(t, tip)
+            t1 = clock()
+            out = controller.step(q, v_des, dt)
+            t2 = clock()
+            scene.end_cycle(out.qdot, dt)
+            hand.step(t, out.force, dt)
+            log["q"][k], log["tip"][k], log["v_des"][k], log["force"][k] = q, tip, v_des, out.force
+            log["tip_reference"][k] = hand.tip_reference(t)
+            log["clearance"][k], log["fixture_distance"][k] = clearance, fixture_d
+            log["controller_distance"][k] = out.diagnostics.min_distance_m
+            log["rcm_error"][k] = scene.rcm_error()
+            log["status"][k] = _STATUS_CODE[out.status]
+            log["step_time_us"][k] = (t2 - t1) / 1e3
+            log["cycle_time_us"][k] = (clock() - t0) / 1e3
+        return tuple(events), (clock() - start) / 1e9
+
+
+def run_episode(
+    scenario: Scenario | str | Path,
+    controller_name: str,
+    *,
+    seed: int | None = None,
+    progress: bool = False,
+) -> EpisodeResult:
+    """Run one scenario with one controller.
+
+    Args:
+        scenario: A :class:`~vfix.scenarios.Scenario` or the path of a scenario file.
+        controller_name: A name of :data:`vfix.control.CONTROLLER_NAMES`.
+        seed: Seed of marking and of the hand's noise; None: the scenario's seed.
+        progress: Show a tqdm progress bar over the task cycles.
+
+    Returns:
+        The time series, the judge's reports and the final scene.
+
+    Raises:
+        ScenarioError: The scenario cannot be loaded or its fixtures cannot be built.
+        UnknownBackendError: Unknown controller name.
+        InvalidInputError: A controller override is not an option of that controller.
+        SimulationError: MuJoCo cannot compile the scene.
+    """
+    if not hasattr(scenario, "organs"):
+        from vfix.scenarios import load_scenario
+
+        scenario = load_scenario(scenario)
+    seed = scenario.seed if seed is None else int(seed)
+    runner = _Runner(scenario, controller_name, seed)
+    start = time.perf_counter()
+    marking = run_marking_phase(
+        scenario,
+        runner.robot,
+        runner.scene,
+        runner.odometer,
+        runner.organ_judge,
+        runner.marks,
+        runner.add_fixture,
+    )
+    for f in scenario.initial_fixtures:  # not marked in the loop: present from the start
+        if f.name not in runner.fixture_set:
+            runner.add_fixture(f.name)
+    marking_wall = time.perf_counter() - start
+    log, events, wall = runner.run_task(progress)
+    result = EpisodeResult(
+        scenario=scenario,
+        controller_name=controller_name,
+        seed=seed,
+        log=log,
+        judge=runner.organ_judge.report(),
+        fixture_judge=runner.fixture_judge.report(),
+        marking=marking,
+        fixtures=tuple(runner.fixture_set),
+        fixture_events=events,
+        wall_time_s=wall,
+        marking_wall_time_s=marking_wall,
+        scene=runner.scene,
+    )
+    logger.info(
+        "%s/%s: %.1fx real time, %d judge collisions, min clearance %.4f m",
+        scenario.name, controller_name, result.realtime_factor, result.judge.collisions,
+        result.judge.min_distance_m,
+    )  # fmt: skip
+    return result

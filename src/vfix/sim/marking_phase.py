@@ -1,0 +1,195 @@
+"""Fixtures from their definitions, and the marking phase run in the simulation loop.
+
+A marked fixture comes from :func:`~vfix.fixtures.marking.simulate_marking`: the surgeon
+touches points around key positions of the organ and the robot records the forward
+kinematics. In the loop the servos then drive the arm through those configurations, one
+key position after another with a lift-off toward the trocar in between (a surgeon does
+not drag the instrument across the organ), and the fixture joins the live set when its last
+mark is taken. No controller runs while marking; the judge's contacts here (the blunt
+instrument touches the organ on purpose) are reported apart from the task's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vfix.errors import DegenerateHullError, ScenarioError
+from vfix.fixtures import Fixture
+from vfix.fixtures.marking import simulate_marking
+from vfix.robot import RobotModel, solve_tip_ik
+from vfix.sim.judge import CapsuleOdometer, PairJudge
+from vfix.sim.results import MarkingSummary
+from vfix.sim.scene import Scene
+
+if TYPE_CHECKING:
+    from vfix.scenarios.schema import FixtureDef, Scenario
+
+#: Consecutive marks farther apart than this [m] belong to different key positions.
+SAME_KEY_POSITION_M = 0.01
+#: Spacing of the IK samples along a straight tip transit [m].
+PATH_STEP_M = 0.005
+
+
+def fixture_seed(seed: int, index: int) -> int:
+    """An independent seed for the ``index``-th fixture of an episode seeded ``seed``."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def build_fixture(
+    scenario: Scenario, robot: RobotModel, fdef: FixtureDef, seed: int
+) -> tuple[Fixture, np.ndarray | None]:
+    """The fixture of ``fdef`` and, for marked ones, the (N, nq) mark configurations [rad]
+    in visiting order (key position after key position), else None.
+
+    Raises:
+        ScenarioError: The points do not span a hull.
+    """
+    qs = None
+    if fdef.source == "points":
+        points = fdef.points_m
+    else:
+        shape = scenario.organ(fdef.organ).shape
+        if fdef.source == "surface":
+            points = shape.sample_surface(fdef.n_points, np.random.default_rng(seed))
+        else:
+            marked = simulate_marking(
+                robot,
+                shape,
+                scenario.trocar_in_base,
+                n_points=fdef.n_points,
+                key_positions=fdef.key_positions_m,
+                n_key_positions=fdef.n_key_positions,
+                cluster_radius_m=fdef.cluster_radius_m,
+                noise_m=fdef.noise_m,
+                q_start=scenario.home_q,
+                seed=seed,
+            )
+            points = marked.points
+            offsets = marked.targets[:, None] - marked.key_positions[None]
+            owner = np.argmin(np.linalg.norm(offsets, axis=2), axis=1)
+            qs = marked.qs[np.argsort(owner, kind="stable")]
+    try:
+        fixture = Fixture.from_points(
+            points,
+            merge_radius=fdef.merge_radius_m,
+            inflation=fdef.inflation,
+            margin=fdef.margin_m,
+            name=fdef.name,
+        )
+    except DegenerateHullError as e:
+        raise ScenarioError(f"{scenario.name}: fixture {fdef.name!r}: {e}") from e
+    return fixture, qs
+
+
+def _tip_line(
+    robot: RobotModel, q_from: np.ndarray, p_to: np.ndarray, trocar: np.ndarray
+) -> np.ndarray:
+    """Configurations (M, nq) [rad] moving the tip along the straight line from its
+    position at ``q_from`` to ``p_to`` [m], one IK solution (shaft through the trocar)
+    every ``PATH_STEP_M``; joint interpolation between them keeps the RCM error tiny."""
+    robot.update(q_from)
+    p_from = robot.tip_position()
+    n = max(1, int(np.ceil(np.linalg.norm(p_to - p_from) / PATH_STEP_M)))
+    out, q = [q_from], q_from
+    for u in np.arange(1, n + 1) / n:
+        q = solve_tip_ik(robot, p_from + u * (p_to - p_from), trocar, q, tolerance_m=1e-8).q
+        out.append(q)
+    return np.array(out)
+
+
+def _lift_point(robot: RobotModel, q: np.ndarray, trocar: np.ndarray, lift_m: float):
+    """The tip at ``q`` pulled ``lift_m`` [m] back toward the trocar [m]."""
+    robot.update(q)
+    tip = robot.tip_position()
+    return tip + lift_m * (trocar - tip) / np.linalg.norm(trocar - tip)
+
+
+def _duration(robot: RobotModel, path: np.ndarray, speed_m_s: float) -> float:
+    """Time [s] to move the tip along ``path`` at ``speed_m_s`` on average (>= 0.1 s)."""
+    robot.update(path[0])
+    a = robot.tip_position()
+    robot.update(path[-1])
+    return max(0.1, float(np.linalg.norm(robot.tip_position() - a)) / speed_m_s)
+
+
+def marking_waypoints(
+    scenario: Scenario, robot: RobotModel, qs: np.ndarray, q_from: np.ndarray
+) -> list[tuple[np.ndarray, float]]:
+    """Legs (configurations (M, nq) [rad], duration [s]) from ``q_from`` through every row
+    of ``qs``: lift-off, straight transit and descent between marks of different key
+    positions, a direct joint move between marks of one key position."""
+    sim, trocar = scenario.sim, scenario.trocar_in_base
+    legs: list[tuple[np.ndarray, float]] = []
+    q_prev = q_from
+    for q in qs:
+        robot.update(q_prev)
+        p_prev = robot.tip_position()
+        robot.update(q)
+        if np.linalg.norm(robot.tip_position() - p_prev) > SAME_KEY_POSITION_M:
+            lift = sim.marking_lift_m
+            up = _tip_line(robot, q_prev, _lift_point(robot, q_prev, trocar, lift), trocar)
+            # The descent is planned upward from the mark so that it ends exactly at q.
+            down = _tip_line(robot, q, _lift_point(robot, q, trocar, lift), trocar)[::-1]
+            robot.update(down[0])
+            over = _tip_line(robot, up[-1], robot.tip_position(), trocar)
+            over[-1] = down[0]  # same tip position: at most a small null-space step
+            legs += [
+                (leg, _duration(robot, leg, sim.marking_speed_m_s)) for leg in (up, over, down)
+            ]
+        else:
+            legs.append((np.array([q_prev, q]), sim.marking_transit_s))
+        q_prev = q
+    return legs
+
+
+def run_marking_phase(
+    scenario: Scenario,
+    robot: RobotModel,
+    scene: Scene,
+    odometer: CapsuleOdometer,
+    judge: PairJudge,
+    marks: dict[str, np.ndarray],
+    add_fixture: Callable[[str], None],
+) -> MarkingSummary:
+    """Visit the marks of every marked initial fixture, then return home.
+
+    Args:
+        scenario: The scenario (``sim.marking_*`` timing, ``home_q``).
+        robot: Kinematic model (for the lift-off IK; its state is changed).
+        scene: The scene, at rest at ``home_q``.
+        odometer, judge: The judge for protected organs (reset here).
+        marks: Fixture name -> mark configurations in visiting order.
+        add_fixture: Called with a fixture's name when its last mark is taken.
+    """
+    s = scenario
+    if not s.sim.marking_phase:
+        return MarkingSummary(0.0, 0, None, 0.0, 0)
+    odometer.reset()
+    judge.reset()
+    dt, cycles, rcm, q_from = s.dt_s, 0, 0.0, s.home_q
+    names = [f.name for f in s.initial_fixtures if marks.get(f.name) is not None]
+    for k, name in enumerate(names):
+        qs = marks[name]
+        plan = marking_waypoints(s, robot, qs, q_from)
+        if k == len(names) - 1:  # back home (through a lift-off) for the task
+            plan += marking_waypoints(s, robot, s.home_q[None], qs[-1])
+        for path, duration in plan:
+            n, last = max(1, round(duration / dt)), len(path) - 1
+            for i in range(1, n + 1):
+                tau = i / n
+                u = last * tau**3 * (10 - 15 * tau + 6 * tau * tau)  # minimum jerk on the path
+                j = min(int(u), last - 1)
+                scene.begin_cycle()
+                odometer.update()
+                judge.measure(cycles * dt)
+                rcm = max(rcm, scene.rcm_error())
+                scene.servo_to(path[j] + (u - j) * (path[j + 1] - path[j]))
+                cycles += 1
+        add_fixture(name)
+        q_from = qs[-1]
+    scene.begin_cycle()
+    n_marks = sum(len(marks[n]) for n in names)
+    return MarkingSummary(cycles * dt, cycles, judge.report(), rcm, n_marks)

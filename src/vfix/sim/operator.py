@@ -1,0 +1,199 @@
+r"""A simulated surgeon's hand on the master device.
+
+The hand is a point mass with damping, pulled by the surgeon's intent, a spring toward a
+set point that moves along minimum-jerk segments through the goals, and pushed by the
+haptic force the controller renders (``ControlOutput.force``):
+
+.. math::
+
+    m \ddot x_h = k (s(t) - x_h) - b \dot x_h + g_f F + n(t)
+
+All positions are in the robot base frame; the hand's position is mapped to a tip reference
+with motion scaling, :math:`x_{ref} = p_0 + \sigma x_h`, and the commanded tip velocity is
+
+.. math::
+
+    v_{des} = \mathrm{clip}(k_t (x_{ref} + a(t) - p_{tip}), v_{max})   \quad (position mode)
+
+    v_{des} = \mathrm{clip}(\sigma \dot x_h, v_{max})  \quad (velocity mode)
+
+with :math:`a(t)` an optional tremor sinusoid (8-12 Hz in humans). The paper's shaky motion
+under a purely repulsive force comes from the hand's inertia alone: the force bounces the
+hand back, the intent spring pulls it in again. Everything random comes from ``seed``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfix.errors import InvalidInputError
+
+MODES = ("position", "velocity")
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Where the surgeon wants the tip, and when.
+
+    Attributes:
+        position_m: Tip goal in the base frame [m], (3,).
+        t_s: Time at which the intent set point arrives there [s] (task clock).
+    """
+
+    position_m: np.ndarray
+    t_s: float
+
+    def __post_init__(self) -> None:
+        p = np.array(self.position_m, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise InvalidInputError(f"goal position_m must be 3 finite numbers [m], got {p!r}")
+        if not (np.isfinite(self.t_s) and self.t_s >= 0):
+            raise InvalidInputError(f"goal t_s must be >= 0 [s], got {self.t_s!r}")
+        p.setflags(write=False)
+        object.__setattr__(self, "position_m", p)
+        object.__setattr__(self, "t_s", float(self.t_s))
+
+
+@dataclass(frozen=True)
+class OperatorParams:
+    """Hand and teleoperation parameters.
+
+    Attributes:
+        mass_kg: Hand (plus master handle) mass [kg].
+        damping_ns_per_m: Hand damping [N s/m].
+        stiffness_n_per_m: Intent spring toward the set point [N/m].
+        motion_scale: Tip displacement per hand displacement (sigma).
+        tracking_gain_per_s: Position-mode gain k_t [1/s].
+        max_speed_m_s: Clamp of the commanded tip speed [m/s].
+        force_gain: Haptic force on the hand per newton the controller renders.
+        tremor_amplitude_m: Tremor amplitude on the tip reference [m] (0: none).
+        tremor_frequency_hz: Tremor frequency [Hz].
+        noise_force_n: Standard deviation of white force noise on the hand [N].
+        mode: ``"position"`` or ``"velocity"`` (see the module docstring).
+    """
+
+    mass_kg: float = 0.5
+    damping_ns_per_m: float = 8.0
+    stiffness_n_per_m: float = 60.0
+    motion_scale: float = 1.0
+    tracking_gain_per_s: float = 10.0
+    max_speed_m_s: float = 0.15
+    force_gain: float = 1.0
+    tremor_amplitude_m: float = 0.0
+    tremor_frequency_hz: float = 10.0
+    noise_force_n: float = 0.0
+    mode: str = "position"
+
+    def __post_init__(self) -> None:
+        for name in (
+            "mass_kg",
+            "stiffness_n_per_m",
+            "motion_scale",
+            "tracking_gain_per_s",
+            "max_speed_m_s",
+            "tremor_frequency_hz",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise InvalidInputError(f"operator {name} must be > 0, got {value!r}")
+        for name in ("damping_ns_per_m", "force_gain", "tremor_amplitude_m", "noise_force_n"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise InvalidInputError(f"operator {name} must be >= 0, got {value!r}")
+        if self.mode not in MODES:
+            raise InvalidInputError(f"operator mode must be one of {MODES}, got {self.mode!r}")
+
+
+def _min_jerk(tau: float) -> float:
+    tau = min(max(tau, 0.0), 1.0)
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+
+
+class Operator:
+    """The hand; call :meth:`command` then :meth:`step` once per cycle.
+
+    Args:
+        params: Hand parameters.
+        goals: Goals in increasing time order (at least one).
+        p_tip_start: Tip position when the task starts [m], (3,).
+        seed: Seed of the tremor phase/direction and the force noise.
+    """
+
+    def __init__(
+        self,
+        params: OperatorParams,
+        goals: tuple[Goal, ...] | list[Goal],
+        p_tip_start: np.ndarray,
+        *,
+        seed: int,
+    ) -> None:
+        goals = tuple(goals)
+        if not goals:
+            raise InvalidInputError("the operator needs at least one goal")
+        times = [g.t_s for g in goals]
+        if any(b < a for a, b in itertools.pairwise(times)):
+            raise InvalidInputError(f"goal times must be non-decreasing [s], got {times}")
+        self.params, self.goals = params, goals
+        self.p0 = np.array(p_tip_start, dtype=float)
+        if self.p0.shape != (3,) or not np.all(np.isfinite(self.p0)):
+            raise InvalidInputError(f"p_tip_start must be 3 finite numbers [m], got {self.p0!r}")
+        # Set points in hand coordinates: the hand displacement that puts the tip at a goal.
+        self._waypoints = np.array(
+            [np.zeros(3)] + [(g.position_m - self.p0) / params.motion_scale for g in goals]
+        )
+        self._times = np.array([0.0, *times])
+        rng = np.random.default_rng(seed)
+        direction = rng.normal(size=3)
+        self._tremor_dir = direction / np.linalg.norm(direction) * params.tremor_amplitude_m
+        self._tremor_phase = float(rng.uniform(0.0, 2 * np.pi))
+        self._rng = rng
+        self.x = np.zeros(3)  # hand position [m] (hand coordinates, base-frame axes)
+        self.v = np.zeros(3)  # hand velocity [m/s]
+        self._segment = 0
+
+    @property
+    def final_goal(self) -> np.ndarray:
+        """The last goal's tip position [m]."""
+        return self.goals[-1].position_m
+
+    def set_point(self, t: float) -> np.ndarray:
+        """The intent set point at time ``t`` [s] in hand coordinates [m]."""
+        times = self._times
+        while self._segment < len(times) - 2 and t >= times[self._segment + 1]:
+            self._segment += 1
+        k = self._segment
+        a, b = self._waypoints[k], self._waypoints[k + 1]
+        span = times[k + 1] - times[k]
+        s = 1.0 if span <= 0.0 else _min_jerk((t - times[k]) / span)
+        return a + (b - a) * s
+
+    def tip_reference(self, t: float) -> np.ndarray:
+        """Where the hand asks the tip to be at time ``t`` [m], tremor included."""
+        ref = self.p0 + self.params.motion_scale * self.x
+        if self.params.tremor_amplitude_m > 0.0:
+            omega = 2 * np.pi * self.params.tremor_frequency_hz
+            ref = ref + self._tremor_dir * np.sin(omega * t + self._tremor_phase)
+        return ref
+
+    def command(self, t: float, p_tip: np.ndarray) -> np.ndarray:
+        """Commanded tip velocity [m/s] (3,) for the measured tip ``p_tip`` [m] at ``t``."""
+        p = self.params
+        if p.mode == "position":
+            v = p.tracking_gain_per_s * (self.tip_reference(t) - p_tip)
+        else:
+            v = p.motion_scale * self.v
+        speed = float(np.sqrt(v @ v))
+        return v * (p.max_speed_m_s / speed) if speed > p.max_speed_m_s else v
+
+    def step(self, t: float, force_n: np.ndarray, dt: float) -> None:
+        """Advance the hand by ``dt`` [s] under the haptic force ``force_n`` [N] (3,)."""
+        p = self.params
+        f = p.stiffness_n_per_m * (self.set_point(t) - self.x) - p.damping_ns_per_m * self.v
+        f += p.force_gain * force_n
+        if p.noise_force_n > 0.0:
+            f += self._rng.normal(scale=p.noise_force_n, size=3)
+        self.v += f * (dt / p.mass_kg)  # semi-implicit Euler: stable for k dt^2 / m << 1
+        self.x += self.v * dt

@@ -1,0 +1,253 @@
+"""The MuJoCo scene's specification: what goes in it, and its assembly with ``MjSpec``.
+
+Built with ``mujoco.MjSpec`` from a :class:`~vfix.robot.RobotDescription`, so the capsules
+MuJoCo measures are the ones declared in ``robot.toml`` (never copied by hand).
+
+Choices, and why:
+
+- **Actuation** ``"servo"``: per joint a position servo (``kp``) on an integrated reference
+  ``q_ref`` plus a velocity servo (``kv``) on the commanded ``qdot``: the torque is
+  :math:`k_p (q_{ref} - q) + k_v (\\dot q_{cmd} - \\dot q)`, a PD with velocity feed-forward,
+  so a ramp is tracked without steady lag. Joints get an armature (rotor inertia) and every
+  body gravity compensation, so the servos only fight inertia. ``"kinematic"``:
+  ``qpos += qdot dt`` exactly (no dynamics), for testing a controller without tracking error.
+- **No contact dynamics**: every geom has ``contype = conaffinity = 0`` and contacts are
+  disabled. Organs are soft tissue to be *measured*, not obstacles that push the arm away;
+  the judge (:mod:`vfix.sim.judge`) reports penetrations with ``mj_geomDistance``, which
+  ignores contact bits.
+- **Boxes are 8-vertex convex meshes**: MuJoCo's primitive capsule-box collider returned
+  wrong signs on overlapping poses; the mesh is exact. Meshes are placed through a body at
+  the shape's pose because MuJoCo re-centres mesh geoms.
+- **Fixtures are pre-allocated**: a compiled model cannot gain a geom, so every fixture
+  the episode will ever use (marked ones and those added mid-run) is compiled in from the
+  start, invisible (alpha 0), and :meth:`Scene.show_fixture` makes it appear when the
+  :class:`~vfix.fixtures.FixtureSet` gains it. They never collide and the judge measures
+  them only for the fixture-distance log.
+- The body wall is visual only: a translucent slab with a square hole and a cannula marker
+  at the RCM point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from vfix.errors import SimulationError
+from vfix.fixtures import Fixture
+from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Shape, Sphere
+from vfix.robot import RobotDescription
+
+ACTUATIONS = ("servo", "kinematic")
+PROTECTED_RGBA = (0.35, 0.75, 0.35, 1.0)
+FREE_RGBA = (0.85, 0.2, 0.2, 1.0)
+FIXTURE_RGBA = (0.2, 0.5, 1.0, 0.3)
+_BOX_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+
+
+@dataclass(frozen=True)
+class OrganSpec:
+    """An organ placed in the scene.
+
+    Attributes:
+        name: Unique name (the MuJoCo geom is ``organ/<name>``).
+        shape: The shape with its pose in the base frame.
+        protected: The judge counts collisions with protected organs only.
+        rgba: Colour; default green when protected, red otherwise.
+    """
+
+    name: str
+    shape: Shape
+    protected: bool = True
+    rgba: tuple[float, float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Everything in the scene besides the robot.
+
+    Attributes:
+        organs: Organs with their poses.
+        trocar_in_base: RCM point [m], (3,).
+        fixtures: Every fixture the episode may show (pre-allocated, hidden at start).
+        actuation: ``"servo"`` or ``"kinematic"`` (see the module docstring).
+        kp_nm_per_rad: Position servo gain [N m/rad]; ``kv_nms_per_rad`` velocity gain.
+        armature_kgm2: Rotor inertia added to every joint [kg m^2].
+        timestep_s: Physics step [s].
+        body_wall: Draw the abdominal wall and the cannula.
+        wall_half_size_m: Half side of the wall slab [m]; ``wall_hole_half_m`` of its hole.
+        floor_z_m: Height of the table top [m].
+        camera_lookat_m: Point the cameras look at [m] (default: 0.15 m below the trocar).
+    """
+
+    organs: tuple[OrganSpec, ...]
+    trocar_in_base: np.ndarray
+    fixtures: tuple[Fixture, ...] = ()
+    actuation: str = "servo"
+    kp_nm_per_rad: float = 10000.0
+    kv_nms_per_rad: float = 300.0
+    armature_kgm2: float = 0.1
+    timestep_s: float = 1e-3
+    body_wall: bool = True
+    wall_half_size_m: float = 0.2
+    wall_hole_half_m: float = 0.015
+    floor_z_m: float = -0.02
+    camera_lookat_m: np.ndarray | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        if self.actuation not in ACTUATIONS:
+            raise SimulationError(f"actuation must be one of {ACTUATIONS}, got {self.actuation!r}")
+        names = [o.name for o in self.organs] + [f.name for f in self.fixtures]
+        if len(set(names)) != len(names):
+            raise SimulationError(f"organ and fixture names must be unique, got {names}")
+        for label in ("kp_nm_per_rad", "kv_nms_per_rad", "timestep_s", "wall_hole_half_m"):
+            if not getattr(self, label) > 0:
+                raise SimulationError(f"{label} must be > 0, got {getattr(self, label)!r}")
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
+    return q
+
+
+def _look_at(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Camera quaternion looking from ``pos`` at ``target`` with +z up (camera looks -z)."""
+    z = pos - target
+    z /= np.linalg.norm(z)
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    return _quat(np.column_stack([x, np.cross(z, x), z]))
+
+
+def _no_contact(geom) -> None:
+    geom.contype = 0
+    geom.conaffinity = 0
+
+
+def _add_mesh_geom(spec, body, name: str, vertices: np.ndarray, faces=None) -> object:
+    mesh = spec.add_mesh()
+    mesh.name = f"mesh/{name}"
+    mesh.uservert = np.asarray(vertices, dtype=float).ravel()
+    if faces is not None:
+        mesh.userface = np.asarray(faces, dtype=np.int32).ravel()
+    # Mass is irrelevant (static bodies); the shell rule avoids volume errors on thin hulls.
+    mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+    geom = body.add_geom()
+    geom.name = name
+    geom.type = mujoco.mjtGeom.mjGEOM_MESH
+    geom.meshname = mesh.name
+    return geom
+
+
+def _add_organ(spec, organ: OrganSpec) -> None:
+    s = organ.shape
+    body = spec.worldbody.add_body()
+    body.name = f"organ_body/{organ.name}"
+    body.pos = s.center_in_base
+    body.quat = _quat(s.R_base_shape)
+    name = f"organ/{organ.name}"
+    if isinstance(s, Box):
+        geom = _add_mesh_geom(spec, body, name, _BOX_CORNERS * s.half_extents)
+    elif isinstance(s, ConvexMesh):
+        geom = _add_mesh_geom(spec, body, name, s.vertices, s.hull.triangles)
+    else:
+        geom = body.add_geom()
+        geom.name = name
+        if isinstance(s, Sphere):
+            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_SPHERE, [s.radius, 0, 0]
+        elif isinstance(s, Ellipsoid):
+            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_ELLIPSOID, s.radii
+        elif isinstance(s, Capsule):
+            geom.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+            geom.size = [s.radius, s.half_length, 0]
+        else:
+            raise SimulationError(f"organ {organ.name!r}: unsupported shape {type(s).__name__}")
+    geom.rgba = organ.rgba or (PROTECTED_RGBA if organ.protected else FREE_RGBA)
+    _no_contact(geom)
+
+
+def _add_robot(spec, description: RobotDescription, config: SceneConfig) -> None:
+    for c in description.capsules:
+        geom = spec.body(c.frame).add_geom()
+        geom.name = f"capsule/{c.name}"
+        geom.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+        geom.fromto = np.concatenate([c.p_from_in_frame, c.p_to_in_frame])
+        geom.size = [c.radius, 0, 0]
+        geom.rgba = (0.75, 0.75, 0.8, 1.0) if c.name != "shaft" else (0.15, 0.15, 0.15, 1.0)
+        _no_contact(geom)
+    for body in spec.bodies[1:]:
+        body.gravcomp = 1.0
+    for joint in spec.joints:
+        joint.armature = config.armature_kgm2
+    # Two servos per joint: ctrl[:nq] are position targets, ctrl[nq:] velocity targets.
+    for kind in ("pos", "vel"):
+        for joint in spec.joints:
+            act = spec.add_actuator()
+            act.name, act.target = f"{kind}/{joint.name}", joint.name
+            act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+            if kind == "pos":
+                act.set_to_position(kp=config.kp_nm_per_rad)
+            else:
+                act.set_to_velocity(kv=config.kv_nms_per_rad)
+
+
+def _add_environment(spec, config: SceneConfig) -> None:
+    world, t = spec.worldbody, np.asarray(config.trocar_in_base, dtype=float)
+    floor = world.add_geom()
+    floor.name, floor.type = "floor", mujoco.mjtGeom.mjGEOM_PLANE
+    floor.size, floor.pos, floor.rgba = [2, 2, 0.05], [0, 0, config.floor_z_m], (0.55, 0.5, 0.45, 1)
+    _no_contact(floor)
+    if config.body_wall:
+        a, h = config.wall_half_size_m, config.wall_hole_half_m
+        w = (a - h) / 2  # four slabs frame a square hole of half-side h around the trocar
+        for i, (dx, dy, sx, sy) in enumerate(
+            [(h + w, 0, w, a), (-(h + w), 0, w, a), (0, h + w, h, w), (0, -(h + w), h, w)]
+        ):
+            g = world.add_geom()
+            g.name, g.type = f"body_wall/{i}", mujoco.mjtGeom.mjGEOM_BOX
+            g.pos, g.size, g.rgba = t + [dx, dy, 0], [sx, sy, 0.01], (0.95, 0.75, 0.65, 0.2)
+            g.castshadow = False  # a shadow would darken the whole site in renders
+            _no_contact(g)
+        cannula = world.add_geom()
+        cannula.name, cannula.type = "trocar", mujoco.mjtGeom.mjGEOM_CYLINDER
+        cannula.pos, cannula.size, cannula.rgba = t, [0.008, 0.02, 0], (1.0, 0.55, 0.0, 0.6)
+        _no_contact(cannula)
+    site = world.add_site()
+    site.name, site.pos, site.size, site.rgba = "rcm", t, [0.004, 0, 0], (1, 0.9, 0, 1)
+    lookat = t - [0, 0, 0.15] if config.camera_lookat_m is None else config.camera_lookat_m
+    lookat = np.asarray(lookat, dtype=float)
+    overview_lookat = (lookat + [0.0, 0.0, 0.45]) / 2  # between the base and the site
+    for name, target, offset in (
+        ("overview", overview_lookat, [1.0, -1.5, 0.8]),
+        ("site", lookat, [0.25, -0.35, 0.25]),
+    ):
+        cam = world.add_camera()
+        cam.name, cam.pos = name, target + offset
+        cam.quat = _look_at(target + np.asarray(offset), target)
+    light = world.add_light()
+    light.name, light.pos, light.dir = "top", [0.4, -0.3, 2.0], [0, 0.15, -1]
+    light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+
+
+def build_spec(description: RobotDescription, config: SceneConfig) -> mujoco.MjSpec:
+    """The uncompiled scene: the URDF (``fusestatic="false"`` keeps the tool frames as
+    bodies), its capsules and servos, the environment, the organs and the fixtures."""
+    spec = mujoco.MjSpec.from_file(str(description.urdf_path))
+    spec.option.timestep = config.timestep_s
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
+    _add_robot(spec, description, config)
+    _add_environment(spec, config)
+    for organ in config.organs:
+        _add_organ(spec, organ)
+    holder = spec.worldbody.add_body()
+    holder.name = "fixtures"  # at the base origin: fixture vertices are in the base frame
+    for fixture in config.fixtures:
+        geom = _add_mesh_geom(spec, holder, f"fixture/{fixture.name}", fixture.vertices)
+        geom.rgba = (*FIXTURE_RGBA[:3], 0.0)  # hidden until show_fixture
+        geom.group = 1
+        _no_contact(geom)
+    return spec

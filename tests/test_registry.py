@@ -1,0 +1,103 @@
+"""make_controller: every name builds the controller it documents, errors name the options."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import vfix.control as control
+from vfix.control import (
+    CONTROLLER_NAMES,
+    APFController,
+    APFParams,
+    ControlOutput,
+    PlacoController,
+    QPFilter,
+    QPFilterParams,
+    controller_summary,
+    make_controller,
+)
+from vfix.errors import InvalidInputError, UnknownBackendError
+from vfix.fixtures import Fixture, FixtureSet
+from vfix.robot import RobotModel, panda_lap_description
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel(panda_lap_description())
+
+
+@pytest.fixture(scope="module")
+def fixtures(robot) -> FixtureSet:
+    robot.update(robot.home_q)
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(30, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    points = robot.tip_position() + [0.03, 0.0, 0.0] + 0.015 * u
+    return FixtureSet([Fixture.from_points(points, merge_radius=1e-5, inflation=1.0, name="a")])
+
+
+def _make(name, robot, fixtures, **kw):
+    return make_controller(name, robot, fixtures, robot.description.trocar_in_base, **kw)
+
+
+def test_names_are_the_documented_ones():
+    expected = {"qp", "qp-tip", "qp-haptic", "apf", "apf-guided", "placo"}
+    assert set(CONTROLLER_NAMES) == expected
+    assert list(CONTROLLER_NAMES) == sorted(CONTROLLER_NAMES)
+    assert all(controller_summary(n) for n in CONTROLLER_NAMES)
+
+
+def test_every_name_builds_the_right_controller(robot, fixtures):
+    built = {n: _make(n, robot, fixtures) for n in CONTROLLER_NAMES}
+    assert isinstance(built["qp"], QPFilter) and built["qp"].params.capsules is None
+    assert built["qp-tip"].params.capsules == ("shaft",)
+    assert built["qp-haptic"].params.haptic is True
+    assert isinstance(built["apf"], APFController) and built["apf"].params.mode == "repulsive"
+    assert built["apf-guided"].params.mode == "repulsive+guiding"
+    assert isinstance(built["placo"], PlacoController)
+    for name, ctrl in built.items():
+        assert ctrl.name == name
+        out = ctrl.step(robot.home_q, np.array([0.01, 0.0, 0.0]), 1e-3)
+        assert isinstance(out, ControlOutput)
+        assert out.qdot.shape == (robot.nq,) and out.force.shape == (3,)
+        assert np.all(np.isfinite(out.qdot)) and np.all(np.isfinite(out.force))
+        assert not out.status.is_safe_fallback, (name, out.diagnostics.message)
+
+
+def test_unknown_name_lists_the_names(robot, fixtures):
+    with pytest.raises(UnknownBackendError) as info:
+        _make("mpc", robot, fixtures)
+    assert all(n in str(info.value) for n in CONTROLLER_NAMES)
+    assert isinstance(info.value, ValueError)
+    with pytest.raises(UnknownBackendError):
+        controller_summary(["qp"])  # unhashable: still the library's error
+
+
+def test_overrides_reach_params_and_constructor(robot, fixtures):
+    ctrl = _make("qp-tip", robot, fixtures, safety_distance_m=0.002, solver="daqp")
+    assert ctrl.params.safety_distance_m == 0.002 and ctrl.params.capsules == ("shaft",)
+    assert ctrl.solver == "daqp"
+    apf = _make("apf-guided", robot, fixtures, threshold_m=0.05, distance_backend="brute")
+    assert apf.params.threshold_m == 0.05 and apf.params.mode == "repulsive+guiding"
+    base = QPFilterParams(damper_speed_mps=0.1)
+    assert _make("qp", robot, fixtures, params=base).params is base
+    assert (
+        _make("apf", robot, fixtures, params=APFParams(threshold_m=0.03)).params.threshold_m == 0.03
+    )
+
+
+def test_bad_overrides_are_reported(robot, fixtures):
+    with pytest.raises(InvalidInputError, match="no option"):
+        _make("apf", robot, fixtures, not_an_option=1)
+    with pytest.raises(InvalidInputError):
+        _make("apf", robot, fixtures, threshold_m=-1.0)
+    with pytest.raises(UnknownBackendError):
+        _make("qp", robot, fixtures, solver="not-a-solver")
+
+
+def test_all_exports_exist():
+    for name in control.__all__:
+        assert hasattr(control, name), name
+    for name in ("Controller", "ControlOutput", "ControlStatus", "ControlDiagnostics"):
+        assert name in control.__all__
