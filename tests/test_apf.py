@@ -14,6 +14,7 @@ from vfix.control import (
     apf_forces,
     guiding_force,
     lever_ratio,
+    rcm_tracking_qdot,
     repulsive_force,
     repulsive_potential,
 )
@@ -168,6 +169,24 @@ def test_law_functions_validate_their_arguments():
         repulsive_force(0.01, n, gain=-1.0, threshold_m=D_TH)
     with pytest.raises(InvalidInputError):
         guiding_force(0.01, n, n, gain=GAMMA, threshold_m=0.0)
+
+
+def test_tracking_follows_the_tip_velocity_and_scales_into_the_limits(robot):
+    q, trocar = robot.home_q, robot.description.trocar_in_base
+    robot.update(q)
+    J_tip, (_, J_r) = robot.tip_jacobian(), robot.rcm(trocar)
+    v = np.array([0.02, -0.01, 0.005])
+    small = rcm_tracking_qdot(robot, q, trocar, v, roll_rate=0.1)
+    assert small.scale == 1.0
+    np.testing.assert_allclose(J_tip[:3] @ small.qdot, v, atol=1e-7)  # damping bias only
+    np.testing.assert_allclose(robot.tip_rotation()[:, 2] @ J_tip[3:] @ small.qdot, 0.1, atol=1e-6)
+    big = rcm_tracking_qdot(robot, q, trocar, 1000 * v)
+    assert 0.0 < big.scale < 1.0
+    assert np.all(np.abs(big.qdot) <= robot.v_max * (1 + 1e-12))
+    assert np.max(np.abs(big.qdot) / robot.v_max) == pytest.approx(1.0)  # one joint at its limit
+    v_big = J_tip[:3] @ big.qdot
+    np.testing.assert_allclose(v_big / np.linalg.norm(v_big), v / np.linalg.norm(v), atol=1e-6)
+    assert np.linalg.norm(J_r[:2] @ big.qdot) < 1e-6  # the shaft still pivots at the trocar
 
 
 # --- controller --------------------------------------------------------------------------

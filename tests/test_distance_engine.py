@@ -128,9 +128,9 @@ def test_backends_agree_on_hulls_of_4_to_500_faces(kind: str, n: int) -> None:
         assert ((res[b].feature_type == FeatureType.PENETRATING) == pen).all(), b
         err = np.abs(res[b].distance - ref.distance)
         assert err[~pen].max() <= SEP_TOL_M, (b, err[~pen].max())
-        # the normal is unique when separated; coal's GJK resolves it only well above
-        # its tolerance, so compare it there (tracker vs brute: everywhere)
-        far = ~pen & ((ref.distance + radii[:, None] > 1e-6) | (b == "tracker"))
+        # the normal is unique when separated, but at contact distances (1e-11 m) the
+        # witnesses' round-off (1e-17 m) already tilts it by 1e-6: compare above 1 µm
+        far = ~pen & (ref.distance + radii[:, None] > 1e-6)
         atol = 1e-9 if b == "tracker" else 1e-6
         np.testing.assert_allclose(res[b].normal[far], ref.normal[far], atol=atol, err_msg=b)
     # penetrating: same sign, depth within 1e-6 m of coal's EPA
@@ -168,7 +168,7 @@ def test_gradient_is_minus_normal_by_finite_differences() -> None:
         assert ok.sum() > 100
         np.testing.assert_allclose(fd[ok], grad[ok], atol=2e-5, err_msg=backend)
         if backend != "coal":  # exact SAT depth: piecewise linear, -normal on one side
-            pen = ~sep
+            pen = ~sep & (d_axis < -1e-6)  # at exact contact (a vertex) no gradient exists
             one_side = np.minimum(
                 np.abs(fd_p[pen] - grad[pen]).max(axis=1), np.abs(fd_m[pen] - grad[pen]).max(axis=1)
             )

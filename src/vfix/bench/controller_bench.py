@@ -6,13 +6,16 @@ The scene: the shipped Panda with its laparoscopic instrument at ``home_q`` (tro
 beside the forearm. Every controller runs its own closed loop
 (:math:`q \\leftarrow q + \\dot q\\,dt`, dt = 1 ms) along the same smooth tip path that
 runs into the fixtures, and each ``step`` is timed with ``perf_counter_ns`` with the
-garbage collector disabled, after a warm-up pass (JIT compilation, solver set-up).
+garbage collector disabled, after a warm-up pass (JIT compilation, solver set-up); a
+third, untimed pass judges every step (minimum distance of every capsule by brute
+force, lateral RCM error from vfix's kinematics).
 
 Timed: the whole-arm QP filter (8 capsules x 5 fixtures, RCM, limits) with persistent
 proxsuite and with the fastest qpsolvers backend (chosen by a short probe of all
 installed ones), the APF controller (repulsive, and repulsive + guiding), the placo
-controller, and mink's ``solve_ik`` with ``CollisionAvoidanceLimit`` on a MuJoCo model
-of the same arm (capsule geoms from the robot description, the fixtures as mesh geoms).
+controller (without and with its min-distance diagnostic, a second coal pass), and
+mink's ``solve_ik`` with ``CollisionAvoidanceLimit`` on a MuJoCo model of the same arm
+(capsule geoms from the robot description, the fixtures as mesh geoms).
 mink has no RCM: its task is the tip position only, so it does strictly less work.
 
 Run ``python -m vfix.bench.controller_bench [--quick] [--json PATH]``.
@@ -32,7 +35,9 @@ import numpy as np
 import qpsolvers
 from tqdm import tqdm
 
+from vfix.control.controller import ControlStatus
 from vfix.control.registry import make_controller
+from vfix.distance import DistanceEngine
 from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel, panda_lap_description
 
@@ -71,24 +76,42 @@ def tip_path(t: float, p0: np.ndarray, period_s: float = 4.0) -> tuple[np.ndarra
     return p, v
 
 
+class _Judge:
+    """Independent of every controller: exhaustive distances of all capsules (the
+    ``"brute"`` backend) and the RCM error from vfix's kinematics, after each step."""
+
+    def __init__(self, robot: RobotModel, fixtures: FixtureSet) -> None:
+        self.robot, self.engine = robot, DistanceEngine(fixtures, backend="brute")
+        self.trocar = robot.description.trocar_in_base
+        self.reset()
+
+    def reset(self) -> None:
+        self.min_distance_m, self.max_rcm_error_m = np.inf, 0.0
+
+    def __call__(self) -> None:  # at the configuration of the last robot.update
+        res = self.engine.query(self.robot.capsule_segments(), self.robot.capsule_radii)
+        r = self.robot.rcm(self.trocar)[0]
+        self.min_distance_m = min(self.min_distance_m, float(res.distance.min()))
+        self.max_rcm_error_m = max(self.max_rcm_error_m, float(np.hypot(r[0], r[1])))
+
+
 def _loop(
     step: Callable[[np.ndarray, np.ndarray], np.ndarray],
     robot: RobotModel,
-    q0: np.ndarray,
     n_steps: int,
     label: str,
-    timed: bool,
+    judge: _Judge | None = None,
 ) -> np.ndarray:
-    """Closed loop along :func:`tip_path`; returns per-step times [ns] if ``timed``."""
-    q, times = q0.copy(), np.zeros(n_steps, dtype=np.int64)
+    """Closed loop along :func:`tip_path` from ``home_q``; per-step times [ns] of
+    ``step`` only, gc off. With a ``judge`` the pass is for judging, not for timing: its
+    queries between the steps would evict the controller's data from the caches."""
+    q, times = robot.home_q.copy(), np.zeros(n_steps, dtype=np.int64)
     robot.update(q)
     p0 = robot.tip_position()
-    was_enabled = gc.isenabled()
-    if timed:
-        gc.collect()
-        gc.disable()
+    was_enabled, _ = gc.isenabled(), gc.collect()
+    gc.disable()
     try:
-        for k in tqdm(range(n_steps), desc=label, leave=False, disable=not timed):
+        for k in tqdm(range(n_steps), desc=label, leave=False):
             goal, v_goal = tip_path(k * DT_S, p0)
             robot.update(q)
             v_des = v_goal + 20.0 * (goal - robot.tip_position())  # correct drift
@@ -96,37 +119,50 @@ def _loop(
             qdot = step(q, v_des)
             times[k] = time.perf_counter_ns() - t0
             q = q + qdot * DT_S
+            if judge is not None:
+                robot.update(q)
+                judge()
     finally:
         if was_enabled:
             gc.enable()
     return times
 
 
-def _time_controller(name, robot, fixtures, trocar, n_steps, n_warm, **overrides) -> dict:
+def _passes(step, reset, robot, n_steps, n_warm, label, judge) -> np.ndarray:
+    """Warm-up, timed pass, judged pass (the loop is deterministic: same trajectory)."""
+    _loop(step, robot, n_warm, f"{label} warm-up")
+    reset()
+    times = _loop(step, robot, n_steps, label)
+    reset()
+    judge.reset()
+    _loop(step, robot, n_steps, f"{label} judged", judge)
+    return times
+
+
+def _time_controller(name, robot, fixtures, n_steps, n_warm, judge, **overrides) -> dict:
+    trocar = robot.description.trocar_in_base
     controller = make_controller(name, robot, fixtures, trocar, **overrides)
-    stats = {"min_distance_m": np.inf, "max_rcm_error_m": 0.0, "constrained_steps": 0}
+    counts = {"constrained_steps": 0, "fallback_steps": 0}
 
     def step(q, v):
         out = controller.step(q, v, DT_S)
-        d = out.diagnostics
-        stats["min_distance_m"] = min(stats["min_distance_m"], d.min_distance_m)
-        stats["max_rcm_error_m"] = max(stats["max_rcm_error_m"], d.rcm_error_m)
-        stats["constrained_steps"] += out.status.value != "ok"
+        counts["constrained_steps"] += out.status is not ControlStatus.OK
+        counts["fallback_steps"] += out.status.is_safe_fallback
         return out.qdot
 
-    _loop(step, robot, robot.home_q, n_warm, name, timed=False)
-    controller.reset(robot.home_q)
-    stats.update(min_distance_m=np.inf, max_rcm_error_m=0.0, constrained_steps=0)
-    return _summary(_loop(step, robot, robot.home_q, n_steps, name, timed=True), stats)
+    def reset():
+        controller.reset(robot.home_q)
+        counts.update(constrained_steps=0, fallback_steps=0)
+
+    times = _passes(step, reset, robot, n_steps, n_warm, name, judge)
+    return _summary(times, judge, counts)
 
 
-def _summary(times_ns: np.ndarray, extra: dict | None = None) -> dict:
+def _summary(times_ns: np.ndarray, judge: _Judge, counts: dict | None = None) -> dict:
     us = times_ns / 1e3
-    return {
-        "median_us": float(np.median(us)),
-        "p99_us": float(np.percentile(us, 99)),
-        **{k: float(v) for k, v in (extra or {}).items()},
-    }
+    out = {"median_us": np.median(us), "p99_us": np.percentile(us, 99), **(counts or {})}
+    out.update(min_distance_m=judge.min_distance_m, max_rcm_error_m=judge.max_rcm_error_m)
+    return {k: float(v) if np.isfinite(v) else None for k, v in out.items()}  # strict JSON
 
 
 def mink_model(robot: RobotModel, fixtures: FixtureSet) -> mujoco.MjModel:
@@ -141,11 +177,8 @@ def mink_model(robot: RobotModel, fixtures: FixtureSet) -> mujoco.MjModel:
             fromto=np.concatenate([c.p_from_in_frame, c.p_to_in_frame]),
         )
     for f in fixtures:
-        spec.add_mesh(
-            name=f"mesh_{f.name}",
-            uservert=f.vertices.ravel().tolist(),
-            userface=f.triangles.ravel().tolist(),
-        )
+        vertices, faces = f.vertices.ravel().tolist(), f.triangles.ravel().tolist()
+        spec.add_mesh(name=f"mesh_{f.name}", uservert=vertices, userface=faces)
         # MuJoCo re-centres meshes; a body at the origin keeps them where they belong.
         body = spec.worldbody.add_body(name=f"fixture_{f.name}")
         body.add_geom(
@@ -154,37 +187,30 @@ def mink_model(robot: RobotModel, fixtures: FixtureSet) -> mujoco.MjModel:
     return spec.compile()
 
 
-def _time_mink(robot, fixtures, n_steps, n_warm, solver: str) -> dict:
+def _time_mink(robot, fixtures, n_steps, n_warm, judge, solver: str) -> dict:
     model = mink_model(robot, fixtures)
     configuration = mink.Configuration(model)
-    task = mink.FrameTask("tool_tip", "body", position_cost=1.0, orientation_cost=0.0)
+    tip = robot.description.tip_frame  # a body: fusestatic="false" keeps tool frames
+    task = mink.FrameTask(tip, "body", position_cost=1.0, orientation_cost=0.0)
     joints = [model.joint(j).name for j in range(model.njnt)]
-    limits = [
+    capsules = [f"capsule_{c}" for c in robot.capsule_names]
+    pairs = [(capsules, [f"fixture_{f.name}" for f in fixtures])]
+    limits = [  # the QP filter's distances: 1 mm safety, 4 cm activation
         mink.ConfigurationLimit(model),
         mink.VelocityLimit(model, dict(zip(joints, robot.v_max, strict=True))),
-        mink.CollisionAvoidanceLimit(
-            model,
-            [
-                (
-                    [f"capsule_{c}" for c in robot.capsule_names],
-                    [f"fixture_{f.name}" for f in fixtures],
-                )
-            ],
-            minimum_distance_from_collisions=0.001,
-            collision_detection_distance=0.04,
-        ),
+        mink.CollisionAvoidanceLimit(model, pairs, 0.85, 0.001, 0.04),
     ]
     target = np.eye(4)
 
     def step(q, v):
         configuration.update(q)
-        target[:3, 3] = configuration.get_transform_frame_to_world("tool_tip", "body").translation()
-        target[:3, 3] += v * DT_S
+        p_tip = configuration.get_transform_frame_to_world(tip, "body").translation()
+        target[:3, 3] = p_tip + v * DT_S
         task.set_target(mink.SE3.from_matrix(target))
         return mink.solve_ik(configuration, [task], DT_S, solver, damping=1e-6, limits=limits)
 
-    _loop(step, robot, robot.home_q, n_warm, "mink", timed=False)
-    return _summary(_loop(step, robot, robot.home_q, n_steps, f"mink ({solver})", timed=True))
+    times = _passes(step, lambda: None, robot, n_steps, n_warm, f"mink ({solver})", judge)
+    return _summary(times, judge)
 
 
 def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
@@ -198,51 +224,46 @@ def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
         Medians and 99th percentiles [µs] per controller, e.g. ``qp_step_median_us``,
         ``qp_step_p99_us``, ``qp_fastest_solver``, ``qp_fastest_step_median_us``,
         ``apf_step_median_us``, ``placo_step_median_us``, ``mink_step_median_us``, and a
-        ``details`` entry per run (min distance, max RCM error, constrained steps).
+        ``details`` entry per run: the judged minimum distance [m] (every capsule, brute
+        force) and maximum lateral RCM error [m], and the controller's count of
+        constrained and hold steps.
     """
     robot = RobotModel(panda_lap_description())
-    trocar = robot.description.trocar_in_base
     fixtures = bench_fixtures()
     n_steps, n_warm, n_probe = (800, 50, 150) if quick else (4000, 100, 400)
     details: dict[str, dict] = {}
-    run = lambda name, **kw: _time_controller(name, robot, fixtures, trocar, n_steps, n_warm, **kw)  # noqa: E731
+    judge = _Judge(robot, fixtures)
+
+    def run(name: str, n: int = n_steps, **overrides) -> dict:
+        return _time_controller(name, robot, fixtures, n, n_warm, judge, **overrides)
 
     details["qp (proxsuite)"] = run("qp", solver="proxsuite")
-    probes = {
-        s: _time_controller("qp", robot, fixtures, trocar, n_probe, n_warm, solver=s)["median_us"]
-        for s in qpsolvers.available_solvers
-    }
+    probes = {s: run("qp", n_probe, solver=s)["median_us"] for s in qpsolvers.available_solvers}
     fastest = min(probes, key=probes.get)
     details[f"qp ({fastest})"] = run("qp", solver=fastest)
     details["apf"] = run("apf")
     details["apf-guided"] = run("apf-guided")
-    details["placo"] = run("placo")
+    # placo's min-distance diagnostic is a second coal pass over every pair: timed apart.
+    details["placo"] = run("placo", compute_min_distance=False)
+    details["placo (+diagnostics)"] = run("placo")
     mink_solver = "daqp" if "daqp" in qpsolvers.available_solvers else fastest
-    details[f"mink ({mink_solver})"] = _time_mink(robot, fixtures, n_steps, n_warm, mink_solver)
+    details[f"mink ({mink_solver})"] = _time_mink(
+        robot, fixtures, n_steps, n_warm, judge, mink_solver
+    )
 
-    def pick(key: str, stat: str) -> float:
-        return details[key][stat]
-
-    result = {
-        "qp_step_median_us": pick("qp (proxsuite)", "median_us"),
-        "qp_step_p99_us": pick("qp (proxsuite)", "p99_us"),
-        "qp_fastest_solver": fastest,
-        "qp_fastest_step_median_us": pick(f"qp ({fastest})", "median_us"),
-        "qp_fastest_step_p99_us": pick(f"qp ({fastest})", "p99_us"),
-        "qp_solver_probe_median_us": probes,
-        "apf_step_median_us": pick("apf", "median_us"),
-        "apf_step_p99_us": pick("apf", "p99_us"),
-        "apf_guided_step_median_us": pick("apf-guided", "median_us"),
-        "apf_guided_step_p99_us": pick("apf-guided", "p99_us"),
-        "placo_step_median_us": pick("placo", "median_us"),
-        "placo_step_p99_us": pick("placo", "p99_us"),
-        "mink_solver": mink_solver,
-        "mink_step_median_us": pick(f"mink ({mink_solver})", "median_us"),
-        "mink_step_p99_us": pick(f"mink ({mink_solver})", "p99_us"),
-        "n_steps": n_steps,
-        "dt_s": DT_S,
-        "details": details,
+    stats = ("median", "p99")
+    runs = {
+        "qp": "qp (proxsuite)",
+        "qp_fastest": f"qp ({fastest})",
+        "apf": "apf",
+        "apf_guided": "apf-guided",
+        "placo": "placo",
+        "placo_diagnostics": "placo (+diagnostics)",
+        "mink": f"mink ({mink_solver})",
     }
+    result = {f"{k}_step_{s}_us": details[r][f"{s}_us"] for k, r in runs.items() for s in stats}
+    result.update(qp_fastest_solver=fastest, qp_solver_probe_median_us=probes)
+    result.update(mink_solver=mink_solver, n_steps=n_steps, dt_s=DT_S, details=details)
     _print_table(details, n_steps)
     if json_path is not None:
         with open(json_path, "w") as f:
@@ -252,13 +273,17 @@ def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
 
 def _print_table(details: dict[str, dict], n_steps: int) -> None:
     print(f"\ncontroller step, {n_steps} steps at 1 kHz (8 capsules x 5 fixtures x 100 faces)")
-    print(f"{'run':<22}{'median µs':>11}{'p99 µs':>10}{'min d mm':>10}{'rcm µm':>9}{'constr.':>9}")
+    print("min d, rcm: judged after every step (brute-force distances, vfix kinematics)")
+    head = ("run", "median µs", "p99 µs", "min d mm", "rcm µm", "constr.", "hold")
+    print(f"{head[0]:<22}" + "".join(f"{h:>10}" for h in head[1:]))
     for name, s in details.items():
-        min_d = s.get("min_distance_m", float("nan")) * 1e3
-        rcm = s.get("max_rcm_error_m", float("nan")) * 1e6
-        n_c = s.get("constrained_steps", float("nan"))
+        min_d, rcm, n_c, n_hold = (
+            float("nan") if s.get(k) is None else s[k]
+            for k in ("min_distance_m", "max_rcm_error_m", "constrained_steps", "fallback_steps")
+        )
+        cells = (s["median_us"], s["p99_us"], min_d * 1e3, rcm * 1e6)
         print(
-            f"{name:<22}{s['median_us']:>11.1f}{s['p99_us']:>10.1f}{min_d:>10.2f}{rcm:>9.1f}{n_c:>9.0f}"
+            f"{name:<22}" + "".join(f"{c:>10.1f}" for c in cells) + f"{n_c:>10.0f}{n_hold:>10.0f}"
         )
 
 
@@ -266,8 +291,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="800 steps instead of 4000")
     parser.add_argument("--json", default=None, help="write the results to this file")
-    args = parser.parse_args(argv)
-    run_controller_bench(args.json, quick=args.quick)
+    run_controller_bench((args := parser.parse_args(argv)).json, quick=args.quick)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,8 @@ Cases (seeded, reproducible):
   radius 4 mm) pivoting about a trocar 12 cm above a hull of 20 / 100 / 500 faces while
   its tip circles the hull 5-15 mm from its surface (tip speed ~5 cm/s), so the closest
   feature keeps moving over the hull; the shaft length inside the body changes each step.
-* ``whole_arm``: 8 capsules along an arm (radii 6 cm to 4 mm) swaying smoothly near 5
-  organ hulls of 100 faces each (S x M = 40 pairs).
+* ``whole_arm``: 8 capsules along an arm (radii 6 cm to 4 mm) swaying smoothly, the
+  instrument tip 1-2 cm from 5 organ hulls of 100 faces each (S x M = 40 pairs).
 
 Each backend runs the whole trajectory in order (the tracker relies on it); every query is
 timed with ``time.perf_counter_ns`` with the garbage collector disabled, the first query
@@ -53,7 +53,7 @@ def single_case(n_faces: int, steps: int, seed: int = 0):
     trocar = np.array([0.45, 0.02, 0.17])
     t = np.arange(steps) * DT_S
     phase = 2 * np.pi * 0.25 * t
-    gap = 0.04 + 0.005 * np.sin(2 * np.pi * 0.7 * t)
+    gap = 0.045 + 0.005 * np.sin(2 * np.pi * 0.7 * t)
     tip = np.stack(
         [0.45 + gap * np.cos(phase), gap * np.sin(phase), 0.05 + 0.01 * np.sin(2 * phase)], 1
     )
@@ -65,25 +65,25 @@ def whole_arm_case(steps: int, seed: int = 0):
     """8 arm capsules vs 5 organ hulls of 100 faces: (fixtures, segments, radii)."""
     rng = np.random.default_rng(seed)
     centers = [
-        (0.45, 0.09, 0.0),
-        (0.45, -0.09, 0.0),
-        (0.56, 0.0, -0.01),
-        (0.34, 0.0, -0.02),
-        (0.52, 0.11, -0.07),
+        (0.45, 0.06, 0.0),
+        (0.45, -0.06, 0.0),
+        (0.52, 0.0, -0.04),
+        (0.38, 0.0, -0.04),
+        (0.50, 0.08, -0.07),
     ]
     hulls = [_sphere_hull(rng, 100, c, (0.035, 0.03, 0.025)) for c in centers]
     chain = np.array([[0, 0, 0], [0, 0, 0.33], [0.05, 0, 0.55], [0.2, 0, 0.62],
                       [0.35, 0, 0.55], [0.42, 0, 0.45], [0.45, 0, 0.35], [0.45, 0, 0.25],
-                      [0.45, 0, 0.08]])  # fmt: skip
+                      [0.45, 0, 0.0]])  # fmt: skip
     weight = np.linspace(0.0, 1.0, len(chain))[:, None] ** 2
     segs = np.empty((steps, 8, 2, 3))
     for k in range(steps):
         t = k * DT_S
-        a = 0.15 * math.sin(2 * np.pi * 0.3 * t)
+        a = 0.05 * math.sin(2 * np.pi * 0.3 * t)
         rot = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
-        sway = np.array([0.03 * math.sin(2 * np.pi * 0.5 * t), 0.03 * math.cos(2 * np.pi * 0.4 * t),
-                         0.02 * math.sin(2 * np.pi * 0.7 * t)])  # fmt: skip
-        p = chain @ rot.T + weight * sway
+        w = 2 * np.pi * t
+        sway = [0.015 * math.sin(0.5 * w), 0.015 * math.cos(0.4 * w), 0.01 * math.sin(0.7 * w)]
+        p = chain @ rot.T + weight * np.array(sway)
         segs[k, :, 0], segs[k, :, 1] = p[:-1], p[1:]
     radii = np.array([0.06, 0.06, 0.05, 0.05, 0.04, 0.04, 0.03, 0.004])
     return _fixture_set(hulls), segs, radii
@@ -119,7 +119,7 @@ def _run_case(name: str, fixtures: FixtureSet, segs: np.ndarray, radii: np.ndarr
             out[f"{name}_coal_batch_median_us"] = float(np.median(ts)) / 1e3
             out[f"{name}_coal_batch_p99_us"] = float(np.percentile(ts, 99)) / 1e3
         eng = DistanceEngine(fixtures, backend, n_segments=segs.shape[1])
-        dist[backend] = np.array([eng.query(s, radii).distance for s in segs])
+        dist[backend] = np.array([eng.query(s, radii).distance.copy() for s in segs])
     out[f"{name}_min_distance_m"] = float(dist["brute"].min())
     return max(float(np.abs(dist[b] - dist["brute"]).max()) for b in BACKENDS)
 
@@ -140,7 +140,7 @@ def run_distance_bench(json_path: str | None, *, quick: bool = False) -> dict:
         ``agreement_max_abs_m`` (largest distance difference to brute over every step).
     """
     steps = 200 if quick else 4000
-    cases = [(f"single_{n}", lambda n=n: single_case(n, steps)) for n in (20, 100, 500)]
+    cases = [(f"single_{n}", lambda n=n: single_case(n, steps, seed=n)) for n in (20, 100, 500)]
     cases.append(("whole_arm", lambda: whole_arm_case(steps)))
     out: dict = {"steps": steps, "quick": quick, "cpu_count": os.cpu_count()}
     agreement = 0.0

@@ -13,7 +13,12 @@ from vfix.control.controller import ControlDiagnostics, Controller, ControlOutpu
 from vfix.control.placo_controller import PlacoController, PlacoParams
 from vfix.control.qp_filter import QPFilter
 from vfix.control.qp_params import QPFilterParams
-from vfix.control.rcm_tracking import RCMTrackingParams, RCMTrackingResult, rcm_tracking_qdot
+from vfix.control.rcm_tracking import (
+    RCMTracker,
+    RCMTrackingParams,
+    RCMTrackingResult,
+    rcm_tracking_qdot,
+)
 from vfix.control.registry import CONTROLLER_NAMES, controller_summary, make_controller
 
 __all__ = [
@@ -29,6 +34,7 @@ __all__ = [
     "PlacoParams",
     "QPFilter",
     "QPFilterParams",
+    "RCMTracker",
     "RCMTrackingParams",
     "RCMTrackingResult",
     "apf_forces",

@@ -12,7 +12,7 @@ Each cycle (Tang, Cao, Pan 2013, "Spatial motion constrained method design"):
    (:mod:`vfix.control.apf_forces`); their tip equivalents :math:`F/k` are summed to
    :math:`F_{tip}`, saturated at ``max_force_n`` and returned as the master force;
 3. the joints track :math:`v = v^* + K_a F_{tip}` with the RCM held
-   (:func:`vfix.control.rcm_tracking.rcm_tracking_qdot`). With the default
+   (:class:`vfix.control.rcm_tracking.RCMTracker`). With the default
    :math:`K_a = 0` the slave follows the operator exactly and the forces act only
    through the operator's hand, as in the paper; :math:`K_a > 0` [m/(N·s)] adds an
    admittance so the slave itself yields to the forces (no master in the loop).
@@ -32,7 +32,7 @@ import numpy as np
 
 from vfix.control.apf_forces import MIN_DISTANCE_M, MIN_LEVER_ARM_M, APFForces, _apf_forces
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
-from vfix.control.rcm_tracking import RCMTrackingParams, rcm_tracking_qdot
+from vfix.control.rcm_tracking import RCMTracker, RCMTrackingParams
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError
 from vfix.fixtures import FixtureSet
@@ -119,6 +119,9 @@ class APFController(Controller):
     Attributes:
         last_forces: The per-fixture :class:`APFForces` used in the last step (empty
             when no fixture is within :math:`d_{th}`).
+
+    The status is ``CONSTRAINED`` whenever a fixture is within :math:`d_{th}` (a force is
+    rendered), also with :math:`K_a = 0` where the joint command itself is unchanged.
     """
 
     name = "apf"
@@ -137,6 +140,7 @@ class APFController(Controller):
         self.engine = DistanceEngine(fixtures, backend=distance_backend)
         self._radii = robot.capsule_radii[[robot.shaft_index]].copy()
         self._segment = np.zeros((1, 2, 3))
+        self._tracker = RCMTracker(robot, self.params.tracking)
         self.last_forces: tuple[APFForces, ...] = ()
 
     def forces(self, v_tip_in_base: np.ndarray) -> tuple[np.ndarray, tuple[APFForces, ...], float]:
@@ -189,9 +193,7 @@ class APFController(Controller):
         f_tip, used, min_d = self.forces(v_des)
         self.last_forces = used
         v_cmd = v_des + p.admittance_gain * f_tip if p.admittance_gain > 0.0 else v_des
-        track = rcm_tracking_qdot(
-            self.robot, q, self.trocar_in_base, v_cmd, roll_rate, params=p.tracking
-        )
+        track = self._tracker.qdot(q, self.trocar_in_base, v_cmd, roll_rate)
         status = ControlStatus.CONSTRAINED if used else ControlStatus.OK
         diagnostics = ControlDiagnostics(
             active_constraints=len(used),

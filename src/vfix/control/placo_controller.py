@@ -73,13 +73,16 @@ class PlacoParams:
             lateral distance from the trocar can reach √2 times it).
         tracking_weight: Weight of the tip position task, > 0.
         roll_weight: Weight of the roll task (0: no roll task), >= 0.
-        compute_min_distance: Fill ``diagnostics.min_distance_m`` (one more coal pass).
+        compute_min_distance: Fill ``diagnostics.min_distance_m`` and
+            ``active_constraints`` (one more coal pass over every pair, placo does not
+            expose its own); without it they stay inf / 0 and the status is never
+            ``CONSTRAINED``.
     """
 
     capsules: tuple[str, ...] | None = None
     activation_distance_m: float = 0.04
     safety_distance_m: float = 0.001
-    rcm_band_m: float = 2e-5
+    rcm_band_m: float = 1e-6
     tracking_weight: float = 1.0
     roll_weight: float = 1e-3
     compute_min_distance: bool = True

@@ -35,6 +35,7 @@ import numpy as np
 import proxsuite
 import qpsolvers
 
+from vfix.control import qp_kernels
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.qp_kernels import assemble_cost, joint_bounds, max_violation, select_distance_rows
 from vfix.control.qp_params import QPFilterParams
@@ -120,6 +121,7 @@ class QPFilter(Controller):
             {min(self._n_band + c, self._n_in) for c in (2, 4, 8, 16)} | {self._n_in}
         )
         self._qps = {}
+        qp_kernels.warm_up()
         self.reset(None)
 
     # --- state --------------------------------------------------------------------------

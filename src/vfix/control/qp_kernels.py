@@ -172,3 +172,38 @@ def max_violation(x, C, lower, u, lb, ub, A, b, n_rows):  # pragma: no cover  (c
             c += A[i, j] * x[j]
         worst = max(worst, abs(c))
     return worst
+
+
+def _frozen_view(shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
+    """A read-only, non-contiguous array: the layout of the distance engine's results."""
+    base = np.zeros((*shape[:-1], 2 * shape[-1]), dtype=dtype)[..., ::2]
+    base.setflags(write=False)
+    return base
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel before the first control cycle, for
+    both contiguous-writable and read-only strided results (numba specialises on both)."""
+    n, S, M = 2, 1, 1
+    for z3, d in (
+        (np.zeros((S, M, 3)), np.ones((S, M))),
+        (_frozen_view((S, M, 3)), _frozen_view((S, M))),
+    ):
+        i2 = np.zeros((S, M), np.int64)
+        select_distance_rows(
+            d, z3, z3, z3, i2, i2, np.zeros((S, 2, 3)), np.ones(S),
+            np.full((S, M), -1, np.int64), np.zeros((S, M, 3)), np.zeros((S, M)),
+            i2.copy(), np.zeros((S, M, 3)), np.zeros((S, M)),
+            0.5, 0.0, 1.0, 1, 1, np.zeros((6, n)), np.ones((S, n)), np.zeros(S, np.int64),
+            np.zeros((1, n)), np.zeros(1), np.zeros(1, np.int64), np.zeros(1, np.int64),
+            np.zeros(1, np.int64),
+        )  # fmt: skip
+    e = np.zeros(n)
+    assemble_cost(
+        np.zeros((3, n)), e, np.zeros((2, n)), np.zeros(2), np.zeros(3), 0.0, e, e,
+        1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, np.zeros((n, n)), np.zeros(n),
+    )  # fmt: skip
+    joint_bounds(e, e - 1, e + 1, e + 1, e, 0.0, 1.0, 1.0, e.copy(), e.copy(), e.copy(), e.copy())
+    max_violation(
+        e, np.zeros((1, n)), np.zeros(1), np.zeros(1), e, e, np.zeros((0, n)), np.zeros(0), 1
+    )

@@ -11,9 +11,11 @@ If the axis touches or enters :math:`P` (distance below :data:`CONTACT_DISTANCE`
 endpoint strictly inside every face plane) the signed distance is
 :math:`-\delta - r` with the separating-axis depth :math:`\delta` of ``penetration.py``.
 
-The per-pair helpers here (:func:`full_search`, :func:`write_separated`,
-:func:`solve_pair`) are shared with the tracker, so both backends produce bit-identical
-answers whenever they pick the same closest face.
+The per-pair helpers here are shared with the tracker, so both backends produce identical
+answers whenever they pick the same closest face. Kernels take the pack's ``X``/``G``
+arrays (see ``packed_fixtures.py``) and write ``fout`` (S, M, 10): distance [m], point on
+segment, point on fixture, normal (columns 0, 1:4, 4:7, 7:10); ``ftype`` (S, M) int8;
+``iout`` (S, M, 3): local feature index, then the tracker's state (type, ID).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from functools import partial
 import numpy as np
 from numba import njit
 
-from vfix.distance.packed_fixtures import PackedFixtures, unpack
+from vfix.distance.packed_fixtures import PackedFixtures, fixture_row, n_fixtures, point
 from vfix.distance.penetration import most_aligned_face, segment_depth
 from vfix.geometry.closest_points import TRI_FACE, TRI_VERTEX_A, segment_triangle
 
@@ -50,90 +52,97 @@ def inputs_ok(seg, radii):
 
 
 @njit(cache=True)
-def triangle_distance(a, b, f, V, tri, nrm):
-    """:func:`segment_triangle` of segment ``[a, b]`` and global face ``f``."""
-    i, j, k = tri[f, 0], tri[f, 1], tri[f, 2]
+def triangle_distance(a, b, f, X, G):
+    """:func:`segment_triangle` of segment ``[a, b]`` and face ID ``f``."""
     return segment_triangle(
-        a,
-        b,
-        (V[i, 0], V[i, 1], V[i, 2]),
-        (V[j, 0], V[j, 1], V[j, 2]),
-        (V[k, 0], V[k, 1], V[k, 2]),
-        (nrm[f, 0], nrm[f, 1], nrm[f, 2]),
+        a, b, point(X, G[f, 0]), point(X, G[f, 1]), point(X, G[f, 2]), point(X, f)
     )
 
 
 @njit(cache=True)
-def full_search(a, b, m, V, tri, nrm, off, face_ptr, cull, best):
+def full_search(a, b, m, X, G, cull, best):
     r"""Closest face of fixture ``m`` to segment ``[a, b]`` over all its faces.
 
     With ``cull`` false this is the paper's traversal (every face, five candidates). With
     ``cull`` true two exact tests skip faces (used by the tracker's fallback): a face with
     both endpoints strictly outside its plane cannot beat ``best`` if
-    :math:`\min(h_a, h_b)^2 \ge` ``best``; a face with both endpoints on or behind its
+    :math:`\min(h_a, h_b)^2 \ge` ``best``; a face with both endpoints strictly behind its
     plane cannot hold the closest point of a separated segment (the outward normal
     :math:`p - x` lies in the normal cone of the closest feature, so some face of that
-    feature has :math:`p` strictly outside). Penetration is still detected: a crossing
-    face has endpoints on both sides, and ``height`` covers a segment fully inside.
+    feature has :math:`p` strictly outside). Penetration is still detected: the face
+    where the segment enters has an endpoint on or above its plane, and ``height`` covers
+    a segment strictly inside.
 
     Args:
-        best: Initial bound on the squared distance [m^2] (``inf`` for none); only faces
-            strictly closer replace it.
+        best: Bound on the squared distance [m^2] to beat (``inf`` for none).
 
     Returns:
         ``(d2, s, x, face, feat, height)``: squared axis distance [m^2] (``best`` and face
-        -1 if nothing beat the bound), segment parameter, witness on the fixture, global
-        face, its local feature code, and :math:`\max_f n_f \cdot a - o_f` [m] (negative
-        iff ``a`` is strictly inside).
+        -1 if nothing beat the bound), segment parameter, witness on the fixture, face ID,
+        its local feature code, and :math:`\max_f n_f \cdot a - o_f` [m] (negative iff
+        ``a`` is strictly inside).
     """
     bs = 0.0
     bx = (0.0, 0.0, 0.0)
     bf = -1
     bfeat = TRI_FACE
     height = -math.inf
-    for f in range(face_ptr[m], face_ptr[m + 1]):
-        ha = nrm[f, 0] * a[0] + nrm[f, 1] * a[1] + nrm[f, 2] * a[2] - off[f]
+    row = fixture_row(G, m)
+    for f in range(G[row, 2], G[row, 3]):
+        ha = X[f, 0] * a[0] + X[f, 1] * a[1] + X[f, 2] * a[2] - X[f, 3]
         height = max(height, ha)
         if cull:
-            hb = nrm[f, 0] * b[0] + nrm[f, 1] * b[1] + nrm[f, 2] * b[2] - off[f]
-            if ha <= 0.0 and hb <= 0.0:
+            hb = X[f, 0] * b[0] + X[f, 1] * b[1] + X[f, 2] * b[2] - X[f, 3]
+            if ha < 0.0 and hb < 0.0:  # strict: a face touched at an endpoint stays
                 continue
             if ha > 0.0 and hb > 0.0 and min(ha, hb) ** 2 >= best:
                 continue
-        d2, s, x, feat = triangle_distance(a, b, f, V, tri, nrm)
+        d2, s, x, feat = triangle_distance(a, b, f, X, G)
         if d2 < best:
             best, bs, bx, bf, bfeat = d2, s, x, f, feat
     return best, bs, bx, bf, bfeat, height
 
 
 @njit(cache=True)
-def global_feature(f, feat, tri, face_edges):
-    """Map face ``f`` + local feature code to ``(type, global index)``."""
+def global_feature(f, feat, G):
+    """Face ID ``f`` + local feature code -> ``(type, ID)``."""
     if feat == TRI_FACE:
         return FACE, f
     if feat < TRI_VERTEX_A:
-        return EDGE, face_edges[f, feat - 1]
-    return VERTEX, tri[f, feat - TRI_VERTEX_A]
+        return EDGE, G[f, 2 + feat]  # face_edges are columns 3-5, codes 1-3
+    return VERTEX, G[f, feat - TRI_VERTEX_A]
 
 
 @njit(cache=True)
-def local_index(gtype, g, m, vert_ptr, face_ptr, edge_ptr):
-    """Global feature index -> index local to fixture ``m``."""
+def local_index(gtype, g, m, G):
+    """Feature ID -> index local to fixture ``m``'s hull."""
+    row = fixture_row(G, m)
     if gtype == EDGE:
-        return g - edge_ptr[m]
+        return g - G[row, 4]
     if gtype == VERTEX:
-        return g - vert_ptr[m]
-    return g - face_ptr[m]
+        return g - G[row, 0]
+    return g - G[row, 2]
 
 
 @njit(cache=True)
-def write_separated(i, m, a, b, r, d2, s, x, gtype, g, n, geo, out):
-    """Write a separated pair: ``n`` is the unit normal from the capsule to the fixture.
+def separated_normal(a, b, s, x, gtype, g, X):
+    """Normal capsule -> fixture: exact ``-n_f`` on a face, else the witness direction.
 
-    ``out = (fout, ftype, iout)``; ``fout[i, m]`` holds distance [m], point on segment,
-    point on fixture and normal (columns 0, 1:4, 4:7, 7:10), ``iout[i, m, 0]`` the local
-    feature index.
+    The witness direction is normalised by its own length, not ``sqrt(d2)``: at contact
+    distances (1e-11 m) their round-off differs by 1e-7 relative.
     """
+    if gtype == FACE:
+        return (-X[g, 0], -X[g, 1], -X[g, 2])
+    v0 = x[0] - (a[0] + s * (b[0] - a[0]))
+    v1 = x[1] - (a[1] + s * (b[1] - a[1]))
+    v2 = x[2] - (a[2] + s * (b[2] - a[2]))
+    inv = 1.0 / math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    return (v0 * inv, v1 * inv, v2 * inv)
+
+
+@njit(cache=True)
+def write_separated(i, m, a, b, r, d2, s, x, gtype, g, n, G, out):
+    """Write a separated pair; ``n`` is the unit normal from the capsule to the fixture."""
     fout, ftype, iout = out
     fout[i, m, 0] = math.sqrt(d2) - r
     for k in range(3):
@@ -141,50 +150,32 @@ def write_separated(i, m, a, b, r, d2, s, x, gtype, g, n, geo, out):
         fout[i, m, 4 + k] = x[k]
         fout[i, m, 7 + k] = n[k]
     ftype[i, m] = gtype
-    iout[i, m, 0] = local_index(gtype, g, m, geo[11], geo[12], geo[13])
+    iout[i, m, 0] = local_index(gtype, g, m, G)
 
 
 @njit(cache=True)
-def separated_normal(a, b, s, x, d2, gtype, g, nrm):
-    """Normal capsule -> fixture: exact ``-n_f`` on a face, else the witness direction."""
-    if gtype == FACE:
-        return (-nrm[g, 0], -nrm[g, 1], -nrm[g, 2])
-    inv = 1.0 / math.sqrt(d2)
-    return (
-        (x[0] - a[0] - s * (b[0] - a[0])) * inv,
-        (x[1] - a[1] - s * (b[1] - a[1])) * inv,
-        (x[2] - a[2] - s * (b[2] - a[2])) * inv,
-    )
-
-
-@njit(cache=True)
-def solve_pair(i, m, a, b, r, geo, out, cull, best, s0, x0, f0, feat0):
+def solve_pair(i, m, a, b, r, X, G, out, cull, best, s0, x0, f0, feat0):
     """Full search of pair (i, m), penetration included; writes ``out``.
 
     Args:
         cull: Skip faces that provably cannot win (see :func:`full_search`).
         best, s0, x0, f0, feat0: A known candidate (squared distance [m^2], segment
-            parameter, witness, global face, local feature) the search must beat;
-            ``best = inf`` for none.
+            parameter, witness, face ID, local feature) to beat; ``best = inf`` for none.
 
     Returns:
-        ``(type, global index)`` of the closest feature (``PENETRATING, -1`` on contact).
+        ``(type, ID)`` of the closest feature (``PENETRATING, -1`` on contact).
     """
-    V, tri, nrm, off, edges, edge_faces, face_edges = geo[:7]
-    face_ptr, edge_ptr = geo[12], geo[13]
-    d2, s, x, f, feat, height = full_search(a, b, m, V, tri, nrm, off, face_ptr, cull, best)
+    d2, s, x, f, feat, height = full_search(a, b, m, X, G, cull, best)
     if f < 0:
         s, x, f, feat = s0, x0, f0, feat0
-    if d2 > CONTACT_D2 and height >= 0.0:
-        gtype, g = global_feature(f, feat, tri, face_edges)
-        n = separated_normal(a, b, s, x, d2, gtype, g, nrm)
-        write_separated(i, m, a, b, r, d2, s, x, gtype, g, n, geo, out)
+    if d2 > CONTACT_D2 and height >= 0.0 and f >= 0:
+        gtype, g = global_feature(f, feat, G)
+        n = separated_normal(a, b, s, x, gtype, g, X)
+        write_separated(i, m, a, b, r, d2, s, x, gtype, g, n, G, out)
         return gtype, g
-    depth, n_out, s, face = segment_depth(
-        a, b, m, V, nrm, off, edges, edge_faces, face_ptr, edge_ptr
-    )
+    depth, n_out, s, face = segment_depth(a, b, m, X, G)
     if face < 0:
-        face = most_aligned_face(n_out, m, nrm, face_ptr)
+        face = most_aligned_face(n_out, m, X, G)
     fout, ftype, iout = out
     fout[i, m, 0] = -depth - r
     for k in range(3):
@@ -193,19 +184,17 @@ def solve_pair(i, m, a, b, r, geo, out, cull, best, s0, x0, f0, feat0):
         fout[i, m, 4 + k] = p + depth * n_out[k]  # q = p + d_axis * normal, d_axis = -depth
         fout[i, m, 7 + k] = -n_out[k]
     ftype[i, m] = PENETRATING
-    iout[i, m, 0] = face - face_ptr[m]
+    iout[i, m, 0] = local_index(FACE, face, m, G)
     return PENETRATING, -1
 
 
 @njit(cache=True)
-def brute_kernel(fblob, iblob, fout, ftype, iout, seg, radii):
+def brute_kernel(X, G, fout, ftype, iout, seg, radii):
     """All (S, M) pairs by the paper's full traversal; writes the outputs.
 
     Args:
-        fblob, iblob: :class:`~vfix.distance.packed_fixtures.PackedFixtures` buffers.
-        fout: (S, M, 10) distance, point on segment, point on fixture, normal.
-        ftype: (S, M) int8 feature type.
-        iout: (S, M, 3) int64: local feature index, then the tracker's state.
+        X, G: :class:`~vfix.distance.packed_fixtures.PackedFixtures` arrays.
+        fout, ftype, iout: Output buffers (see the module docstring).
         seg: (S, 2, 3) segment endpoints [m]. radii: (S,) capsule radii [m].
 
     Returns:
@@ -213,22 +202,20 @@ def brute_kernel(fblob, iblob, fout, ftype, iout, seg, radii):
     """
     if not inputs_ok(seg, radii):
         return -1
-    geo = unpack(fblob, iblob)
     out = (fout, ftype, iout)
-    n_fix = geo[11].shape[0] - 1
     for i in range(seg.shape[0]):
         a = (seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2])
         b = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
-        for m in range(n_fix):
-            solve_pair(i, m, a, b, radii[i], geo, out, False, math.inf, 0.0, a, -1, 0)
+        for m in range(n_fixtures(G)):
+            solve_pair(i, m, a, b, radii[i], X, G, out, False, math.inf, 0.0, a, -1, 0)
     return 0
 
 
 def empty_outputs(n_seg: int, n_fix: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Result buffers ``fout (S, M, 10)``, ``ftype (S, M) int8``, ``iout (S, M, 3) int64``.
 
-    ``iout[..., 0]`` is the feature index; ``iout[..., 1:]`` the tracker state (feature
-    type, global index), -1 = unknown, so fresh buffers make the tracker search in full.
+    ``iout[..., 1:]`` is the tracker state (feature type, ID); type -1 = unknown, so fresh
+    buffers make the tracker search every pair in full.
     """
     iout = np.zeros((n_seg, n_fix, 3), dtype=np.int64)
     iout[:, :, 1] = -1
@@ -245,4 +232,4 @@ class BruteBackend:
 
     def bind(self, fout: np.ndarray, ftype: np.ndarray, iout: np.ndarray):
         """``run(seg, radii) -> int`` writing into these buffers (0, or -1 on bad input)."""
-        return partial(brute_kernel, self.packed.fblob, self.packed.iblob, fout, ftype, iout)
+        return partial(brute_kernel, self.packed.X, self.packed.G, fout, ftype, iout)

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from vfix.distance.brute import CONTACT_DISTANCE, EDGE, FACE, PENETRATING, VERTEX, inputs_ok
-from vfix.distance.packed_fixtures import PackedFixtures, unpack
+from vfix.distance.packed_fixtures import PackedFixtures, fixture_row
 from vfix.distance.penetration import most_aligned_face
 from vfix.errors import BackendNotInstalledError, DistanceError
 
@@ -41,13 +41,18 @@ SUPPORT_TOL = 1e-9
 
 
 @njit(cache=True)
-def capsule_configuration(seg, q, half):
+def capsule_configuration(seg, radii, q, half, shape_now, changed):
     r"""Free-flyer configuration ``q`` (7 S) and half lengths [m] of the capsules.
 
     The quaternion turns z onto :math:`u = (b - a) / \lVert b - a \rVert`:
     :math:`(x, y, z, w) \propto (-u_y, u_x, 0, 1 + u_z)`, a half turn about x when
-    :math:`u = -z`, identity for a zero-length segment.
+    :math:`u = -z`, identity for a zero-length segment. ``changed[i]`` is set where
+    (radius, half length) differs from ``shape_now[i]`` (what coal's capsule holds).
+
+    Returns:
+        The number of capsules whose shape must be updated in coal.
     """
+    n_changed = 0
     for i in range(seg.shape[0]):
         d0 = seg[i, 1, 0] - seg[i, 0, 0]
         d1 = seg[i, 1, 1] - seg[i, 0, 1]
@@ -68,10 +73,13 @@ def capsule_configuration(seg, q, half):
         q[7 * i + 4] = y / nq
         q[7 * i + 5] = z / nq
         q[7 * i + 6] = w / nq
+        changed[i] = shape_now[i, 0] != radii[i] or shape_now[i, 1] != half[i]
+        n_changed += changed[i]
+    return n_changed
 
 
 @njit(cache=True)
-def classify_features(radii, fblob, iblob, fout, ftype, iout):
+def classify_features(radii, X, G, fout, ftype, iout):
     r"""Fill ``ftype``/``iout[..., 0]`` from coal's witness and normal in ``fout``.
 
     The closest feature of a separated pair is the support set of
@@ -79,41 +87,38 @@ def classify_features(radii, fblob, iblob, fout, ftype, iout):
     best aligned with :math:`n_{out}`). Penetrating pairs report the face most aligned
     with :math:`n_{out}`.
     """
-    geo = unpack(fblob, iblob)
-    V, nrm, edges = geo[0], geo[2], geo[4]
-    vert_ptr, face_ptr, edge_ptr = geo[11], geo[12], geo[13]
     for i in range(fout.shape[0]):
         for m in range(fout.shape[1]):
+            row = fixture_row(G, m)
             n_out = (-fout[i, m, 7], -fout[i, m, 8], -fout[i, m, 9])
             if fout[i, m, 0] + radii[i] <= CONTACT_DISTANCE:
                 ftype[i, m] = PENETRATING
-                iout[i, m, 0] = most_aligned_face(n_out, m, nrm, face_ptr) - face_ptr[m]
+                iout[i, m, 0] = most_aligned_face(n_out, m, X, G) - G[row, 2]
                 continue
             h = -math.inf
-            for v in range(vert_ptr[m], vert_ptr[m + 1]):
-                h = max(h, n_out[0] * V[v, 0] + n_out[1] * V[v, 1] + n_out[2] * V[v, 2])
-            count = 0
-            first, second = -1, -1
-            for v in range(vert_ptr[m], vert_ptr[m + 1]):
-                if n_out[0] * V[v, 0] + n_out[1] * V[v, 1] + n_out[2] * V[v, 2] >= h - SUPPORT_TOL:
+            for v in range(G[row, 0], G[row, 1]):
+                h = max(h, n_out[0] * X[v, 0] + n_out[1] * X[v, 1] + n_out[2] * X[v, 2])
+            count, first, second = 0, -1, -1
+            for v in range(G[row, 0], G[row, 1]):
+                if n_out[0] * X[v, 0] + n_out[1] * X[v, 1] + n_out[2] * X[v, 2] >= h - SUPPORT_TOL:
                     count += 1
                     if count == 1:
                         first = v
                     elif count == 2:
                         second = v
             if count == 1:
-                ftype[i, m], iout[i, m, 0] = VERTEX, first - vert_ptr[m]
+                ftype[i, m], iout[i, m, 0] = VERTEX, first - G[row, 0]
                 continue
             if count == 2:
-                for e in range(edge_ptr[m], edge_ptr[m + 1]):
-                    if edges[e, 0] == min(first, second) and edges[e, 1] == max(first, second):
-                        ftype[i, m], iout[i, m, 0] = EDGE, e - edge_ptr[m]
+                for e in range(G[row, 4], G[row, 5]):
+                    if G[e, 0] == min(first, second) and G[e, 1] == max(first, second):
+                        ftype[i, m], iout[i, m, 0] = EDGE, e - G[row, 4]
                         break
                 else:
                     count = 3  # not an edge (round-off): report the face
             if count >= 3:
                 ftype[i, m] = FACE
-                iout[i, m, 0] = most_aligned_face(n_out, m, nrm, face_ptr) - face_ptr[m]
+                iout[i, m, 0] = most_aligned_face(n_out, m, X, G) - G[row, 2]
 
 
 def _import() -> tuple[object, object]:
@@ -149,7 +154,7 @@ class CoalBackend:
             pts = coal.StdVec_Vec3s()
             for v in np.asarray(hull.vertices, dtype=np.float64):
                 pts.append(v.copy())
-            self._convexes.append(coal.Convex.convexHull(pts, True, ""))
+            self._convexes.append(coal.Convex.convexHull(pts, True, "Qt"))
         self._n_seg = -1
 
     def _build(self, n_seg: int) -> None:
@@ -161,6 +166,7 @@ class CoalBackend:
         self._q = np.zeros(7 * n_seg)
         self._half = np.zeros(n_seg)
         self._shape_now = np.full((n_seg, 2), -1.0)  # (radius, halfLength) set in coal
+        self._changed = np.zeros(n_seg, dtype=np.bool_)
         self._capsules = [cap for chunk in self._chunks for cap in chunk[5]]
         self._n_seg = n_seg
 
@@ -201,11 +207,9 @@ class CoalBackend:
         """Place the capsules and run coal on all pairs (the batched C++ part only)."""
         if seg.shape[0] != self._n_seg:
             self._build(seg.shape[0])
-        capsule_configuration(seg, self._q, self._half)
-        now = self._shape_now
-        changed = (now[:, 0] != radii) | (now[:, 1] != self._half)
-        if changed.any():  # rigid links: only on the first call or a new tool
-            for s in np.flatnonzero(changed):
+        now, changed = self._shape_now, self._changed
+        if capsule_configuration(seg, radii, self._q, self._half, now, changed):
+            for s in np.flatnonzero(changed):  # rigid links: first call, or a new insertion
                 cap = self._capsules[s]
                 cap.radius = float(radii[s])
                 cap.halfLength = float(self._half[s])
@@ -239,5 +243,5 @@ class CoalBackend:
                         f"coal returned distance {d} for capsule {s} and fixture "
                         f"{self.packed.names[m]!r}; try the 'brute' backend."
                     )
-        classify_features(radii, self.packed.fblob, self.packed.iblob, fout, ftype, iout)
+        classify_features(radii, self.packed.X, self.packed.G, fout, ftype, iout)
         return 0

@@ -128,31 +128,29 @@ class DistanceEngine:
         if self._fixtures.version != self._version:
             self._rebuild()
         seg, r = segments, radii
-        # Hot path: the kernels take float64 C-contiguous writeable arrays as they are
-        # (anything else would make numba compile a new specialisation); copy otherwise.
-        if type(seg) is not np.ndarray or seg.dtype is not _F64 or not _plain(seg):
+        # Hot path: the kernels take float64, C-contiguous, aligned, writeable arrays as they
+        # are (``flags.carray``); anything else would make numba compile a new
+        # specialisation in the loop, so it is copied instead.
+        if type(seg) is not np.ndarray or seg.dtype is not _F64 or not seg.flags.carray:
             seg = _as_input(seg)
-        if type(r) is not np.ndarray or r.dtype is not _F64 or not _plain(r):
+        if type(r) is not np.ndarray or r.dtype is not _F64 or not r.flags.carray:
             r = _as_input(r)
         shape = seg.shape
-        n = shape[0] if len(shape) == 3 else -1
-        if shape[1:] != (2, 3) or r.shape != (n,):
+        if len(shape) != 3 or shape[1] != 2 or shape[2] != 3 or r.shape != shape[:1]:
             raise InvalidInputError(
                 f"segments must be (S, 2, 3) and radii (S,) [m], got {shape} and {r.shape}."
             )
-        if n != self._n_seg:
-            self._allocate(n)
+        if shape[0] != self._n_seg:
+            self._allocate(shape[0])
         f = self._run(seg, r)
-        if f < 0:
-            raise _bad_values(seg, r)
-        self.last_fallback_count = f
-        self.fallback_count += f
+        if f:
+            if f < 0:
+                raise _bad_values(seg, r)
+            self.last_fallback_count = f
+            self.fallback_count += f
+        else:
+            self.last_fallback_count = 0
         return self._result
-
-
-def _plain(x: np.ndarray) -> bool:
-    flags = x.flags
-    return flags.c_contiguous and flags.writeable
 
 
 def _as_input(x: ArrayLike) -> NDArray[np.float64]:

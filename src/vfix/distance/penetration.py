@@ -10,8 +10,8 @@ Minkowski difference :math:`P \ominus S = P + (-S)` (what EPA computes):
 Every direction gives an upper bound (the supporting plane of :math:`P \ominus S` in
 direction :math:`n` is at distance :math:`h(n)` from the origin), and the minimum is
 attained at a facet normal of :math:`P \ominus S`: a face normal of :math:`P`, or
-:math:`\pm (b - a) \times e` for an edge :math:`e` of :math:`P`, oriented outward (away
-from the centroid). So the minimum over those candidates is exact. Translating the
+:math:`\pm (b - a) \times e` for an edge :math:`e` of :math:`P`, oriented outward (into
+the edge's normal cone). So the minimum over those candidates is exact. Translating the
 segment by :math:`\delta n` makes it touch :math:`P`; the capsule's signed distance is
 :math:`-\delta - r`.
 """
@@ -22,9 +22,10 @@ import math
 
 from numba import njit
 
+from vfix.distance.packed_fixtures import fixture_row, point
 from vfix.geometry.closest_points import _cross, _dot, _sub, segment_segment
 
-#: Edge axes with :math:`\\sin^2` of the segment-edge angle below this are skipped: the
+#: Edge axes with :math:`\sin^2` of the segment-edge angle below this are skipped: the
 #: facet they span degenerates and the adjacent face normals already bound it.
 PARALLEL_SIN2 = 1e-20
 #: Slack of the normal-cone test (sine); an axis this close to the cone has
@@ -35,7 +36,7 @@ TIE_HEIGHT = 1e-12
 
 
 @njit(cache=True)
-def segment_depth(a, b, m, V, nrm, off, edges, edge_faces, face_ptr, edge_ptr):
+def segment_depth(a, b, m, X, G):
     r"""Penetration depth of segment ``[a, b]`` in fixture ``m`` and its escape direction.
 
     An edge axis :math:`n = \pm (b - a) \times e` is a facet normal of
@@ -49,7 +50,7 @@ def segment_depth(a, b, m, V, nrm, off, edges, edge_faces, face_ptr, edge_ptr):
         separated along the best axis), the unit outward escape direction ``n_out``
         (3-tuple), the segment parameter of the deepest point (a face axis picks the
         deeper endpoint, the midpoint on a tie; an edge axis the point closest to the
-        edge) and the global face of the axis, or -1 for an edge axis.
+        edge) and the face ID of the axis, or -1 for an edge axis.
     """
     d = _sub(b, a)
     dd = _dot(d, d)
@@ -57,24 +58,21 @@ def segment_depth(a, b, m, V, nrm, off, edges, edge_faces, face_ptr, edge_ptr):
     bn = (0.0, 0.0, 1.0)
     bface = -1
     bedge = -1
-    for f in range(face_ptr[m], face_ptr[m + 1]):
-        n = (nrm[f, 0], nrm[f, 1], nrm[f, 2])
-        depth = off[f] - min(_dot(n, a), _dot(n, b))
+    row = fixture_row(G, m)
+    for f in range(G[row, 2], G[row, 3]):
+        n = point(X, f)
+        depth = X[f, 3] - min(_dot(n, a), _dot(n, b))
         if depth < best:
             best, bn, bface = depth, n, f
-    for e in range(edge_ptr[m], edge_ptr[m + 1]):
-        i0 = edges[e, 0]
-        v0 = (V[i0, 0], V[i0, 1], V[i0, 2])
-        i1 = edges[e, 1]
-        ev = (V[i1, 0] - v0[0], V[i1, 1] - v0[1], V[i1, 2] - v0[2])
+    for e in range(G[row, 4], G[row, 5]):
+        v0 = point(X, G[e, 0])
+        ev = _sub(point(X, G[e, 1]), v0)
         x = _cross(d, ev)
         xx = _dot(x, x)
         if xx <= PARALLEL_SIN2 * dd * _dot(ev, ev) or xx == 0.0:
             continue
-        f1 = edge_faces[e, 0]
-        f2 = edge_faces[e, 1]
-        n1 = (nrm[f1, 0], nrm[f1, 1], nrm[f1, 2])
-        n2 = (nrm[f2, 0], nrm[f2, 1], nrm[f2, 2])
+        n1 = point(X, G[e, 2])
+        n2 = point(X, G[e, 3])
         c = _cross(n1, n2)
         cc = math.sqrt(_dot(c, c))
         if cc <= CONE_TOL:  # flat edge between coplanar faces: the face axis covers it
@@ -89,11 +87,7 @@ def segment_depth(a, b, m, V, nrm, off, edges, edge_faces, face_ptr, edge_ptr):
         if depth < best:
             best, bn, bface, bedge = depth, n, -1, e
     if bedge >= 0:
-        i0 = edges[bedge, 0]
-        i1 = edges[bedge, 1]
-        _, s, _ = segment_segment(
-            a, b, (V[i0, 0], V[i0, 1], V[i0, 2]), (V[i1, 0], V[i1, 1], V[i1, 2])
-        )
+        _, s, _ = segment_segment(a, b, point(X, G[bedge, 0]), point(X, G[bedge, 1]))
     else:
         hd = _dot(bn, d)
         s = 0.5 if abs(hd) <= TIE_HEIGHT else (1.0 if hd < 0.0 else 0.0)
@@ -101,12 +95,13 @@ def segment_depth(a, b, m, V, nrm, off, edges, edge_faces, face_ptr, edge_ptr):
 
 
 @njit(cache=True)
-def most_aligned_face(n_out, m, nrm, face_ptr):
-    """Global face of fixture ``m`` whose outward normal is closest to ``n_out``."""
+def most_aligned_face(n_out, m, X, G):
+    """Face ID of fixture ``m`` whose outward normal is closest to ``n_out``."""
+    row = fixture_row(G, m)
     best = -math.inf
-    bf = face_ptr[m]
-    for f in range(face_ptr[m], face_ptr[m + 1]):
-        c = nrm[f, 0] * n_out[0] + nrm[f, 1] * n_out[1] + nrm[f, 2] * n_out[2]
+    bf = G[row, 2]
+    for f in range(G[row, 2], G[row, 3]):
+        c = X[f, 0] * n_out[0] + X[f, 1] * n_out[1] + X[f, 2] * n_out[2]
         if c > best:
             best, bf = c, f
     return bf

@@ -17,8 +17,11 @@ edges), so the check proves :math:`\max_P n \cdot y = n \cdot x`, and since :mat
 is the closest point of the segment to :math:`x`, the segment lies beyond the plane:
 :math:`d(S, P) \ge n \cdot (p - x) = \lVert p - x \rVert`. The answer is exact.
 
-When the certificate fails, on contact or penetration, on the first call and after the
-fixture set changed, the pair falls back to the full search of ``brute.py`` (counted).
+Before the triangles, the previous vertex or edge itself is tried and certified (the
+common case costs one point-segment distance). When the certificate fails, on contact or
+penetration, on the first call and after the fixture set changed, the pair falls back to
+the full search of ``brute.py``, exactly culled and seeded with the local candidate
+(counted in ``DistanceEngine.fallback_count``).
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from vfix.distance.brute import (
     triangle_distance,
     write_separated,
 )
-from vfix.distance.packed_fixtures import PackedFixtures, unpack
+from vfix.distance.packed_fixtures import PackedFixtures, n_fixtures, point
 from vfix.geometry.closest_points import point_segment, segment_segment
 
 #: Certificate slack [m]: a neighbour may rise this far above the separating plane
@@ -53,82 +56,85 @@ UNKNOWN = -1
 
 
 @njit(cache=True)
-def _certified(n, x, gtype, g, V, tri, edges, vn_ptr, vn_idx):
+def _certified(n, x, gtype, g, X, G):
     """True iff no neighbour of the feature's vertices is above the plane (n, x)."""
     hx = n[0] * x[0] + n[1] * x[1] + n[2] * x[2] + CERT_EPS
     count = 3 if gtype == FACE else (2 if gtype == EDGE else 1)
     for j in range(count):
-        if gtype == FACE:
-            v = tri[g, j]
-        elif gtype == EDGE:
-            v = edges[g, j]
-        else:
-            v = g
-        for k in range(vn_ptr[v], vn_ptr[v + 1]):
-            w = vn_idx[k]
-            if n[0] * V[w, 0] + n[1] * V[w, 1] + n[2] * V[w, 2] > hx:
+        v = g if gtype == VERTEX else G[g, j]  # a face's / an edge's vertices: columns 0-2
+        for k in range(G[v, 2], G[v, 3]):
+            w = G[k, 1]
+            if n[0] * X[w, 0] + n[1] * X[w, 1] + n[2] * X[w, 2] > hx:
                 return False
     return True
 
 
 @njit(cache=True)
-def _local_best(a, b, t, g, V, tri, nrm, edge_faces, vf_ptr, vf_idx):
+def _local_best(a, b, t, g, X, G):
     """Closest candidate triangle around feature (t, g): (d2, s, x, face, local feature)."""
     if t == FACE:
-        d2, s, x, feat = triangle_distance(a, b, g, V, tri, nrm)
+        d2, s, x, feat = triangle_distance(a, b, g, X, G)
         return d2, s, x, g, feat
-    if t == EDGE:
-        lo, hi = 0, 2
-    else:
-        lo, hi = vf_ptr[g], vf_ptr[g + 1]
+    lo, hi = (2, 4) if t == EDGE else (G[g, 0], G[g, 1])
     best = math.inf
     bs = 0.0
     bx = (0.0, 0.0, 0.0)
     bf = -1
     bfeat = 0
     for k in range(lo, hi):
-        f = edge_faces[g, k] if t == EDGE else vf_idx[k]
-        d2, s, x, feat = triangle_distance(a, b, f, V, tri, nrm)
+        f = G[g, k] if t == EDGE else G[k, 0]  # an edge's faces, or a vertex's CSR rows
+        d2, s, x, feat = triangle_distance(a, b, f, X, G)
         if d2 < best:
             best, bs, bx, bf, bfeat = d2, s, x, f, feat
     return best, bs, bx, bf, bfeat
 
 
 @njit(cache=True)
-def _feature_first(a, b, t, g, V, edges):
-    """Distance to the previous vertex or edge itself: (d2, s, x, type, global index)."""
+def _feature_first(a, b, t, g, X, G):
+    """Distance to the previous vertex or edge itself: (d2, s, x, type, ID)."""
     if t == VERTEX:
-        x = (V[g, 0], V[g, 1], V[g, 2])
+        x = point(X, g)
         d2, s = point_segment(x, a, b)
         return d2, s, x, VERTEX, g
-    i0, i1 = edges[g, 0], edges[g, 1]
-    e0 = (V[i0, 0], V[i0, 1], V[i0, 2])
-    e1 = (V[i1, 0], V[i1, 1], V[i1, 2])
+    e0 = point(X, G[g, 0])
+    e1 = point(X, G[g, 1])
     d2, s, te = segment_segment(a, b, e0, e1)
     x = (e0[0] + te * (e1[0] - e0[0]), e0[1] + te * (e1[1] - e0[1]), e0[2] + te * (e1[2] - e0[2]))
     if te <= 0.0:
-        return d2, s, x, VERTEX, i0
+        return d2, s, x, VERTEX, G[g, 0]
     if te >= 1.0:
-        return d2, s, x, VERTEX, i1
+        return d2, s, x, VERTEX, G[g, 1]
     return d2, s, x, EDGE, g
 
 
 @njit(cache=True)
-def _outward(a, b, s, x, d2, gtype, g, nrm):
-    """Unit normal capsule -> fixture ``n`` and the certificate's outward ``-n``."""
-    n = separated_normal(a, b, s, x, d2, gtype, g, nrm)
-    return n, (-n[0], -n[1], -n[2])
+def _accept(i, m, a, b, r, d2, s, x, gtype, g, X, G, out):
+    """Certify a separated candidate; write it and the new state if it holds."""
+    if d2 <= CONTACT_D2:
+        return False
+    if gtype == FACE:  # the face normal certifies nothing if the axis is behind the face
+        h = 0.0
+        for k in range(3):
+            h += X[g, k] * (a[k] + s * (b[k] - a[k]) - x[k])
+        if h <= 0.0:
+            return False
+    n = separated_normal(a, b, s, x, gtype, g, X)  # capsule -> fixture; outward is -n
+    if not _certified((-n[0], -n[1], -n[2]), x, gtype, g, X, G):
+        return False
+    write_separated(i, m, a, b, r, d2, s, x, gtype, g, n, G, out)
+    out[2][i, m, 1] = gtype
+    out[2][i, m, 2] = g
+    return True
 
 
 @njit(cache=True)
-def tracker_kernel(fblob, iblob, fout, ftype, iout, seg, radii):
-    """Track all (S, M) pairs; the state ``iout[..., 1:]`` (type, global index) is updated.
-
-    Arguments as :func:`~vfix.distance.brute.brute_kernel`.
+def tracker_kernel(X, G, fout, ftype, iout, seg, radii):
+    """Track all (S, M) pairs; the state ``iout[..., 1:]`` (type, ID) is updated.
 
     Per pair, in order, each step certified before it is accepted: the previous vertex or
     edge itself; the triangles around the previous feature (Figure 9); the full search
     (culled exactly, seeded with the local candidate), which also handles penetration.
+    Arguments as :func:`~vfix.distance.brute.brute_kernel`.
 
     Returns:
         The number of pairs that fell back to the full search in this call, or -1
@@ -136,46 +142,30 @@ def tracker_kernel(fblob, iblob, fout, ftype, iout, seg, radii):
     """
     if not inputs_ok(seg, radii):
         return -1
-    geo = unpack(fblob, iblob)
     out = (fout, ftype, iout)
-    V, tri, nrm, _, edges, edge_faces, face_edges, vf_ptr, vf_idx = geo[:9]
-    vn_ptr, vn_idx = geo[9], geo[10]
-    n_fix = geo[11].shape[0] - 1
     fallbacks = 0
     for i in range(seg.shape[0]):
         a = (seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2])
         b = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
         r = radii[i]
-        for m in range(n_fix):
+        for m in range(n_fixtures(G)):
             t = iout[i, m, 1]
             g0 = iout[i, m, 2]
             best = math.inf
             s, x, f, feat = 0.0, a, -1, 0
             if t in (VERTEX, EDGE):
-                d2, s1, x1, gtype, g = _feature_first(a, b, t, g0, V, edges)
-                if d2 > CONTACT_D2:
-                    n, n_out = _outward(a, b, s1, x1, d2, gtype, g, nrm)
-                    if _certified(n_out, x1, gtype, g, V, tri, edges, vn_ptr, vn_idx):
-                        write_separated(i, m, a, b, r, d2, s1, x1, gtype, g, n, geo, out)
-                        iout[i, m, 1] = gtype
-                        iout[i, m, 2] = g
-                        continue
+                d2, s1, x1, gtype, g = _feature_first(a, b, t, g0, X, G)
+                if _accept(i, m, a, b, r, d2, s1, x1, gtype, g, X, G, out):
+                    continue
             if t in (FACE, EDGE, VERTEX):
-                best, s, x, f, feat = _local_best(
-                    a, b, t, g0, V, tri, nrm, edge_faces, vf_ptr, vf_idx
-                )
-                if best > CONTACT_D2:
-                    gtype, g = global_feature(f, feat, tri, face_edges)
-                    n, n_out = _outward(a, b, s, x, best, gtype, g, nrm)
-                    if _certified(n_out, x, gtype, g, V, tri, edges, vn_ptr, vn_idx):
-                        write_separated(i, m, a, b, r, best, s, x, gtype, g, n, geo, out)
-                        iout[i, m, 1] = gtype
-                        iout[i, m, 2] = g
-                        continue
-                else:
+                best, s, x, f, feat = _local_best(a, b, t, g0, X, G)
+                gtype, g = global_feature(f, feat, G)
+                if _accept(i, m, a, b, r, best, s, x, gtype, g, X, G, out):
+                    continue
+                if best <= CONTACT_D2:
                     best = math.inf  # contact: let the full search find the penetration
             fallbacks += 1
-            gtype, g = solve_pair(i, m, a, b, r, geo, out, True, best, s, x, f, feat)
+            gtype, g = solve_pair(i, m, a, b, r, X, G, out, True, best, s, x, f, feat)
             iout[i, m, 1] = gtype if gtype != PENETRATING else UNKNOWN
             iout[i, m, 2] = g
     return fallbacks
@@ -196,4 +186,4 @@ class TrackerBackend:
 
     def bind(self, fout: np.ndarray, ftype: np.ndarray, iout: np.ndarray):
         """``run(seg, radii) -> fallbacks`` writing into these buffers (-1 on bad input)."""
-        return partial(tracker_kernel, self.packed.fblob, self.packed.iblob, fout, ftype, iout)
+        return partial(tracker_kernel, self.packed.X, self.packed.G, fout, ftype, iout)

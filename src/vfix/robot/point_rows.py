@@ -65,3 +65,7 @@ def warm_up() -> None:
     normal_velocity_rows(
         np.zeros((6, 2)), np.ones((1, 2)), _ZERO3, np.zeros((3, 3)), _IDENTITY, np.zeros((3, 2))
     )
+    capsule_axes(
+        np.zeros((1, 4, 4)), np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros((1, 3)),
+        np.zeros((1, 2, 3)),
+    )  # fmt: skip

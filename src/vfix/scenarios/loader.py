@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from vfix.control.registry import CONTROLLER_NAMES
 from vfix.errors import InvalidInputError, RobotModelError, ScenarioError
 from vfix.geometry.shapes import (
     Box,
@@ -241,6 +242,8 @@ def _controller(t: _Table) -> tuple[float, dict[str, dict[str, Any]]]:
             continue
         if not isinstance(value, dict):
             raise t.error(key, "a [controller.<name>] table of overrides", value)
+        if key not in CONTROLLER_NAMES:
+            raise t.error(key, f"a controller name, one of {list(CONTROLLER_NAMES)}")
         overrides[key] = dict(value)
     return threshold, overrides
 

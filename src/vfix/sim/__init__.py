@@ -5,7 +5,12 @@ controller; :func:`write_metrics`, :func:`plot_episode` and :func:`save_png` tur
 result into ``metrics.json``, plots and renders.
 """
 
-from vfix.sim.episode import run_episode
+import os
+
+# Offscreen rendering on machines without a display: MuJoCo reads this at import.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from vfix.sim.episode import build_scene, run_episode
 from vfix.sim.judge import CapsuleOdometer, JudgeReport, PairJudge
 from vfix.sim.marking_phase import build_fixture, run_marking_phase
 from vfix.sim.metrics import EpisodeMetrics, compute_metrics, count_oscillations, write_metrics
@@ -32,6 +37,7 @@ __all__ = [
     "Scene",
     "SceneConfig",
     "build_fixture",
+    "build_scene",
     "build_spec",
     "compute_metrics",
     "count_oscillations",

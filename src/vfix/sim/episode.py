@@ -21,7 +21,7 @@ from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
 from vfix.control.registry import CONTROLLER_NAMES, make_controller
 from vfix.errors import UnknownBackendError
-from vfix.fixtures import FixtureSet
+from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel
 from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.marking_phase import build_fixture, fixture_seed, run_marking_phase
@@ -37,31 +37,47 @@ _STATUS_CODE = {s: i for i, s in enumerate(ControlStatus)}
 THRESHOLD_FIELDS = ("threshold_m", "activation_distance_m")
 
 
+def build_scene(
+    scenario: Scenario, robot: RobotModel, seed: int
+) -> tuple[Scene, dict[str, Fixture], dict[str, np.ndarray | None]]:
+    """Build every fixture of ``scenario`` and the scene that holds them all.
+
+    Returns:
+        The compiled scene (arm at rest at ``home_q``), fixture name -> fixture (every
+        fixture, hidden until shown), fixture name -> mark configurations (N, nq) [rad]
+        in visiting order (None when not marked).
+    """
+    built = [
+        build_fixture(scenario, robot, f, fixture_seed(seed, i))
+        for i, f in enumerate(scenario.fixtures)
+    ]
+    fixtures = {f.name: fx for f, (fx, _) in zip(scenario.fixtures, built, strict=True)}
+    marks = {f.name: qs for f, (_, qs) in zip(scenario.fixtures, built, strict=True)}
+    sim = scenario.sim
+    config = SceneConfig(
+        organs=tuple(OrganSpec(o.name, o.shape, o.protected, o.rgba) for o in scenario.organs),
+        trocar_in_base=scenario.trocar_in_base,
+        fixtures=tuple(fixtures.values()),
+        actuation=sim.actuation,
+        kp_nm_per_rad=sim.kp_nm_per_rad,
+        kv_nms_per_rad=sim.kv_nms_per_rad,
+        armature_kgm2=sim.armature_kgm2,
+        timestep_s=scenario.dt_s,
+        body_wall=sim.body_wall,
+    )
+    scene = Scene(scenario.robot, config)
+    scene.set_q(scenario.home_q)
+    return scene, fixtures, marks
+
+
 class _Runner:
     """The state of one episode while it runs (scene, judges, live fixture set)."""
 
     def __init__(self, scenario: Scenario, controller_name: str, seed: int) -> None:
         self.scenario, self.seed = scenario, seed
         self.robot = RobotModel(scenario.robot)
-        built = [
-            build_fixture(scenario, self.robot, f, fixture_seed(seed, i))
-            for i, f in enumerate(scenario.fixtures)
-        ]
-        self.fixtures = {f.name: fx for f, (fx, _) in zip(scenario.fixtures, built, strict=True)}
-        self.marks = {f.name: qs for f, (_, qs) in zip(scenario.fixtures, built, strict=True)}
+        self.scene, self.fixtures, self.marks = build_scene(scenario, self.robot, seed)
         sim = scenario.sim
-        config = SceneConfig(
-            organs=tuple(OrganSpec(o.name, o.shape, o.protected, o.rgba) for o in scenario.organs),
-            trocar_in_base=scenario.trocar_in_base,
-            fixtures=tuple(self.fixtures.values()),
-            actuation=sim.actuation,
-            kp_nm_per_rad=sim.kp_nm_per_rad,
-            kv_nms_per_rad=sim.kv_nms_per_rad,
-            armature_kgm2=sim.armature_kgm2,
-            timestep_s=scenario.dt_s,
-            body_wall=sim.body_wall,
-        )
-        self.scene = Scene(scenario.robot, config)
         self.scene.set_q(scenario.home_q)
         self.odometer = CapsuleOdometer(self.scene)
         # Distances are exact below max(judge band, d_th), so the logged curves are exact

@@ -15,10 +15,10 @@ moves at most that much, and a distance is 1-Lipschitz, so after a measurement
 
 A pair is re-measured whenever :math:`\ell_{st} < \max(b, m)`, with :math:`b` the exact
 band (``band_m``) and :math:`m` the smallest distance seen so far, and every pair at least
-every ``full_every`` cycles. Hence collision events, their first time and the minimum
-clearance are exactly what measuring every pair every cycle would give (at cycle
-resolution), and the per-cycle clearance is exact whenever it is below :math:`b`; above it
-the logged value is a valid lower bound.
+every ``full_every`` cycles; then the pair with the smallest bound is measured until that
+smallest bound is a fresh measurement. Hence collision events, their first time, the
+minimum clearance and the per-cycle minimum distance are all exactly what measuring every
+pair every cycle would give (at cycle resolution), usually for a few calls per cycle.
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ import numpy as np
 
 from vfix.sim.scene import Scene
 
-#: ``mj_geomDistance`` stops at this distance [m]; a clamped value is still a lower bound.
+#: ``mj_geomDistance`` stops at this distance [m]: farther pairs are reported at it (a valid
+#: lower bound for the schedule; every organ of a scene is much closer than this).
 DISTMAX_M = 1.0
 
 
@@ -87,7 +88,7 @@ class JudgeReport:
         checks: Number of ``mj_geomDistance`` calls.
         cycles: Number of :meth:`PairJudge.measure` calls.
         pairs: Number of (capsule, target) pairs watched.
-        band_m: Distance below which the per-cycle value is exact [m].
+        band_m: Distance below which every pair is measured every cycle [m].
     """
 
     collisions: int
@@ -137,6 +138,7 @@ class PairJudge:
         self._odo_at = np.zeros(shape)
         self._contact = np.zeros(shape, dtype=bool)
         self._lb = np.empty(shape)
+        self._fresh = np.zeros(shape, dtype=np.int64)  # cycle of each pair's last measurement
         self.reset()
 
     def reset(self) -> None:
@@ -145,6 +147,8 @@ class PairJudge:
         self._d[:] = np.where(self.active, -np.inf, np.inf)
         self._contact[:] = False
         self._cycle = self.checks = self.collisions = self.collision_cycles = 0
+        self._fresh[:] = -1
+        self._touching_cycle = -1
         self.first_collision_time_s: float | None = None
         self.min_distance_m = np.inf
         self._min_pair: tuple[int, int] | None = None
@@ -159,8 +163,8 @@ class PairJudge:
         """Measure the pairs that could matter at time ``t`` [s].
 
         Returns:
-            The smallest distance of any watched pair [m]: exact below ``band_m``, a lower
-            bound above it; ``inf`` when no target is active.
+            The smallest distance of any watched pair [m], exact (``inf`` when no target
+            is active).
         """
         lb = self._lb
         np.subtract(self._odo_at, self.odometer.total[:, None], out=lb)
@@ -172,27 +176,37 @@ class PairJudge:
             # pairs skipped here are necessarily False already.
             rows, cols = np.nonzero(lb < max(self.band_m, self.min_distance_m))
         self._cycle += 1
-        if rows.size == 0:
-            return float(lb.min())
-        m, d, odo, touching_any = self.model, self.data, self.odometer.total, False
+        cycle, fresh = self._cycle, self._fresh
         for s, k in zip(rows.tolist(), cols.tolist(), strict=True):
-            dist = mujoco.mj_geomDistance(
-                m, d, self.capsule_ids[s], self.target_ids[k], DISTMAX_M, None
-            )
-            self.checks += 1
-            self._d[s, k], self._odo_at[s, k], lb[s, k] = dist, odo[s], dist
-            if dist < self.min_distance_m:
-                self.min_distance_m, self._min_pair = dist, (s, k)
-            touching = dist <= 0.0
-            if touching:
-                touching_any = True
-                if not self._contact[s, k]:
-                    self.collisions += 1
-                    if self.first_collision_time_s is None:
-                        self.first_collision_time_s = float(t)
-            self._contact[s, k] = touching
-        self.collision_cycles += touching_any
-        return float(lb.min())
+            self._measure_pair(s, k, t)
+        # The smallest bound is exact once its pair has been measured this cycle: a measured
+        # distance is the true one and every other pair's bound is already no smaller.
+        while True:
+            flat = int(lb.argmin())
+            s, k = divmod(flat, lb.shape[1])
+            if fresh[s, k] == cycle or not np.isfinite(lb[s, k]):
+                break
+            self._measure_pair(s, k, t)
+        self.collision_cycles += bool(self._touching_cycle == cycle)
+        return float(lb[s, k])
+
+    def _measure_pair(self, s: int, k: int, t: float) -> None:
+        dist = mujoco.mj_geomDistance(
+            self.model, self.data, self.capsule_ids[s], self.target_ids[k], DISTMAX_M, None
+        )
+        self.checks += 1
+        self._d[s, k], self._odo_at[s, k], self._lb[s, k] = dist, self.odometer.total[s], dist
+        self._fresh[s, k] = self._cycle
+        if dist < self.min_distance_m:
+            self.min_distance_m, self._min_pair = dist, (s, k)
+        touching = dist <= 0.0
+        if touching:
+            self._touching_cycle = self._cycle
+            if not self._contact[s, k]:
+                self.collisions += 1
+                if self.first_collision_time_s is None:
+                    self.first_collision_time_s = float(t)
+        self._contact[s, k] = touching
 
     def report(self) -> JudgeReport:
         """Summary of everything measured since :meth:`reset`."""

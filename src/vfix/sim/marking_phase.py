@@ -80,7 +80,7 @@ def build_fixture(
             name=fdef.name,
         )
     except DegenerateHullError as e:
-        raise ScenarioError(f"{scenario.name}: fixture {fdef.name!r}: {e}") from e
+        raise ScenarioError(f"scenario {scenario.name!r}: {e}") from e
     return fixture, qs
 
 

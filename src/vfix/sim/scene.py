@@ -6,6 +6,8 @@ fixtures) is in :mod:`vfix.sim.scene_spec`.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -48,6 +50,7 @@ class Scene:
         self.tip_body_id = m.body(description.tip_frame).id
         self.shaft_body_id = m.body(description.shaft_base_frame).id
         self.trocar_in_base = np.asarray(config.trocar_in_base, dtype=float)
+        self._trocar = self.trocar_in_base.tolist()
         self.nq = m.nq
         self.q_ref = np.zeros(m.nq)
         self.kinematic = config.actuation == "kinematic"
@@ -95,10 +98,15 @@ class Scene:
 
     def rcm_error(self) -> float:
         """Lateral distance of the trocar from the shaft axis, from MuJoCo [m]."""
-        p = self.data.xpos[self.shaft_body_id]
-        axis = self.data.xmat[self.shaft_body_id].reshape(3, 3)[:, 2]
-        r = self.trocar_in_base - p
-        return float(np.linalg.norm(r - (r @ axis) * axis))
+        # Plain floats: this runs every cycle and numpy costs ~1 µs per call on 3-vectors.
+        px, py, pz = self.data.xpos[self.shaft_body_id].tolist()
+        m = self.data.xmat[self.shaft_body_id].tolist()  # row-major: the axis is column 2
+        rx, ry, rz = self._trocar[0] - px, self._trocar[1] - py, self._trocar[2] - pz
+        ax, ay, az = m[2], m[5], m[8]
+        along = rx * ax + ry * ay + rz * az
+        # The lateral vector itself, not |r|^2 - along^2 (that cancels to ~1e-9 m of noise).
+        lx, ly, lz = rx - along * ax, ry - along * ay, rz - along * az
+        return math.sqrt(lx * lx + ly * ly + lz * lz)
 
     def show_fixture(self, name: str, visible: bool = True) -> None:
         """Make the pre-allocated fixture geom ``name`` visible (or hide it)."""

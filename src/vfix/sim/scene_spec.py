@@ -199,6 +199,12 @@ def _add_environment(spec, config: SceneConfig) -> None:
     floor.name, floor.type = "floor", mujoco.mjtGeom.mjGEOM_PLANE
     floor.size, floor.pos, floor.rgba = [2, 2, 0.05], [0, 0, config.floor_z_m], (0.55, 0.5, 0.45, 1)
     _no_contact(floor)
+    pedestal = world.add_geom()  # visual only: the URDF's base link has no capsule
+    pedestal.name, pedestal.type = "robot_pedestal", mujoco.mjtGeom.mjGEOM_CYLINDER
+    pedestal.size = [0.08, (0.14 - config.floor_z_m) / 2, 0]
+    pedestal.pos = [0.0, 0.0, (0.14 + config.floor_z_m) / 2]
+    pedestal.rgba = (0.3, 0.3, 0.33, 1.0)
+    _no_contact(pedestal)
     if config.body_wall:
         a, h = config.wall_half_size_m, config.wall_hole_half_m
         w = (a - h) / 2  # four slabs frame a square hole of half-side h around the trocar

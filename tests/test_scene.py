@@ -1,0 +1,187 @@
+"""MuJoCo scene and judge: every shipped scene compiles and steps cleanly; the judge's
+distances match analytic values and its sparse schedule matches brute force."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from vfix.errors import SimulationError
+from vfix.geometry.shapes import Box, Capsule, Ellipsoid, Sphere, rotation_from_quaternion
+from vfix.robot import RobotModel, panda_lap_description
+from vfix.scenarios import load_scenario, shipped_scenarios
+from vfix.sim import CapsuleOdometer, OrganSpec, PairJudge, Scene, SceneConfig, build_scene
+
+SHIPPED = shipped_scenarios()
+SHAFT_RADIUS = 0.004
+
+
+@pytest.fixture(scope="module")
+def description():
+    return panda_lap_description()
+
+
+def _warnings(data: mujoco.MjData) -> dict[str, int]:
+    return {
+        mujoco.mjtWarning(i).name: int(data.warning[i].number)
+        for i in range(mujoco.mjtWarning.mjNWARNING.value)
+        if data.warning[i].number
+    }
+
+
+def test_every_scenario_is_shipped():
+    names = {p.stem for p in SHIPPED}
+    required = {"paper_box", "stomach", "narrow_gap", "fixture_in_path", "detour", "arm_links"}
+    assert required <= names
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_scene_compiles_and_steps_without_warnings(path):
+    scenario = load_scenario(path)
+    robot = RobotModel(scenario.robot)
+    scene, fixtures, _ = build_scene(scenario, robot, scenario.seed)
+    assert set(scene.fixture_geom_ids) == {f.name for f in scenario.fixtures}
+    assert scene.rcm_error() < 1e-9  # home puts the shaft through the trocar
+    rng = np.random.default_rng(0)
+    amplitude = rng.uniform(0.05, 0.2, size=scene.nq)
+    for k in range(300):
+        scene.begin_cycle()
+        scene.end_cycle(amplitude * np.sin(2 * np.pi * k / 300), scenario.dt_s)
+    scene.begin_cycle()
+    assert _warnings(scene.data) == {}
+    assert np.all(np.isfinite(scene.data.qpos))
+    for name in fixtures:  # fixtures are hidden until shown, and never collide
+        gid = scene.fixture_geom_ids[name]
+        assert scene.model.geom_rgba[gid, 3] == 0.0
+        scene.show_fixture(name)
+        assert scene.model.geom_rgba[gid, 3] > 0.0
+        assert scene.model.geom_contype[gid] == scene.model.geom_conaffinity[gid] == 0
+
+
+def _scene(description, organs, **kwargs) -> Scene:
+    scene = Scene(
+        description, SceneConfig(organs=organs, trocar_in_base=description.trocar_in_base, **kwargs)
+    )
+    scene.set_q(description.home_q)
+    return scene
+
+
+def _distance(scene: Scene, capsule: str, organ: str) -> float:
+    i = scene.capsule_geom_ids[scene.capsule_names.index(capsule)]
+    return mujoco.mj_geomDistance(
+        scene.model, scene.data, int(i), scene.organ_geom_ids[organ], 1.0, None
+    )
+
+
+def test_judge_distances_match_analytic_values(description):
+    # At home the shaft is the vertical segment x = 0.45, y = 0, z in [0.12, 0.52].
+    quarter_turn_y = rotation_from_quaternion([np.cos(np.pi / 4), 0, np.sin(np.pi / 4), 0])
+    organs = (
+        OrganSpec("ball", Sphere(radius=0.02, center_in_base=[0.45, 0.05, 0.20])),
+        OrganSpec("slab", Box(half_extents=[0.05, 0.05, 0.025], center_in_base=[0.45, 0, 0.10])),
+        OrganSpec(
+            "tube",
+            Capsule(
+                radius=0.01,
+                half_length=0.03,
+                center_in_base=[0.45, -0.06, 0.30],
+                R_base_shape=quarter_turn_y,
+            ),
+        ),
+        OrganSpec("egg", Ellipsoid(radii=[0.02, 0.02, 0.02], center_in_base=[0.52, 0, 0.40])),
+    )
+    scene = _scene(description, organs)
+    np.testing.assert_allclose(scene.tip_position(), [0.45, 0.0, 0.12], atol=1e-12)
+    # Sphere beside the shaft: centre distance 0.05 minus both radii.
+    assert _distance(scene, "shaft", "ball") == pytest.approx(0.05 - 0.02 - SHAFT_RADIUS, abs=1e-9)
+    # Box (8-vertex mesh) whose top z = 0.125 swallows the tip (z = 0.12): the shallowest
+    # way out is up by 0.125 - (0.12 - r), a negative signed distance.
+    assert _distance(scene, "shaft", "slab") == pytest.approx(-(0.125 - 0.116), abs=1e-6)
+    # Horizontal capsule along x at y = -0.06 crossing the shaft's line of sight.
+    assert _distance(scene, "shaft", "tube") == pytest.approx(0.06 - 0.01 - SHAFT_RADIUS, abs=1e-6)
+    # A spherical ellipsoid 0.07 from the shaft axis.
+    assert _distance(scene, "shaft", "egg") == pytest.approx(0.07 - 0.02 - SHAFT_RADIUS, abs=1e-5)
+
+
+def test_pair_judge_counts_a_contact_event_and_its_time(description):
+    organs = (OrganSpec("ball", Sphere(radius=0.01, center_in_base=[0.45, 0.0, 0.09])),)
+    scene = _scene(description, organs, actuation="kinematic")  # exact joint integration
+    robot = RobotModel(description)
+    odometer = CapsuleOdometer(scene)
+    judge = PairJudge(scene, odometer, scene.protected_geom_ids, ("ball",), band_m=0.005)
+    dt = 1e-3
+    for k in range(1200):  # the tip straight down at 5 cm/s for 0.6 s, then back up
+        scene.begin_cycle()
+        odometer.update()
+        judge.measure(k * dt)
+        robot.update(scene.data.qpos.copy())
+        v = np.array([0.0, 0.0, -0.05 if k < 600 else 0.05, 0.0, 0.0])
+        J = np.vstack([robot.tip_jacobian()[:3], robot.rcm(description.trocar_in_base)[1][:2]])
+        scene.end_cycle(np.linalg.pinv(J) @ v, dt)
+    report = judge.report()
+    # The capsule's lowest point 0.12 - 0.004 - 0.05 t reaches the sphere's top 0.10 once.
+    assert report.collisions == 1
+    assert report.first_collision_time_s == pytest.approx((0.12 - 0.004 - 0.10) / 0.05, abs=3e-3)
+    assert report.min_distance_m < -0.01
+    assert report.min_pair == ("shaft", "ball")
+
+
+def test_sparse_judge_matches_brute_force(description):
+    rng = np.random.default_rng(3)
+    organs = tuple(
+        OrganSpec(
+            f"box{i}",
+            Box(
+                half_extents=rng.uniform(0.02, 0.035, 3),
+                # beside the home shaft (x = 0.45, y = 0, z in [0.12, 0.52])
+                center_in_base=[
+                    0.45 + 0.045 * np.cos(i * np.pi / 2),
+                    0.045 * np.sin(i * np.pi / 2),
+                    rng.uniform(0.15, 0.45),
+                ],
+            ),
+        )
+        for i in range(4)
+    )
+    scene = _scene(description, organs, actuation="kinematic")
+    odometer = CapsuleOdometer(scene)
+    judge = PairJudge(
+        scene, odometer, scene.protected_geom_ids, scene.protected_names, band_m=0.01,
+        full_every=10_000,
+    )  # fmt: skip
+    brute_min, brute_events, inside, worst = np.inf, 0, set(), 0.0
+    freq = rng.uniform(0.5, 2.0, size=scene.nq)
+    for k in range(2000):
+        scene.begin_cycle()
+        odometer.update()
+        judged = judge.measure(k * 1e-3)
+        cycle_min = np.inf
+        for c, cid in enumerate(scene.capsule_geom_ids):
+            for o, oid in enumerate(scene.protected_geom_ids):
+                d = mujoco.mj_geomDistance(scene.model, scene.data, int(cid), int(oid), 1.0, None)
+                cycle_min = min(cycle_min, d)
+                if d <= 0 and (c, o) not in inside:
+                    brute_events += 1
+                    inside.add((c, o))
+                elif d > 0:
+                    inside.discard((c, o))
+        brute_min, worst = min(brute_min, cycle_min), max(worst, abs(judged - cycle_min))
+        scene.end_cycle(1.5 * np.sin(freq * k * 1e-3 * 2 * np.pi), 1e-3)
+    report = judge.report()
+    assert brute_events > 0  # the motion does hit something: the comparison means something
+    assert report.collisions == brute_events
+    assert report.min_distance_m == pytest.approx(brute_min, abs=1e-12)
+    assert worst < 1e-12  # the per-cycle minimum is exact too, not just a bound
+    assert report.checks < 0.5 * 2000 * report.pairs  # and it skipped most pairs
+
+
+def test_scene_rejects_bad_config(description):
+    with pytest.raises(SimulationError, match="actuation"):
+        SceneConfig(organs=(), trocar_in_base=np.zeros(3), actuation="teleport")
+    organ = OrganSpec("a", Sphere(radius=0.01))
+    with pytest.raises(SimulationError, match="unique"):
+        SceneConfig(organs=(organ, organ), trocar_in_base=np.zeros(3))
+    scene = _scene(description, ())
+    with pytest.raises(SimulationError, match="not pre-allocated"):
+        scene.show_fixture("nope")
