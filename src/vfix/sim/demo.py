@@ -49,7 +49,5 @@ def run_demo(out_dir: str | Path, scenario: str | Path | None = None) -> int:
     table = format_table(rows)
     (out / "table.md").write_text(table + "\n")
     print(table)
-    print(
     print(f"\nwrote {out}/<controller>/ (metrics, time series, plots, renders) and {out}/*.png")
-    )
     return 0
