@@ -133,7 +133,7 @@ class Controller(ABC):
         except Exception as e:  # the control loop must never see an exception
             logger.exception("%s: step failed, holding", self.name)
             return self._hold(ControlStatus.HOLD, f"internal error: {e}", t0)
-        if not (np.all(np.isfinite(out.qdot)) and np.all(np.isfinite(out.force))):
+        if not math.isfinite(float(out.qdot @ out.qdot) + float(out.force @ out.force)):
             return self._hold(ControlStatus.HOLD, "non-finite command computed", t0)
         return out
 

@@ -41,7 +41,7 @@ from vfix.control.qp_kernels import assemble_cost, joint_bounds, max_violation, 
 from vfix.control.qp_params import QPFilterParams
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError, UnknownBackendError
-from vfix.fixtures import FixtureSet
+from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel
 
 _INF = 1e20  # proxsuite's "no bound"
@@ -123,6 +123,7 @@ class QPFilter(Controller):
         self._qps = {}
         qp_kernels.warm_up()
         self.reset(None)
+        self._warm_up(distance_backend)
 
     # --- state --------------------------------------------------------------------------
     def reset(self, q: np.ndarray | None) -> None:
@@ -207,19 +208,24 @@ class QPFilter(Controller):
         return min_distance, float(np.hypot(r2[0], r2[1])), n_rows
 
     def _distance_rows(self) -> tuple[int, float]:
-        p, b = self.params, self._n_band
+        b = self._n_band
         self._C[b:] = 0.0
         self._u[b:] = _INF
         self._n_used = b
         if len(self.fixtures) == 0:
             return 0, float("inf")
         segments = self.robot.capsule_segments()[self._caps]
-        res = self.engine.query(segments, self._radii)
+        k, d_min = self._select_rows(self.engine.query(segments, self._radii), segments)
+        self._n_used = b + k
+        return k, d_min
+
+    def _select_rows(self, res, segments: np.ndarray) -> tuple[int, float]:
+        p, b = self.params, self._n_band
         self._pair_state(*res.distance.shape)
-        k, d_min = select_distance_rows(
+        self._row_fixtures = res.fixture_names
+        return select_distance_rows(
             res.distance, res.point_on_segment, res.normal, res.point_on_fixture,
-            res.feature_type.astype(np.int64), res.feature_index.astype(np.int64),
-            segments, self._radii,
+            res.feature_type, res.feature_index, segments, self._radii,
             self._state_f, self._state_n, self._state_off,
             self._mem_count, self._mem_n, self._mem_off,
             p.activation_distance_m, p.safety_distance_m, p.damper_speed_mps,
@@ -227,9 +233,23 @@ class QPFilter(Controller):
             self.robot.J_world, self.robot.capsule_support, self._caps,
             self._C[b:], self._u[b:], self._row_s, self._row_m, self._row_kind,
         )  # fmt: skip
-        self._row_fixtures = res.fixture_names
-        self._n_used = b + k
-        return k, d_min
+
+    def _warm_up(self, distance_backend: str) -> None:
+        """Compile the row kernel for the exact array types the engine returns, on a
+        probe fixture, so no compilation happens in a control cycle (not even the first
+        one after a fixture is added mid-run)."""
+        tetrahedron = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float) * 0.01
+        probe = FixtureSet(
+            [Fixture.from_points(tetrahedron, merge_radius=1e-6, inflation=1.0, name="probe")]
+        )
+        self.robot.update(self._home)
+        segments = self.robot.capsule_segments()[self._caps]
+        self._select_rows(
+            DistanceEngine(probe, backend=distance_backend).query(segments, self._radii), segments
+        )
+        self._C[self._n_band :] = 0.0
+        self._u[self._n_band :] = _INF
+        self._pair_state_shape = None
 
     # --- solve --------------------------------------------------------------------------
     def _problem(self, lb, ub, A, b) -> qpsolvers.Problem:
@@ -263,7 +283,12 @@ class QPFilter(Controller):
                 )  # fmt: skip
             qp.solve()
             if qp.results.info.status != _SOLVED:
-                self._warm.discard(cap)  # restart cleanly next time
+                # A warm start from a far-off previous solution can stall proxsuite on a
+                # feasible problem: retry once from a cold start before giving up.
+                qp.init(self._H, self._g, A, b, C, lower, u, lb, ub)
+                qp.solve()
+            if qp.results.info.status != _SOLVED:
+                self._warm.discard(cap)
                 return None
             x = qp.results.x
         else:

@@ -220,6 +220,7 @@ class RobotModel:
         paper's instrument segment QP (Q the fulcrum, P the tip)."""
         seg = self._segments[self.shaft_index]
         axis = seg[1] - seg[0]
-        length_sq = float(axis @ axis)
-        u = float(np.clip((trocar_in_base - seg[0]) @ axis / length_sq, 0.0, 1.0))
-        return np.stack([seg[0] + u * axis, seg[1]])
+        u = float((trocar_in_base - seg[0]) @ axis) / float(axis @ axis)
+        out = seg.copy()
+        out[0] += min(max(u, 0.0), 1.0) * axis  # scalar clamp: np.clip costs ~5 µs
+        return out
