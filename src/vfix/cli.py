@@ -16,32 +16,17 @@ DEFAULT_OUT = Path("out")
 
 def _cmd_mark(args: argparse.Namespace) -> int:
     """Simulated marking on a box organ, then the fixture picture."""
-    import numpy as np
+    from vfix.fixtures.picture import box_organ_marking_picture
 
-    from vfix.fixtures import Fixture, coverage
-    from vfix.fixtures.marking import simulate_marking
-    from vfix.fixtures.picture import plot_fixture_generation
-    from vfix.geometry.shapes import Box
-    from vfix.robot import RobotModel, panda_lap_description
-
-    robot = RobotModel(panda_lap_description())
-    trocar = robot.description.trocar_in_base
-    organ = Box(
-        half_extents=np.array([0.03, 0.02, 0.015]), center_in_base=trocar + [0.02, 0.04, -0.24]
-    )
-    marked = simulate_marking(
-        robot, organ, trocar, n_points=args.points, noise_m=args.noise, seed=args.seed
-    )
-    fixture = Fixture.from_points(
-        marked.points, merge_radius=args.merge_radius, inflation=args.inflation, name="organ"
-    )
-    report = coverage(fixture, organ)
-    path = plot_fixture_generation(
-        args.out, marked, fixture, organ.sample_surface(1500, np.random.default_rng(args.seed))
-    )
     print(
-        f"{len(marked.points)} marked points -> {len(fixture.key_points)} key points -> "
-        f"{len(fixture.triangles)} faces; coverage {report.fraction_inside:.1%}; wrote {path}"
+        box_organ_marking_picture(
+            args.out,
+            n_points=args.points,
+            noise_m=args.noise,
+            merge_radius_m=args.merge_radius,
+            inflation=args.inflation,
+            seed=args.seed,
+        )
     )
     return 0
 

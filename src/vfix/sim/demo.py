@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from vfix.fixtures.picture import box_organ_marking_picture
 from vfix.scenarios import shipped_scenarios
 from vfix.sim.comparison_plots import plot_overlay
 from vfix.sim.episode import run_episode
@@ -39,6 +40,7 @@ def format_table(rows: dict[str, dict]) -> str:
 def run_demo(out_dir: str | Path, scenario: str | Path | None = None) -> int:
     """Run the demo into ``out_dir``; prints the table; returns an exit code."""
     out = Path(out_dir)
+    print(box_organ_marking_picture(out / "fixture_generation.png"))
     scenario = scenario or next(p for p in shipped_scenarios() if p.stem == "paper_box")
     results, rows = {}, {}
     for name in DEMO_CONTROLLERS:
