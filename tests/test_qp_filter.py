@@ -161,3 +161,23 @@ def test_bad_input_holds_and_bad_construction_raises(robot, below_tip) -> None:
             robot.description.trocar_in_base,
             params=QPFilterParams(capsules=("wing",)),
         )
+
+
+def test_band_mode_keeps_the_rcm_inside_its_band(robot, below_tip) -> None:
+    params = QPFilterParams(rcm_mode="band", rcm_band_m=0.5e-3)
+    _, worst_rcm, min_d = _tip_descends_into(robot, below_tip, 800, params=params)
+    assert worst_rcm <= np.sqrt(2) * 0.5e-3 + 1e-6  # the band bounds each lateral axis
+    assert min_d > 0.0
+
+
+def test_a_fixture_added_mid_motion_is_respected_next_cycle(robot) -> None:
+    fixtures = FixtureSet()
+    qp = QPFilter(robot, fixtures, robot.description.trocar_in_base)
+    q = robot.home_q.copy()
+    for k in range(1200):
+        if k == 100:  # "during the surgery": a fixture appears 1.5 cm below the tip
+            fixtures.add(box_fixture("late", [0.40, -0.05, 0.0], [0.50, 0.05, 0.105]))
+        out = qp.step(q, np.array([0.0, 0.0, -0.1]), DT)
+        q = q + out.qdot * DT
+    assert out.diagnostics.active_constraints > 0
+    assert out.diagnostics.min_distance_m > 0.0

@@ -25,7 +25,8 @@ class QPFilterParams:
         rcm_mode: ``"equality"`` (:math:`J_r \dot q = -K r`) or ``"band"``
             (:math:`|r + \tau J_r \dot q| \le` ``rcm_band_m``).
         rcm_gain_per_s: :math:`K`, drift correction of the RCM error [1/s].
-        rcm_band_m: Half-width of the RCM tolerance band [m] (band mode).
+        rcm_band_m: Half-width of the RCM tolerance band on each lateral axis [m] (band
+            mode; the lateral distance stays below sqrt(2) times it).
         tracking_weight: Weight of the tip-velocity tracking term.
         roll_weight: Weight of the roll-rate term about the shaft.
         rcm_weight: Weight of a soft RCM term that also centres the shaft in band mode.
