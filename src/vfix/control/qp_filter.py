@@ -23,8 +23,9 @@ subject to
 The solver is one persistent proxsuite dense QP updated and warm-started every cycle, or
 any qpsolvers backend by name. :meth:`QPFilter.build` returns the same problem as a
 ``qpsolvers.Problem`` for inspection. If the QP is infeasible the filter falls back, in
-order: drop the acceleration limit; drop the RCM (fixture rows keep priority); hold
-(:math:`\dot q = 0`), naming the rows that conflicted.
+order: drop the acceleration limit; soften the RCM into a heavy cost term (fixture
+rows keep priority), accepted only while the predicted RCM error stays within
+``rcm_fallback_max_m``; hold (:math:`\dot q = 0`), naming the rows that conflicted.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ _INF = 1e20  # proxsuite's "no bound"
 _PLANE_MEMORY_CYCLES = 50
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _FEASIBILITY_TOL = 1e-6  # accepted constraint violation of a solver's answer
+_SOFT_RCM_WEIGHT = 1e4  # the soft-RCM fallback's weight, against a tracking weight ~1
 
 
 class QPFilter(Controller):
@@ -186,6 +188,7 @@ class QPFilter(Controller):
         roll_row = robot.tip_rotation()[:, 2] @ robot.J_world[3:]
         r, J_r = robot.rcm(self.trocar_in_base)
         r2, Jr2 = r[:2], J_r[:2]
+        self._r2, self._Jr2 = r2, Jr2
         assemble_cost(
             J_tip_v, roll_row, Jr2, r2, v_des, roll_rate, q, self._home,
             p.tracking_weight, p.roll_weight, p.rcm_weight, p.rcm_gain_per_s,
@@ -307,9 +310,8 @@ class QPFilter(Controller):
             message = "acceleration limit dropped"
             x = self._solve(self._base_lb, self._base_ub, self._A, self._b)
         if x is None and self._n_eq:
-            status, message = ControlStatus.RCM_RELAXED, "infeasible with the RCM: fixtures kept"
-            no_rcm = np.zeros_like(self._A), np.zeros_like(self._b)
-            x = self._solve(self._base_lb, self._base_ub, *no_rcm)
+            status, message = ControlStatus.RCM_RELAXED, "RCM softened: fixtures kept"
+            x = self._solve_soft_rcm(dt)
         if x is None:
             self._qdot_prev[:] = 0.0
             conflicting = self.row_labels + (("rcm_x", "rcm_y") if self._n_eq else ())
@@ -325,6 +327,24 @@ class QPFilter(Controller):
             message=message,
         )
         return ControlOutput(x, force, status, diagnostics)
+
+    def _solve_soft_rcm(self, dt: float) -> np.ndarray | None:
+        r"""Fixtures hard, the RCM as a heavy cost term instead of an equality:
+        :math:`w \|J_r \dot q + K r\|^2`. Accepted only if the predicted lateral error
+        :math:`|r + dt J_r \dot q|` stays within ``rcm_fallback_max_m``; the RCM is never
+        simply dropped (the shaft would lever the abdominal wall)."""
+        p, Jr2, r2 = self.params, self._Jr2, self._r2
+        H_saved, g_saved = self._H.copy(), self._g.copy()
+        self._H += _SOFT_RCM_WEIGHT * (Jr2.T @ Jr2)
+        self._g += _SOFT_RCM_WEIGHT * p.rcm_gain_per_s * (Jr2.T @ r2)
+        x = self._solve(
+            self._base_lb, self._base_ub, np.zeros_like(self._A), np.zeros_like(self._b)
+        )
+        self._H[:], self._g[:] = H_saved, g_saved
+        if x is None:
+            return None
+        r_next = r2 + dt * (Jr2 @ x)
+        return x if float(np.hypot(r_next[0], r_next[1])) <= p.rcm_fallback_max_m else None
 
     def _haptic_force(self, qdot: np.ndarray, v_des: np.ndarray, dt: float) -> np.ndarray:
         """Proxy spring: the master feels the tip motion the filter removed,

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfix.control._validate import check_capsules, check_flag
 from vfix.errors import InvalidInputError
 
 RCM_MODES = ("equality", "band")
@@ -27,6 +28,8 @@ class QPFilterParams:
         rcm_gain_per_s: :math:`K`, drift correction of the RCM error [1/s].
         rcm_band_m: Half-width of the RCM tolerance band on each lateral axis [m] (band
             mode; the lateral distance stays below sqrt(2) times it).
+        rcm_fallback_max_m: Largest predicted lateral RCM error the soft-RCM fallback
+            may accept [m]; beyond it the filter holds.
         tracking_weight: Weight of the tip-velocity tracking term.
         roll_weight: Weight of the roll-rate term about the shaft.
         rcm_weight: Weight of a soft RCM term that also centres the shaft in band mode.
@@ -35,7 +38,11 @@ class QPFilterParams:
         posture_gain_per_s: Gain of the posture pull [1/s].
         joint_limit_margin_rad: Distance from a joint limit where the damper stops [rad].
         joint_limit_gain_per_s: Joint-limit damper gain [1/s].
-        max_joint_accel_rad_s2: Limit on :math:`|\dot q_k - \dot q_{k-1}| / dt`.
+        max_joint_accel_rad_s2: Limit on :math:`|\dot q_k - \dot q_{k-1}| / dt`
+            [rad/s^2]. The arm must be able to follow: the Panda's published limits
+            are 7.5-20 rad/s^2, and at 100 rad/s^2 the simulated wrist servos
+            (12 N m) saturated under adversarial commands, so the real arm left the
+            commanded path (RCM error, fixture penetration; see the stress results).
         max_distance_rows: Capacity of distance rows (the closest pairs win).
         haptic: Render a proxy force on the master (the velocity the filter removed).
         haptic_stiffness_n_per_m: Spring between commanded and filtered position [N/m].
@@ -51,6 +58,7 @@ class QPFilterParams:
     rcm_mode: str = "equality"
     rcm_gain_per_s: float = 50.0
     rcm_band_m: float = 0.5e-3
+    rcm_fallback_max_m: float = 1e-3
     tracking_weight: float = 1.0
     roll_weight: float = 1e-3
     rcm_weight: float = 0.0
@@ -59,7 +67,7 @@ class QPFilterParams:
     posture_gain_per_s: float = 1.0
     joint_limit_margin_rad: float = 0.05
     joint_limit_gain_per_s: float = 10.0
-    max_joint_accel_rad_s2: float = 100.0
+    max_joint_accel_rad_s2: float = 20.0
     max_distance_rows: int = 24
     haptic: bool = False
     haptic_stiffness_n_per_m: float = 200.0
@@ -73,6 +81,7 @@ class QPFilterParams:
             "damper_speed_mps",
             "rcm_gain_per_s",
             "rcm_band_m",
+            "rcm_fallback_max_m",
             "tracking_weight",
             "joint_limit_gain_per_s",
             "max_joint_accel_rad_s2",
@@ -92,7 +101,8 @@ class QPFilterParams:
         )
         for name in positive + non_negative:
             value = getattr(self, name)
-            ok = isinstance(value, (int, float)) and np.isfinite(value)
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            ok = ok and np.isfinite(value)
             ok = ok and (value > 0 if name in positive else value >= 0)
             if not ok:
                 sign = "> 0" if name in positive else ">= 0"
@@ -108,11 +118,14 @@ class QPFilterParams:
             raise InvalidInputError(
                 f"QPFilterParams.rcm_mode must be one of {RCM_MODES}, got {self.rcm_mode!r}"
             )
-        if not (isinstance(self.max_distance_rows, int) and self.max_distance_rows >= 1):
+        rows = self.max_distance_rows
+        if isinstance(rows, bool) or not (isinstance(rows, int) and rows >= 1):
             raise InvalidInputError(
                 "QPFilterParams.max_distance_rows must be an int >= 1, "
                 f"got {self.max_distance_rows!r}"
             )
+        check_capsules(self.capsules, "QPFilterParams")
+        check_flag(self.haptic, "QPFilterParams.haptic")
         if self.damping + self.posture_weight <= 0:
             raise InvalidInputError(
                 "QPFilterParams: damping + posture_weight must be > 0 "
