@@ -1,0 +1,21 @@
+"""Checks shared by the controllers' params dataclasses (one message format)."""
+
+from __future__ import annotations
+
+from vfix.errors import InvalidInputError
+
+
+def check_capsules(value: object, owner: str) -> None:
+    """``value`` must be None (the whole arm) or a non-empty tuple/list of capsule names."""
+    if value is None:
+        return
+    if not (isinstance(value, tuple | list) and value and all(isinstance(c, str) for c in value)):
+        raise InvalidInputError(
+            f"{owner}.capsules must be None (whole arm) or a tuple of capsule names, got {value!r}"
+        )
+
+
+def check_flag(value: object, what: str) -> None:
+    """``value`` must be a bool (a string such as "no" would be truthy)."""
+    if not isinstance(value, bool):
+        raise InvalidInputError(f"{what} must be True or False, got {value!r}")
