@@ -1,4 +1,4 @@
-"""The ``vfix`` command: demo, run, check, list, mark, bench."""
+"""The ``vfix`` command: demo, run, check, list, mark, bench, stress, compare."""
 
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ from vfix.errors import VfixError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_OUT = Path("out")
+#: The experiment scripts of ``comparisons/``, in the order ``vfix compare all`` runs them.
+COMPARISONS = ("fixture_generation", "distance_backends", "paper_manipulations", "controllers")
 
 
 def _cmd_mark(args: argparse.Namespace) -> int:
@@ -76,6 +78,56 @@ def _cmd_check(args: argparse.Namespace) -> int:
     )
 
 
+def load_comparison(name: str):
+    """The module of ``comparisons/<name>.py`` (a source checkout's experiment script).
+
+    Registered in ``sys.modules`` under ``name``: its dataclasses and the functions its
+    worker processes run are looked up there by name.
+
+    Raises:
+        VfixError: No such script (``vfix compare`` needs the repository's comparisons/).
+    """
+    import importlib.util
+
+    path = REPO_ROOT / "comparisons" / f"{name}.py"
+    if not path.is_file():
+        raise VfixError(
+            f"{path} not found: `vfix compare` runs the experiment scripts of a source "
+            f"checkout (comparisons/); known experiments: {', '.join(COMPARISONS)}"
+        )
+    if name in sys.modules and getattr(sys.modules[name], "__file__", None) == str(path):
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    import inspect
+    import time
+
+    names = COMPARISONS if args.name == "all" else (args.name,)
+    total = time.perf_counter()
+    for name in names:
+        module = load_comparison(name)
+        out = None if args.out is None else (args.out / name if args.name == "all" else args.out)
+        kwargs = {"quick": args.quick}
+        if args.seeds is not None:
+            if "seeds" in inspect.signature(module.main).parameters:
+                kwargs["seeds"] = args.seeds
+            else:
+                print(f"vfix compare: {name} has no seeds option; --seeds ignored there")
+        start = time.perf_counter()
+        result = module.main(out, **kwargs)
+        where = Path(next(iter(result["paths"].values()))).parent
+        print(f"{name}: {time.perf_counter() - start:.1f} s, wrote {where}", flush=True)
+    if len(names) > 1:
+        print(f"all: {time.perf_counter() - total:.1f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vfix", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -117,6 +169,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="write the results to this JSON file")
     p.add_argument("--quick", action="store_true", help="a short smoke run")
     p.set_defaults(func=_cmd_bench)
+
+    from vfix.stress.command import add_stress_parser  # the stress campaign's own module
+
+    add_stress_parser(sub)
+
+    p = sub.add_parser("compare", help="run an experiment of comparisons/ (or all of them)")
+    p.add_argument("name", choices=[*COMPARISONS, "all"])
+    p.add_argument(
+        "--out", type=Path, default=None,
+        help="output folder (with `all`: one sub-folder per experiment); "
+        "default: comparisons/results/<name>/",
+    )  # fmt: skip
+    p.add_argument("--quick", action="store_true", help="the tests' tiny version (seconds)")
+    p.add_argument(
+        "--seeds", type=int, default=None,
+        help="number of seeds for the episode experiments (default 10)",
+    )  # fmt: skip
+    p.set_defaults(func=_cmd_compare)
     return parser
 
 

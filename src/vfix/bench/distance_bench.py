@@ -61,8 +61,8 @@ def single_case(n_faces: int, steps: int, seed: int = 0):
     return _fixture_set([hull]), np.ascontiguousarray(seg), np.array([0.004])
 
 
-def whole_arm_case(steps: int, seed: int = 0):
-    """8 arm capsules vs 5 organ hulls of 100 faces: (fixtures, segments, radii)."""
+def whole_arm_case(steps: int, seed: int = 0, n_faces: int = 100):
+    """8 arm capsules vs 5 organ hulls of ``n_faces`` faces: (fixtures, segments, radii)."""
     rng = np.random.default_rng(seed)
     centers = [
         (0.45, 0.06, 0.0),
@@ -71,7 +71,7 @@ def whole_arm_case(steps: int, seed: int = 0):
         (0.38, 0.0, -0.04),
         (0.50, 0.08, -0.07),
     ]
-    hulls = [_sphere_hull(rng, 100, c, (0.035, 0.03, 0.025)) for c in centers]
+    hulls = [_sphere_hull(rng, n_faces, c, (0.035, 0.03, 0.025)) for c in centers]
     chain = np.array([[0, 0, 0], [0, 0, 0.33], [0.05, 0, 0.55], [0.2, 0, 0.62],
                       [0.35, 0, 0.55], [0.42, 0, 0.45], [0.45, 0, 0.35], [0.45, 0, 0.25],
                       [0.45, 0, 0.0]])  # fmt: skip
@@ -105,7 +105,19 @@ def _time(fn: Callable[[np.ndarray], object], segs: np.ndarray) -> np.ndarray:
     return ts
 
 
-def _run_case(name: str, fixtures: FixtureSet, segs: np.ndarray, radii: np.ndarray, out: dict):
+def run_case(
+    name: str, fixtures: FixtureSet, segs: np.ndarray, radii: np.ndarray, out: dict
+) -> float:
+    """Time every backend along ``segs`` (T, S, 2, 3) [m] and compare their distances.
+
+    Writes into ``out``: ``{name}_{backend}_median_us`` / ``_p99_us`` [µs],
+    ``{name}_coal_batch_*`` (coal's C++ part alone), ``{name}_tracker_fallbacks``,
+    ``{name}_{backend}_max_abs_diff_m`` (largest distance difference to brute over every
+    step and pair [m]) and ``{name}_min_distance_m``.
+
+    Returns:
+        The largest ``max_abs_diff_m`` over the backends [m].
+    """
     dist = {}
     for backend in BACKENDS:
         eng = DistanceEngine(fixtures, backend, n_segments=segs.shape[1])
@@ -121,7 +133,9 @@ def _run_case(name: str, fixtures: FixtureSet, segs: np.ndarray, radii: np.ndarr
         eng = DistanceEngine(fixtures, backend, n_segments=segs.shape[1])
         dist[backend] = np.array([eng.query(s, radii).distance.copy() for s in segs])
     out[f"{name}_min_distance_m"] = float(dist["brute"].min())
-    return max(float(np.abs(dist[b] - dist["brute"]).max()) for b in BACKENDS)
+    for b in BACKENDS:
+        out[f"{name}_{b}_max_abs_diff_m"] = float(np.abs(dist[b] - dist["brute"]).max())
+    return max(out[f"{name}_{b}_max_abs_diff_m"] for b in BACKENDS)
 
 
 def run_distance_bench(json_path: str | None, *, quick: bool = False) -> dict:
@@ -147,7 +161,7 @@ def run_distance_bench(json_path: str | None, *, quick: bool = False) -> dict:
     for name, make in tqdm(cases, desc="distance bench", unit="case"):
         fixtures, segs, radii = make()
         out[f"{name}_faces"] = [len(f.hull.triangles) for f in fixtures]
-        agreement = max(agreement, _run_case(name, fixtures, segs, radii, out))
+        agreement = max(agreement, run_case(name, fixtures, segs, radii, out))
     out["agreement_max_abs_m"] = agreement
     out["tracker_speedup_vs_brute_100"] = (
         out["single_100_brute_median_us"] / out["single_100_tracker_median_us"]

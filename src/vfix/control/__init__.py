@@ -20,12 +20,14 @@ from vfix.control.rcm_tracking import (
     rcm_tracking_qdot,
 )
 from vfix.control.registry import CONTROLLER_NAMES, controller_summary, make_controller
+from vfix.control.watchdog import CommandWatchdog
 
 __all__ = [
     "CONTROLLER_NAMES",
     "APFController",
     "APFForces",
     "APFParams",
+    "CommandWatchdog",
     "ControlDiagnostics",
     "ControlOutput",
     "ControlStatus",

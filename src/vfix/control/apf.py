@@ -91,8 +91,8 @@ class APFParams:
             ("min_lever_arm_m", True),
         ):
             value = getattr(self, name)
-            ok = isinstance(value, int | float) and math.isfinite(value)
-            if not (ok and (value > 0 if positive else value >= 0)):
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and (value > 0 if positive else value >= 0)):
                 raise InvalidInputError(
                     f"APFParams.{name} must be a finite number {'> 0' if positive else '>= 0'}, "
                     f"got {value!r}"

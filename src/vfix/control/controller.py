@@ -4,12 +4,39 @@ A controller is built from the robot, the :class:`~vfix.fixtures.FixtureSet` and
 trocar (RCM) point. Each cycle :meth:`Controller.step` takes the measured joints and the
 operator's command and returns joint velocities, the force for the master device, a
 status and diagnostics. ``step`` never raises and never returns NaN: bad input or an
-internal failure ends in a documented safe state (hold: zero joint velocity), reported in
-the status.
+internal failure ends in a documented safe state, reported in the status.
+
+Safe states (``qdot = 0`` is a *hold*; the servos keep the arm where it is):
+
+==============================  =================  ==========================================
+fault                           status             what happens
+==============================  =================  ==========================================
+NaN/inf, wrong shape, dt <= 0   ``INVALID_INPUT``  hold this cycle
+joints beyond their limits by   ``INVALID_INPUT``  hold (an implausible measurement or an arm
+> ``joint_limit_tolerance_rad``                    moved by hand: jog it back, nothing moves it
+                                                   automatically); inside the tolerance the
+                                                   controller's limit dampers steer it back
+exception inside the controller ``HOLD``           hold, then :meth:`reset` (restart from rest)
+non-finite command computed     ``HOLD``           hold, then :meth:`reset`
+QP infeasible                   ``RCM_RELAXED`` /  the controller's own fallback (QP filter:
+                                ``HOLD``           drop the rate limit, then the RCM, then hold)
+step slower than ``budget_s``   unchanged          the (late but valid) command is used and
+                                                   ``diagnostics.overrun`` set; after
+                                                   ``max_consecutive_overruns`` in a row:
+                                                   ``HOLD`` and :meth:`reset` until a step fits
+stale operator command          ``HOLD``           :class:`~vfix.control.watchdog.CommandWatchdog`
+==============================  =================  ==========================================
+
+Why a single late command is used rather than dropped: it satisfies every constraint for
+the state it was computed from, whereas an unplanned stop on a timing hiccup is itself a
+jerk on the arm; a loop that stays late no longer tracks the state it constrains, so it
+stops. After every hold the controller restarts from rest, so its own rate limit ramps the
+next command up from zero.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import time
@@ -17,11 +44,16 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from vfix._log import logger
 from vfix.errors import InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
+
+#: Default tolerance on the measured joints beyond their limits [rad] (encoder noise, a
+#: servo overshoot); farther out the measurement is rejected.
+JOINT_LIMIT_TOLERANCE_RAD = 0.01
 
 
 class ControlStatus(enum.Enum):
@@ -31,7 +63,7 @@ class ControlStatus(enum.Enum):
     CONSTRAINED = "constrained"  # command modified by active constraints
     RCM_RELAXED = "rcm_relaxed"  # QP infeasible; fixtures kept, RCM band dropped
     HOLD = "hold"  # safe state: zero joint velocity (see diagnostics.message)
-    INVALID_INPUT = "invalid_input"  # NaN/inf, wrong shape or dt <= 0: hold
+    INVALID_INPUT = "invalid_input"  # NaN/inf, wrong shape, dt <= 0, joints out of range
 
     @property
     def is_safe_fallback(self) -> bool:
@@ -49,6 +81,7 @@ class ControlDiagnostics:
         solve_time_us: Wall time of the step [µs].
         conflicting_rows: Labels of rows that made the problem infeasible.
         message: Human-readable reason for a fallback, else "".
+        overrun: The step took longer than the controller's ``budget_s``.
     """
 
     active_constraints: int = 0
@@ -57,6 +90,7 @@ class ControlDiagnostics:
     solve_time_us: float = 0.0
     conflicting_rows: tuple[str, ...] = ()
     message: str = ""
+    overrun: bool = False
 
 
 @dataclass(frozen=True)
@@ -76,6 +110,15 @@ class ControlOutput:
     diagnostics: ControlDiagnostics = field(default_factory=ControlDiagnostics)
 
 
+@njit(cache=True)
+def _within(q, lower, upper):  # pragma: no cover  (compiled)
+    """True if every ``lower <= q <= upper`` (False for NaN); ~1 µs less than numpy."""
+    for j in range(q.size):  # noqa: SIM110  (numba compiles loops, not generators)
+        if not (lower[j] <= q[j] <= upper[j]):
+            return False
+    return True
+
+
 class Controller(ABC):
     """Base class: validation and the never-raise guarantee around :meth:`_step`.
 
@@ -83,14 +126,28 @@ class Controller(ABC):
         robot: The arm's kinematic model.
         fixtures: The live fixture set (changes are picked up on the next step).
         trocar_in_base: Trocar (RCM) point in the base frame [m], (3,).
+
+    Attributes:
+        joint_limit_tolerance_rad: Measured joints farther than this outside their limits
+            [rad] are rejected (``INVALID_INPUT``); see :meth:`set_joint_limit_tolerance`.
+        budget_s: Time budget of one step [s], or None (no check); see :meth:`set_budget`.
+        max_consecutive_overruns: Overruns in a row after which the controller holds.
+        overruns: Number of steps that exceeded ``budget_s`` since construction.
     """
 
     name: str = "controller"
 
     def __init__(self, robot: RobotModel, fixtures: FixtureSet, trocar_in_base: np.ndarray) -> None:
-        trocar = np.asarray(trocar_in_base, dtype=float)
+        if not isinstance(robot, RobotModel):
+            raise InvalidInputError(f"robot must be a RobotModel, got {type(robot).__name__}")
+        try:
+            trocar = np.asarray(trocar_in_base, dtype=float)
+        except (TypeError, ValueError):
+            trocar = np.full(1, np.nan)
         if trocar.shape != (3,) or not np.all(np.isfinite(trocar)):
-            raise InvalidInputError(f"trocar_in_base must be 3 finite numbers [m], got {trocar!r}")
+            raise InvalidInputError(
+                f"trocar_in_base must be 3 finite numbers [m], got {trocar_in_base!r}"
+            )
         if not isinstance(fixtures, FixtureSet):
             raise InvalidInputError(f"fixtures must be a FixtureSet, got {type(fixtures).__name__}")
         self.robot = robot
@@ -98,6 +155,44 @@ class Controller(ABC):
         self.trocar_in_base = trocar
         self._zero_q = np.zeros(robot.nq)
         self._zero_f = np.zeros(3)
+        self.budget_s: float | None = None
+        self.max_consecutive_overruns = 3
+        self.overruns = 0
+        self._late = 0  # overruns in a row
+        self.set_joint_limit_tolerance(JOINT_LIMIT_TOLERANCE_RAD)
+
+    def set_joint_limit_tolerance(self, tolerance_rad: float) -> None:
+        """Accept measured joints up to ``tolerance_rad`` [rad] (>= 0) beyond their limits.
+
+        Raises:
+            InvalidInputError: Not a finite number >= 0.
+        """
+        if not (_is_number(tolerance_rad) and tolerance_rad >= 0):
+            raise InvalidInputError(
+                f"joint_limit_tolerance_rad must be >= 0 [rad], got {tolerance_rad!r}"
+            )
+        self.joint_limit_tolerance_rad = float(tolerance_rad)
+        self._q_low = self.robot.q_lower - tolerance_rad
+        self._q_high = self.robot.q_upper + tolerance_rad
+
+    def set_budget(self, budget_s: float | None, max_consecutive_overruns: int = 3) -> None:
+        """Check every step against a time budget (see the module docstring).
+
+        Args:
+            budget_s: Budget of one step [s] (> 0), or None to stop checking.
+            max_consecutive_overruns: Overruns in a row (>= 1) after which it holds.
+
+        Raises:
+            InvalidInputError: A budget that is not a finite number > 0, or a count < 1.
+        """
+        if budget_s is not None and (not _is_number(budget_s) or not budget_s > 0):
+            raise InvalidInputError(f"budget_s must be a finite number > 0 [s], got {budget_s!r}")
+        count = max_consecutive_overruns
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise InvalidInputError(f"max_consecutive_overruns must be an int >= 1, got {count!r}")
+        self.budget_s = None if budget_s is None else float(budget_s)
+        self.max_consecutive_overruns = count
+        self._late = 0
 
     def step(
         self, q: np.ndarray, v_des: np.ndarray, dt: float, roll_rate: float = 0.0
@@ -128,14 +223,41 @@ class Controller(ABC):
             valid = False
         if not valid:
             return self._hold(ControlStatus.INVALID_INPUT, "non-finite or mis-shaped input", t0)
+        if not _within(np.ascontiguousarray(q), self._q_low, self._q_high):
+            return self._hold(ControlStatus.INVALID_INPUT, self._limit_message(q), t0)
         try:
             out = self._step(q, v_des, float(dt), float(roll_rate), t0)
         except Exception as e:  # the control loop must never see an exception
             logger.exception("%s: step failed, holding", self.name)
-            return self._hold(ControlStatus.HOLD, f"internal error: {e}", t0)
-        if not math.isfinite(float(out.qdot @ out.qdot) + float(out.force @ out.force)):
-            return self._hold(ControlStatus.HOLD, "non-finite command computed", t0)
+            return self._hold_and_reset(q, f"internal error: {e}", t0)
+        if not (np.all(np.isfinite(out.qdot)) and np.all(np.isfinite(out.force))):
+            return self._hold_and_reset(q, "non-finite command computed", t0)
+        if self.budget_s is not None:
+            return self._check_budget(q, out, t0)
         return out
+
+    def _check_budget(self, q: np.ndarray, out: ControlOutput, t0: int) -> ControlOutput:
+        elapsed_s = (time.perf_counter_ns() - t0) / 1e9
+        if elapsed_s <= self.budget_s:
+            self._late = 0
+            return out
+        self.overruns += 1
+        self._late += 1
+        if self._late >= self.max_consecutive_overruns:
+            message = (
+                f"{self._late} steps in a row over the budget ({elapsed_s * 1e6:.0f} µs > "
+                f"{self.budget_s * 1e6:.0f} µs): holding"
+            )
+            return _flag_overrun(self._hold_and_reset(q, message, t0))
+        return _flag_overrun(out)
+
+    def _limit_message(self, q: np.ndarray) -> str:
+        j = next(j for j in range(q.size) if not self._q_low[j] <= q[j] <= self._q_high[j])
+        return (
+            f"joint {j + 1} at {q[j]:.4f} rad is outside its limits "
+            f"[{self.robot.q_lower[j]:.4f}, {self.robot.q_upper[j]:.4f}] rad by more than "
+            f"{self.joint_limit_tolerance_rad} rad: move it back into range"
+        )
 
     def reset(self, q: np.ndarray) -> None:  # noqa: B027  (optional hook)
         """Forget per-episode state (warm starts, filters) before starting at ``q``."""
@@ -146,6 +268,14 @@ class Controller(ABC):
     ) -> ControlOutput:
         """The controller's cycle on validated input; may raise (caught by ``step``)."""
 
+    def _hold_and_reset(self, q: np.ndarray, message: str, t0: int) -> ControlOutput:
+        """Hold, and restart from rest next cycle (the state that failed may be corrupt)."""
+        try:
+            self.reset(q)
+        except Exception:  # a failing reset must not escape either
+            logger.exception("%s: reset after a failure failed", self.name)
+        return self._hold(ControlStatus.HOLD, message, t0)
+
     def _hold(
         self, status: ControlStatus, message: str, t0: int, conflicting: tuple[str, ...] = ()
     ) -> ControlOutput:
@@ -155,3 +285,15 @@ class Controller(ABC):
             message=message,
         )
         return ControlOutput(self._zero_q.copy(), self._zero_f.copy(), status, diagnostics)
+
+
+def _flag_overrun(out: ControlOutput) -> ControlOutput:
+    return dataclasses.replace(out, diagnostics=dataclasses.replace(out.diagnostics, overrun=True))
+
+
+def _is_number(value: object) -> bool:
+    return (
+        isinstance(value, int | float | np.floating)
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+    )

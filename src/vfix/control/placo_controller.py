@@ -52,6 +52,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
+from vfix.control._validate import check_capsules, check_flag
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.errors import ControllerError, InvalidInputError
 from vfix.fixtures import FixtureSet
@@ -96,12 +97,14 @@ class PlacoParams:
             ("roll_weight", False),
         ):
             value = getattr(self, name)
-            ok = isinstance(value, int | float) and math.isfinite(value)
-            if not (ok and (value > 0 if positive else value >= 0)):
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and (value > 0 if positive else value >= 0)):
                 raise InvalidInputError(
                     f"PlacoParams.{name} must be a finite number {'> 0' if positive else '>= 0'}"
                     f", got {value!r}"
                 )
+        check_capsules(self.capsules, "PlacoParams")
+        check_flag(self.compute_min_distance, "PlacoParams.compute_min_distance")
         if self.safety_distance_m >= self.activation_distance_m:
             raise InvalidInputError(
                 "PlacoParams: safety_distance_m must be below activation_distance_m "
@@ -170,6 +173,9 @@ class PlacoController(Controller):
         self._collisions.configure("fixtures", "hard")
         self._collisions.self_collisions_margin = p.safety_distance_m
         self._collisions.self_collisions_trigger = p.activation_distance_m
+        self._joint_names = list(pr.joint_names())
+        self._limits = np.array([pr.get_joint_limits(n) for n in self._joint_names])
+        self._widened = False
 
     # --- collision model ----------------------------------------------------------------
     def _add_capsules(self, specs) -> list[int]:
@@ -218,6 +224,7 @@ class PlacoController(Controller):
     def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
         p, pr, s = self.params, self.placo_robot, self.solver
         self._sync_fixtures()
+        self._widen_limits(q)
         pr.state.q[_FBASE_Q:] = q
         pr.update_kinematics()
         s.dt = dt
@@ -253,6 +260,19 @@ class PlacoController(Controller):
             conflicting_rows=("rcm_x", "rcm_y") if status is ControlStatus.RCM_RELAXED else (),
         )
         return ControlOutput(qdot, np.zeros(3), status, diagnostics)
+
+    def _widen_limits(self, q: np.ndarray) -> None:
+        """placo's joint limits are hard: a measured joint slightly beyond one (the base
+        class accepts ``joint_limit_tolerance_rad``) made every problem infeasible and
+        the arm held for good. Widen that limit to the measured value, so the solver may
+        stay or move back, never farther out; restore it once inside."""
+        lo, hi = self._limits[:, 0], self._limits[:, 1]
+        outside = bool(np.any(q < lo) or np.any(q > hi))
+        if not (outside or self._widened):
+            return
+        for j, name in enumerate(self._joint_names):
+            self.placo_robot.set_joint_limits(name, min(lo[j], q[j]), max(hi[j], q[j]))
+        self._widened = outside
 
     def _rcm_rows(self, q: np.ndarray) -> np.ndarray:
         """Set the band :math:`-b \\le r + J_r \\Delta q \\le b` as A (q + Δq) <= rhs;

@@ -60,8 +60,10 @@ class RCMTrackingParams:
         positive = ("rcm_gain_per_s", "rcm_weight", "joint_limit_gain_per_s")
         for name in (*positive, "roll_weight", "damping", "joint_limit_margin_rad"):
             value = getattr(self, name)
-            ok = isinstance(value, int | float) and math.isfinite(value)
-            if not (ok and (value > 0 if name in positive else value >= 0)):
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (
+                ok and math.isfinite(value) and (value > 0 if name in positive else value >= 0)
+            ):
                 sign = "> 0" if name in positive else ">= 0"
                 raise InvalidInputError(
                     f"RCMTrackingParams.{name} must be a finite number {sign}, got {value!r}"

@@ -13,7 +13,10 @@ name           controller
 
 ``make_controller(name, robot, fixtures, trocar, **overrides)``: each override is either
 a field of that controller's params dataclass (``safety_distance_m=0.002``) or one of its
-constructor keywords (``solver="daqp"``, ``distance_backend="coal"``, ``params=...``).
+constructor keywords (``solver="daqp"``, ``distance_backend="coal"``, ``params=...``), or
+one of the options every controller has (:data:`BASE_OPTIONS`: ``budget_s``,
+``max_consecutive_overruns``, ``joint_limit_tolerance_rad``; see
+:mod:`vfix.control.controller`).
 """
 
 from __future__ import annotations
@@ -61,6 +64,13 @@ _REGISTRY: dict[str, _Entry] = {
 CONTROLLER_NAMES: tuple[str, ...] = tuple(sorted(_REGISTRY))
 """Every name :func:`make_controller` accepts."""
 
+#: Options of the :class:`Controller` base class, accepted for every name.
+BASE_OPTIONS: tuple[str, ...] = (
+    "budget_s",
+    "joint_limit_tolerance_rad",
+    "max_consecutive_overruns",
+)
+
 
 def controller_summary(name: str) -> str:
     """One line saying what the controller ``name`` is."""
@@ -81,7 +91,8 @@ def make_controller(
         robot: Kinematic model.
         fixtures: Live fixture set.
         trocar_in_base: Trocar point in the base frame [m], (3,).
-        **overrides: Params fields of the preset, or constructor keywords.
+        **overrides: Params fields of the preset, constructor keywords, or
+            :data:`BASE_OPTIONS`.
 
     Raises:
         UnknownBackendError: ``name`` is not registered (the message lists the names).
@@ -89,25 +100,55 @@ def make_controller(
             value is invalid (raised by the params' validation).
     """
     entry = _entry(name)
+    base = {k: overrides.pop(k) for k in BASE_OPTIONS if k in overrides}
+    params, kwargs = _params_and_keywords(name, entry, overrides)
+    controller = entry.cls(robot, fixtures, trocar_in_base, params=params, **kwargs)
+    controller.name = name
+    if "joint_limit_tolerance_rad" in base:
+        controller.set_joint_limit_tolerance(base["joint_limit_tolerance_rad"])
+    if "budget_s" in base or "max_consecutive_overruns" in base:
+        controller.set_budget(base.get("budget_s"), base.get("max_consecutive_overruns", 3))
+    return controller
+
+
+def check_overrides(name: str, overrides: dict[str, Any]) -> None:
+    """Raise unless ``make_controller(name, ..., **overrides)`` accepts these options'
+    names and params values (keyword and base-option values are checked when it builds).
+
+    Raises:
+        UnknownBackendError: ``name`` is not registered.
+        InvalidInputError: An unknown option, or a params value its validation rejects.
+    """
+    overrides = {k: v for k, v in overrides.items() if k not in BASE_OPTIONS}
+    _params_and_keywords(name, _entry(name), overrides)
+
+
+def _params_and_keywords(
+    name: str, entry: _Entry, overrides: dict[str, Any]
+) -> tuple[Any, dict[str, Any]]:
+    """The preset params with the overrides applied (validated), and the keywords."""
     keywords = {
         k for k, v in inspect.signature(entry.cls.__init__).parameters.items()
         if v.kind is inspect.Parameter.KEYWORD_ONLY
     }  # fmt: skip
+    overrides = dict(overrides)
     params = overrides.pop("params", None) or entry.params()
+    preset = type(entry.params())
+    if not isinstance(params, preset):
+        raise InvalidInputError(
+            f"controller {name!r}: params must be a {preset.__name__}, got {type(params).__name__}"
+        )
     fields = {f.name for f in dataclasses.fields(params)}
     unknown = sorted(set(overrides) - fields - keywords)
     if unknown:
         raise InvalidInputError(
             f"controller {name!r} has no option {unknown}; params fields: {sorted(fields)}, "
-            f"keywords: {sorted(keywords - {'params'})}"
+            f"keywords: {sorted(keywords - {'params'})}, options: {list(BASE_OPTIONS)}"
         )
     changes = {k: v for k, v in overrides.items() if k in fields}
-    kwargs = {k: v for k, v in overrides.items() if k not in fields}
     if changes:
         params = dataclasses.replace(params, **changes)
-    controller = entry.cls(robot, fixtures, trocar_in_base, params=params, **kwargs)
-    controller.name = name
-    return controller
+    return params, {k: v for k, v in overrides.items() if k not in fields}
 
 
 def _entry(name: str) -> _Entry:

@@ -156,9 +156,12 @@ class DistanceEngine:
 def _as_input(x: ArrayLike) -> NDArray[np.float64]:
     """A float64 C-contiguous writeable copy of ``x``."""
     try:
+        kind = np.asarray(x).dtype.kind
+        if kind not in "fiu":  # complex would drop its imaginary part, bool cast to 0/1
+            raise TypeError(f"dtype kind {kind!r} is not a real number type")
         return np.array(x, dtype=np.float64, order="C")
     except (TypeError, ValueError) as e:
-        raise InvalidInputError(f"segments and radii must be numeric arrays [m]: {e}") from e
+        raise InvalidInputError(f"segments and radii must be real numeric arrays [m]: {e}") from e
 
 
 def _bad_values(seg: NDArray[np.float64], r: NDArray[np.float64]) -> InvalidInputError:

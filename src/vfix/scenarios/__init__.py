@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vfix.scenarios.loader import load_scenario
+from vfix.scenarios.loader import load_scenario, loads_scenario
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
 
 #: The repository folder holding the shipped scenario files.
@@ -24,5 +24,6 @@ __all__ = [
     "Scenario",
     "SimDef",
     "load_scenario",
+    "loads_scenario",
     "shipped_scenarios",
 ]

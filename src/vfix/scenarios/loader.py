@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from vfix.control.registry import CONTROLLER_NAMES
+from vfix.control.registry import CONTROLLER_NAMES, check_overrides
 from vfix.errors import InvalidInputError, RobotModelError, ScenarioError
 from vfix.geometry.shapes import (
     Box,
@@ -26,9 +26,9 @@ from vfix.geometry.shapes import (
 )
 from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solve_tip_ik
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
+from vfix.scenarios.toml_table import NUMBER, TomlTable
 from vfix.sim.operator import Goal, OperatorParams
 
-_NUMBER = (int, float)
 #: Per shape: its size keys (TOML key -> shape constructor argument).
 SHAPE_KEYS: dict[str, dict[str, str]] = {
     "box": {"half_extents_m": "half_extents"},
@@ -43,92 +43,19 @@ _FIXTURE_KEYS = {
     "name": (str, None),
     "source": (str, "marking"),
     "organ": (str, None),
-    "merge_radius_m": (_NUMBER, 0.008),
-    "inflation": (_NUMBER, 1.15),
-    "margin_m": (_NUMBER, 0.0),
+    "merge_radius_m": (NUMBER, 0.008),
+    "inflation": (NUMBER, 1.15),
+    "margin_m": (NUMBER, 0.0),
     "n_points": (int, 60),
     "n_key_positions": (int, 8),
     "key_positions_m": (list, None),
-    "cluster_radius_m": (_NUMBER, 0.002),
-    "noise_m": (_NUMBER, 0.0005),
+    "cluster_radius_m": (NUMBER, 0.002),
+    "noise_m": (NUMBER, 0.0005),
     "points_m": (list, None),
 }
-_TYPE_NAMES = {str: "a string", int: "an integer", bool: "true/false", list: "an array"}
 
 
-class _Table:
-    """A TOML table being read: typed getters that name the key path on errors."""
-
-    def __init__(self, data: Any, where: str, file: str) -> None:
-        if not isinstance(data, dict):
-            raise ScenarioError(f"{file}: {where or 'the file'} must be a table, got {data!r}")
-        self.data, self.where, self.file, self.used = data, where, file, set()
-
-    def _key(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where else key
-
-    def error(self, key: str, expected: str, value: Any = None) -> ScenarioError:
-        got = "" if value is None else f", got {value!r}"
-        return ScenarioError(f"{self.file}: {self._key(key)}: expected {expected}{got}")
-
-    def get(self, key: str, kind: Any, default: Any = None, *, required: bool = False) -> Any:
-        self.used.add(key)
-        if key not in self.data:
-            if required:
-                raise ScenarioError(f"{self.file}: missing required key {self._key(key)!r}")
-            return default
-        value = self.data[key]
-        is_bool = isinstance(value, bool)
-        if (is_bool and kind is not bool) or not isinstance(value, kind):
-            names = kind if isinstance(kind, tuple) else (kind,)
-            expected = "a number" if kind is _NUMBER else _TYPE_NAMES.get(names[0], str(kind))
-            raise self.error(key, expected, value)
-        return float(value) if kind is _NUMBER else value
-
-    def positive(self, key: str, default: float | None = None, *, zero_ok: bool = False) -> float:
-        value = self.get(key, _NUMBER, default, required=default is None)
-        if not (np.isfinite(value) and (value >= 0 if zero_ok else value > 0)):
-            raise self.error(key, "a number >= 0" if zero_ok else "a number > 0", value)
-        return value
-
-    def array(self, key: str, shape: tuple[int | None, ...], default: Any = None) -> Any:
-        value = self.get(key, list, default, required=default is None)
-        if value is default:
-            return default
-        try:
-            a = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            a = np.empty(0)
-        ok = a.ndim == len(shape) and all(
-            n is None or n == m for n, m in zip(shape, a.shape, strict=False)
-        )
-        if not (ok and a.size and np.all(np.isfinite(a))):
-            dims = "x".join("N" if n is None else str(n) for n in shape)
-            raise self.error(key, f"a {dims} array of finite numbers", value)
-        return a
-
-    def table(self, key: str) -> _Table:
-        self.used.add(key)
-        return _Table(self.data.get(key, {}), self._key(key), self.file)
-
-    def tables(self, key: str) -> list[_Table]:
-        self.used.add(key)
-        items = self.data.get(key, [])
-        if not isinstance(items, list):
-            raise self.error(key, "an array of tables ([[...]])", items)
-        return [_Table(t, f"{self._key(key)}[{i}]", self.file) for i, t in enumerate(items)]
-
-    def finish(self, allowed_extra: tuple[str, ...] = ()) -> None:
-        """Raise on keys nobody read (a typo would otherwise be silently ignored)."""
-        unknown = sorted(set(self.data) - self.used - set(allowed_extra))
-        if unknown:
-            raise ScenarioError(
-                f"{self.file}: unknown key {self._key(unknown[0])!r}; "
-                f"known keys here: {sorted(self.used | set(allowed_extra))}"
-            )
-
-
-def _shape(t: _Table) -> Shape:
+def _shape(t: TomlTable) -> Shape:
     kind = t.get("shape", str, required=True)
     if kind not in SHAPE_KEYS:
         raise t.error("shape", f"one of {sorted(SHAPE_KEYS)}", kind)
@@ -146,7 +73,7 @@ def _shape(t: _Table) -> Shape:
         raise ScenarioError(f"{t.file}: {t.where}: invalid {kind}: {e}") from e
 
 
-def _organ(t: _Table) -> OrganDef:
+def _organ(t: TomlTable) -> OrganDef:
     rgba = t.array("rgba", (4,), default=False)
     organ = OrganDef(
         name=t.get("name", str, required=True),
@@ -158,13 +85,13 @@ def _organ(t: _Table) -> OrganDef:
     return organ
 
 
-def _fixture(t: _Table, scheduled: bool) -> FixtureDef:
+def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
     kwargs: dict[str, Any] = {}
     for key, (kind, default) in _FIXTURE_KEYS.items():
         if kind is list:
             kwargs[key] = t.array(key, (None, 3), default=False)
             kwargs[key] = None if kwargs[key] is False else kwargs[key]
-        elif kind is _NUMBER:
+        elif kind is NUMBER:
             kwargs[key] = t.positive(key, default, zero_ok=key != "merge_radius_m")
         else:
             kwargs[key] = t.get(key, kind, default, required=key == "name")
@@ -178,9 +105,9 @@ def _fixture(t: _Table, scheduled: bool) -> FixtureDef:
         raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
 
 
-def _operator(t: _Table) -> OperatorDef:
+def _operator(t: TomlTable) -> OperatorDef:
     fields = OperatorParams.__dataclass_fields__
-    kwargs = {k: t.get(k, str if k == "mode" else _NUMBER) for k in fields if k in t.data}
+    kwargs = {k: t.get(k, str if k == "mode" else NUMBER) for k in fields if k in t.data}
     goals = []
     for g in t.tables("goals"):
         goals.append(Goal(g.array("position_m", (3,)), g.positive("t_s", zero_ok=True)))
@@ -191,21 +118,24 @@ def _operator(t: _Table) -> OperatorDef:
     t.finish()
     try:
         return OperatorDef(OperatorParams(**kwargs), tuple(goals), tolerance)
-    except InvalidInputError as e:
+    except (InvalidInputError, ScenarioError) as e:
         raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
 
 
-def _sim(t: _Table) -> SimDef:
+def _sim(t: TomlTable) -> SimDef:
     kwargs: dict[str, Any] = {}
     for key, f in SimDef.__dataclass_fields__.items():
         if key in t.data:
-            kind = {str: str, bool: bool, int: int}.get(type(f.default), _NUMBER)
+            kind = {str: str, bool: bool, int: int}.get(type(f.default), NUMBER)
             kwargs[key] = t.get(key, kind)
     t.finish()
-    return SimDef(**kwargs)
+    try:
+        return SimDef(**kwargs)
+    except ScenarioError as e:
+        raise ScenarioError(f"{t.file}: {e}") from e
 
 
-def _robot(t: _Table, base: Path) -> tuple[RobotDescription, np.ndarray, np.ndarray]:
+def _robot(t: TomlTable, base: Path) -> tuple[RobotDescription, np.ndarray, np.ndarray]:
     ref = t.get("description", str, "panda_lap")
     try:
         if ref == "panda_lap":
@@ -234,7 +164,7 @@ def _robot(t: _Table, base: Path) -> tuple[RobotDescription, np.ndarray, np.ndar
     return desc, np.asarray(home, dtype=float), np.asarray(trocar, dtype=float)
 
 
-def _controller(t: _Table) -> tuple[float, dict[str, dict[str, Any]]]:
+def _controller(t: TomlTable) -> tuple[float, dict[str, dict[str, Any]]]:
     threshold = t.positive("threshold_m")
     overrides = {}
     for key, value in t.data.items():
@@ -244,6 +174,10 @@ def _controller(t: _Table) -> tuple[float, dict[str, dict[str, Any]]]:
             raise t.error(key, "a [controller.<name>] table of overrides", value)
         if key not in CONTROLLER_NAMES:
             raise t.error(key, f"a controller name, one of {list(CONTROLLER_NAMES)}")
+        try:  # now, not when the episode starts
+            check_overrides(key, value)
+        except InvalidInputError as e:
+            raise ScenarioError(f"{t.file}: {t.key_path(key)}: {e}") from e
         overrides[key] = dict(value)
     return threshold, overrides
 
@@ -254,14 +188,25 @@ def load_scenario(path: str | Path) -> Scenario:
     Raises:
         ScenarioError: Unreadable file, invalid TOML, unknown/missing key, bad value.
     """
-    path = Path(path)
     try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as e:
+        path = Path(path)
+        text = path.read_text()
+    except (OSError, TypeError, ValueError) as e:  # missing, a directory, not UTF-8, NUL
         raise ScenarioError(f"cannot read scenario {path}: {e}") from e
+    return loads_scenario(text, source=path)
+
+
+def loads_scenario(text: str, *, source: str | Path = "<string>") -> Scenario:
+    """:func:`load_scenario` of TOML text; ``source`` names it in errors, is the base of a
+    relative ``robot.description`` and its stem the default ``name``."""
+    path = Path(source)
+    if not isinstance(text, str):
+        raise ScenarioError(f"{path}: scenario text must be a str, got {type(text).__name__}")
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from e
-    top = _Table(raw, "", str(path))
+    top = TomlTable(raw, "", str(path))
     description, home, trocar = _robot(top.table("robot"), path.parent)
     threshold, overrides = _controller(top.table("controller"))
     fixtures = [_fixture(f, False) for f in top.tables("fixtures")]

@@ -7,6 +7,7 @@ times in seconds, all positions in the robot base frame.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -87,6 +88,11 @@ class OperatorDef:
     goals: tuple[Goal, ...]
     goal_tolerance_m: float = 0.005
 
+    def __post_init__(self) -> None:
+        times = [g.t_s for g in self.goals]
+        if not self.goals or any(b < a for a, b in itertools.pairwise(times)):
+            raise ScenarioError(f"operator goals must be >= 1 with non-decreasing t_s, got {times}")
+
 
 @dataclass(frozen=True)
 class SimDef:
@@ -117,6 +123,18 @@ class SimDef:
     marking_lift_m: float = 0.02
     judge_band_m: float = 0.02
     judge_full_every: int = 50
+
+    def __post_init__(self) -> None:
+        positive = ("kp_nm_per_rad", "marking_transit_s", "marking_speed_m_s", "judge_band_m")
+        for name in (*positive, "kv_nms_per_rad", "armature_kgm2", "marking_lift_m"):
+            value = getattr(self, name)
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (ok and np.isfinite(value) and (value > 0 if name in positive else value >= 0)):
+                sign = "> 0" if name in positive else ">= 0"
+                raise ScenarioError(f"sim.{name} must be a finite number {sign}, got {value!r}")
+        every = self.judge_full_every
+        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+            raise ScenarioError(f"sim.judge_full_every must be an int >= 1, got {every!r}")
 
 
 @dataclass(frozen=True)
@@ -172,6 +190,8 @@ class Scenario:
                     f"{self._where}: fixture {f.name!r} t_s = {f.t_s} must be within "
                     f"[0, duration_s = {self.duration_s}) [s]"
                 )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ScenarioError(f"{self._where}: seed must be an int >= 0, got {self.seed!r}")
         if not (self.duration_s > 0 and 0 < self.dt_s <= 0.01 and self.threshold_m > 0):
             raise ScenarioError(
                 f"{self._where}: need duration_s > 0, 0 < dt_s <= 0.01 and threshold_m > 0 "

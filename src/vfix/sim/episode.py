@@ -20,7 +20,7 @@ import numpy as np
 from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
 from vfix.control.registry import CONTROLLER_NAMES, make_controller
-from vfix.errors import UnknownBackendError
+from vfix.errors import InvalidInputError, UnknownBackendError
 from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel
 from vfix.sim.judge import CapsuleOdometer, PairJudge
@@ -100,6 +100,7 @@ class _Runner:
             )
         self.controller_name = controller_name
         self.controller: Controller | None = None
+        self.messages: dict[str, int] = {}
 
     def make_controller(self) -> Controller:
         """Build the controller on the live fixture set (after marking: the distance
@@ -123,7 +124,8 @@ class _Runner:
         self.fixture_judge.set_active(list(self.fixtures).index(name))
 
     def run_task(self, progress: bool) -> tuple[EpisodeLog, tuple[tuple[float, str], ...], float]:
-        """The task loop; returns the log, the fixture events and the loop's wall time [s]."""
+        """The task loop; returns the log, the fixture events and the loop's wall time [s]
+        (the controller's messages are counted in ``self.messages``)."""
         s, scene, controller = self.scenario, self.scene, self.make_controller()
         n = round(s.duration_s / s.dt_s)
         log = {k: np.zeros((n, 3)) for k in ("tip", "tip_reference", "v_des", "force")}
@@ -160,6 +162,7 @@ class _Runner:
         pending = list(self.scenario.scheduled_fixtures)
         events: list[tuple[float, str]] = []
         data, tip_id, clock = scene.data, scene.tip_body_id, time.perf_counter_ns
+        messages = self.messages
         start = clock()
         for k in steps:
             t0 = clock()
@@ -186,6 +189,8 @@ class _Runner:
             log["controller_distance"][k] = out.diagnostics.min_distance_m
             log["rcm_error"][k] = scene.rcm_error()
             log["status"][k] = _STATUS_CODE[out.status]
+            if out.diagnostics.message:  # what each fallback did, e.g. "RCM dropped"
+                messages[out.diagnostics.message] = messages.get(out.diagnostics.message, 0) + 1
             log["step_time_us"][k] = (t2 - t1) / 1e3
             log["cycle_time_us"][k] = (clock() - t0) / 1e3
         return tuple(events), (clock() - start) / 1e9
@@ -212,13 +217,18 @@ def run_episode(
     Raises:
         ScenarioError: The scenario cannot be loaded or its fixtures cannot be built.
         UnknownBackendError: Unknown controller name.
-        InvalidInputError: A controller override is not an option of that controller.
+        InvalidInputError: A controller override is not an option of that controller, or
+            ``seed`` is not an int >= 0.
         SimulationError: MuJoCo cannot compile the scene.
     """
     if not hasattr(scenario, "organs"):
         from vfix.scenarios import load_scenario
 
-        scenario = load_scenario(scenario)
+        scenario = load_scenario(scenario)  # a ScenarioError for anything but a path
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
+    ):
+        raise InvalidInputError(f"seed must be None or an int >= 0, got {seed!r}")
     seed = scenario.seed if seed is None else int(seed)
     runner = _Runner(scenario, controller_name, seed)
     start = time.perf_counter()
@@ -249,6 +259,7 @@ def run_episode(
         wall_time_s=wall,
         marking_wall_time_s=marking_wall,
         scene=runner.scene,
+        messages=dict(runner.messages),
     )
     logger.info(
         "%s/%s: %.1fx real time, %d judge collisions, min clearance %.4f m",

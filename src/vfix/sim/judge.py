@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from vfix.errors import InvalidInputError
 from vfix.sim.scene import Scene
 
 #: ``mj_geomDistance`` stops at this distance [m]: farther pairs are reported at it (a valid
@@ -123,8 +124,13 @@ class PairJudge:
         band_m: float = 0.02,
         full_every: int = 50,
     ) -> None:
-        if not (band_m > 0 and int(full_every) >= 1):
-            raise ValueError(f"band_m must be > 0 and full_every >= 1, got {band_m}, {full_every}")
+        numbers = all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in (band_m, full_every)
+        )
+        if not (numbers and band_m > 0 and float(full_every).is_integer() and full_every >= 1):
+            raise InvalidInputError(
+                f"band_m must be > 0 [m] and full_every >= 1, got {band_m}, {full_every}"
+            )
         self.model, self.data = scene.model, scene.data
         self.odometer = odometer
         self.capsule_ids = [int(i) for i in scene.capsule_geom_ids]

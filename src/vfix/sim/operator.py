@@ -47,10 +47,15 @@ class Goal:
     t_s: float
 
     def __post_init__(self) -> None:
-        p = np.array(self.position_m, dtype=float)
+        try:
+            p = np.array(self.position_m, dtype=float)
+        except (TypeError, ValueError):
+            p = np.empty(0)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise InvalidInputError(f"goal position_m must be 3 finite numbers [m], got {p!r}")
-        if not (np.isfinite(self.t_s) and self.t_s >= 0):
+            raise InvalidInputError(
+                f"goal position_m must be 3 finite numbers [m], got {self.position_m!r}"
+            )
+        if not (_is_real(self.t_s) and np.isfinite(self.t_s) and self.t_s >= 0):
             raise InvalidInputError(f"goal t_s must be >= 0 [s], got {self.t_s!r}")
         p.setflags(write=False)
         object.__setattr__(self, "position_m", p)
@@ -97,14 +102,18 @@ class OperatorParams:
             "tremor_frequency_hz",
         ):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
+            if not (_is_real(value) and np.isfinite(value) and value > 0):
                 raise InvalidInputError(f"operator {name} must be > 0, got {value!r}")
         for name in ("damping_ns_per_m", "force_gain", "tremor_amplitude_m", "noise_force_n"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
+            if not (_is_real(value) and np.isfinite(value) and value >= 0):
                 raise InvalidInputError(f"operator {name} must be >= 0, got {value!r}")
         if self.mode not in MODES:
             raise InvalidInputError(f"operator mode must be one of {MODES}, got {self.mode!r}")
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
 
 
 def _min_jerk(tau: float) -> float:
@@ -130,14 +139,21 @@ class Operator:
         *,
         seed: int,
     ) -> None:
+        if not isinstance(params, OperatorParams):
+            raise InvalidInputError(f"params must be OperatorParams, got {type(params).__name__}")
         goals = tuple(goals)
-        if not goals:
-            raise InvalidInputError("the operator needs at least one goal")
+        if not goals or not all(isinstance(g, Goal) for g in goals):
+            raise InvalidInputError(f"the operator needs at least one goal (Goals), got {goals!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise InvalidInputError(f"seed must be an int >= 0, got {seed!r}")
         times = [g.t_s for g in goals]
         if any(b < a for a, b in itertools.pairwise(times)):
             raise InvalidInputError(f"goal times must be non-decreasing [s], got {times}")
         self.params, self.goals = params, goals
-        self.p0 = np.array(p_tip_start, dtype=float)
+        try:
+            self.p0 = np.array(p_tip_start, dtype=float)
+        except (TypeError, ValueError):
+            self.p0 = np.empty(0)
         if self.p0.shape != (3,) or not np.all(np.isfinite(self.p0)):
             raise InvalidInputError(f"p_tip_start must be 3 finite numbers [m], got {self.p0!r}")
         # Set points in hand coordinates: the hand displacement that puts the tip at a goal.

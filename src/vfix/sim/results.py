@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -83,6 +83,8 @@ class EpisodeResult:
         fixture_events: (task time [s], name) of fixtures added during the task.
         wall_time_s: Wall time of the task loop [s]; ``marking_wall_time_s`` of marking.
         scene: The scene in its final state (for rendering).
+        messages: The controller's ``diagnostics.message`` texts -> number of task cycles
+            that carried each (what its fallbacks did).
     """
 
     scenario: Scenario
@@ -97,6 +99,7 @@ class EpisodeResult:
     wall_time_s: float
     marking_wall_time_s: float
     scene: Scene
+    messages: dict[str, int] = field(default_factory=dict)
 
     @property
     def realtime_factor(self) -> float:

@@ -1,0 +1,84 @@
+"""A TOML table being read: typed getters whose errors name the file and the key path."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vfix.errors import ScenarioError
+
+NUMBER = (int, float)
+_TYPE_NAMES = {str: "a string", int: "an integer", bool: "true/false", list: "an array"}
+
+
+class TomlTable:
+    """A TOML table being read: typed getters that name the key path on errors."""
+
+    def __init__(self, data: Any, where: str, file: str) -> None:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{file}: {where or 'the file'} must be a table, got {data!r}")
+        self.data, self.where, self.file, self.used = data, where, file, set()
+
+    def key_path(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def error(self, key: str, expected: str, value: Any = None) -> ScenarioError:
+        got = "" if value is None else f", got {value!r}"
+        return ScenarioError(f"{self.file}: {self.key_path(key)}: expected {expected}{got}")
+
+    def get(self, key: str, kind: Any, default: Any = None, *, required: bool = False) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise ScenarioError(f"{self.file}: missing required key {self.key_path(key)!r}")
+            return default
+        value = self.data[key]
+        is_bool = isinstance(value, bool)
+        if (is_bool and kind is not bool) or not isinstance(value, kind):
+            names = kind if isinstance(kind, tuple) else (kind,)
+            expected = "a number" if kind is NUMBER else _TYPE_NAMES.get(names[0], str(kind))
+            raise self.error(key, expected, value)
+        return float(value) if kind is NUMBER else value
+
+    def positive(self, key: str, default: float | None = None, *, zero_ok: bool = False) -> float:
+        value = self.get(key, NUMBER, default, required=default is None)
+        if not (np.isfinite(value) and (value >= 0 if zero_ok else value > 0)):
+            raise self.error(key, "a number >= 0" if zero_ok else "a number > 0", value)
+        return value
+
+    def array(self, key: str, shape: tuple[int | None, ...], default: Any = None) -> Any:
+        value = self.get(key, list, default, required=default is None)
+        if value is default:
+            return default
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            a = np.empty(0)
+        ok = a.ndim == len(shape) and all(
+            n is None or n == m for n, m in zip(shape, a.shape, strict=False)
+        )
+        if not (ok and a.size and np.all(np.isfinite(a))):
+            dims = "x".join("N" if n is None else str(n) for n in shape)
+            raise self.error(key, f"a {dims} array of finite numbers", value)
+        return a
+
+    def table(self, key: str) -> TomlTable:
+        self.used.add(key)
+        return TomlTable(self.data.get(key, {}), self.key_path(key), self.file)
+
+    def tables(self, key: str) -> list[TomlTable]:
+        self.used.add(key)
+        items = self.data.get(key, [])
+        if not isinstance(items, list):
+            raise self.error(key, "an array of tables ([[...]])", items)
+        return [TomlTable(t, f"{self.key_path(key)}[{i}]", self.file) for i, t in enumerate(items)]
+
+    def finish(self, allowed_extra: tuple[str, ...] = ()) -> None:
+        """Raise on keys nobody read (a typo would otherwise be silently ignored)."""
+        unknown = sorted(set(self.data) - self.used - set(allowed_extra))
+        if unknown:
+            raise ScenarioError(
+                f"{self.file}: unknown key {self.key_path(unknown[0])!r}; "
+                f"known keys here: {sorted(self.used | set(allowed_extra))}"
+            )

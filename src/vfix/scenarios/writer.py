@@ -1,0 +1,144 @@
+"""Write a :class:`~vfix.scenarios.Scenario` as a scenario TOML file.
+
+The inverse of :func:`~vfix.scenarios.load_scenario` for scenarios built in code (the
+stress campaign's random scenes), so any of them can be re-run with ``vfix run``. Floats
+are written with Python's shortest round-trip ``repr`` and the home configuration is
+written explicitly, so loading the text back gives the same numbers bit for bit; the
+one exception is an organ's rotation, written as a quaternion (``quat_wxyz``) and turned
+back into a matrix by the loader (~1e-16 apart). Load the text once and run the loaded
+scenario when bit-identical replays matter (the stress campaign does).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from vfix.errors import InvalidInputError
+from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Shape, Sphere
+from vfix.scenarios.schema import FixtureDef, Scenario, SimDef
+from vfix.sim.operator import OperatorParams
+
+
+def _value(x: Any) -> str:
+    """One TOML value: bool, int, str, finite float, or a (nested) list of them."""
+    if isinstance(x, bool | np.bool_):
+        return "true" if x else "false"
+    if isinstance(x, int | np.integer):
+        return str(int(x))
+    if isinstance(x, float | np.floating):
+        if not math.isfinite(x):
+            raise InvalidInputError(f"cannot write the non-finite number {x!r} to TOML")
+        return repr(float(x))
+    if isinstance(x, str):
+        return '"' + x.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(x, np.ndarray | list | tuple):
+        return "[" + ", ".join(_value(v) for v in (x.tolist() if hasattr(x, "tolist") else x)) + "]"
+    raise InvalidInputError(f"cannot write a {type(x).__name__} to TOML: {x!r}")
+
+
+def _table(header: str, items: dict[str, Any]) -> list[str]:
+    lines = [header] if header else []
+    lines += [f"{k} = {_value(v)}" for k, v in items.items() if v is not None]
+    return lines + [""]
+
+
+def _shape_keys(shape: Shape) -> dict[str, Any]:
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(shape.R_base_shape).ravel())
+    keys: dict[str, Any] = {"center_m": shape.center_in_base, "quat_wxyz": quat}
+    if isinstance(shape, Box):
+        return {"shape": "box", **keys, "half_extents_m": shape.half_extents}
+    if isinstance(shape, Sphere):
+        return {"shape": "sphere", **keys, "radius_m": shape.radius}
+    if isinstance(shape, Ellipsoid):
+        return {"shape": "ellipsoid", **keys, "radii_m": shape.radii}
+    if isinstance(shape, Capsule):
+        return {
+            "shape": "capsule",
+            **keys,
+            "radius_m": shape.radius,
+            "half_length_m": shape.half_length,
+        }
+    if isinstance(shape, ConvexMesh):
+        return {"shape": "convex_mesh", **keys, "vertices_m": shape.vertices}
+    raise InvalidInputError(f"cannot write a {type(shape).__name__} organ")
+
+
+def _fixture_keys(f: FixtureDef) -> dict[str, Any]:
+    keys = {
+        "name": f.name,
+        "source": f.source,
+        "organ": f.organ,
+        "merge_radius_m": f.merge_radius_m,
+        "inflation": f.inflation,
+        "margin_m": f.margin_m,
+        "n_points": f.n_points,
+        "n_key_positions": f.n_key_positions,
+        "key_positions_m": f.key_positions_m,
+        "cluster_radius_m": f.cluster_radius_m,
+        "noise_m": f.noise_m,
+        "points_m": f.points_m,
+    }
+    return keys if f.t_s is None else {**keys, "t_s": f.t_s}
+
+
+def scenario_to_toml(scenario: Scenario, *, robot_ref: str = "panda_lap") -> str:
+    """The TOML text of ``scenario`` (format: ``scenarios/README.md``).
+
+    Args:
+        scenario: The scenario.
+        robot_ref: What to write as ``robot.description``: ``"panda_lap"`` or the path of
+            the scenario's ``robot.toml`` (relative to where the file will be written).
+
+    Raises:
+        InvalidInputError: A value TOML cannot hold (NaN, an unknown shape or type).
+    """
+    if not isinstance(scenario, Scenario):
+        raise InvalidInputError(f"expected a Scenario, got {type(scenario).__name__}")
+    s = scenario
+    lines = [f"# Written by vfix.scenarios.writer from scenario {s.name!r}.", ""]
+    lines += _table(
+        "",
+        {"name": s.name, "description": s.description, "seed": s.seed},
+    )[:-1]
+    lines += _table("", {"duration_s": s.duration_s, "dt_s": s.dt_s})
+    lines += _table(
+        "[robot]",
+        {"description": robot_ref, "trocar_in_base_m": s.trocar_in_base, "home_q_rad": s.home_q},
+    )
+    lines += _table("[controller]", {"threshold_m": s.threshold_m})
+    for name, overrides in sorted(s.controller_overrides.items()):
+        lines += _table(f"[controller.{name}]", dict(sorted(overrides.items())))
+    for organ in s.organs:
+        keys = {"name": organ.name, **_shape_keys(organ.shape), "protected": organ.protected}
+        lines += _table("[[organs]]", {**keys, "rgba": organ.rgba})
+    for f in s.fixtures:
+        lines += _table("[[fixtures]]" if f.t_s is None else "[[fixtures_added]]", _fixture_keys(f))
+    params = {k: getattr(s.operator.params, k) for k in OperatorParams.__dataclass_fields__}
+    lines += _table("[operator]", {**params, "goal_tolerance_m": s.operator.goal_tolerance_m})
+    for g in s.operator.goals:
+        lines += _table("[[operator.goals]]", {"position_m": g.position_m, "t_s": g.t_s})
+    lines += _table("[sim]", {k: getattr(s.sim, k) for k in SimDef.__dataclass_fields__})
+    lines += _table("[metrics]", {"oscillation_hysteresis_m": s.oscillation_hysteresis_m})
+    return "\n".join(lines)
+
+
+def write_scenario(scenario: Scenario, path: str | Path, *, robot_ref: str = "panda_lap") -> Path:
+    """Write :func:`scenario_to_toml` to ``path`` (folders created); returns the path.
+
+    Raises:
+        InvalidInputError: As :func:`scenario_to_toml`, or the file cannot be written.
+    """
+    text = scenario_to_toml(scenario, robot_ref=robot_ref)
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    except OSError as e:
+        raise InvalidInputError(f"cannot write the scenario to {path}: {e}") from e
+    return path

@@ -1,0 +1,140 @@
+"""Many episodes on a process pool, in a fixed order: what the comparison scripts run.
+
+A job is one (scenario, controller, seed); the worker runs the episode, computes its
+metrics and, if the job asks, a picklable extract of the full result (``post``: the
+:class:`~vfix.sim.results.EpisodeResult` holds the MuJoCo scene, which cannot leave the
+worker). Outcomes come back in job order (``Pool.imap``), whatever the number of
+processes. An episode is deterministic for its seed, its timing metrics
+(:data:`TIMING_METRICS`) aside, up to the caveat below.
+
+The pool forks (``multiprocessing.get_context("fork")``): ``post`` functions defined in a
+script loaded by path (``vfix compare``) exist in the children only because they inherit
+the parent's modules.
+
+Caveat, measured here: the QP filter's output depends in the last bit (~1e-14) on what
+the process allocated before (proxsuite's answer changes with the memory alignment of
+the arrays it is given), so a QP episode's metrics can differ slightly with the history
+of the worker that ran it; the APF and placo controllers are bit-exact.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from tqdm import tqdm
+
+from vfix.errors import InvalidInputError
+from vfix.sim.episode import run_episode
+from vfix.sim.metrics import compute_metrics
+from vfix.sim.results import EpisodeResult
+
+if TYPE_CHECKING:
+    from vfix.scenarios.schema import Scenario
+
+#: Metrics that measure the machine, not the episode: they differ between runs.
+TIMING_METRICS: tuple[str, ...] = ("step_time_us", "cycle_time_us", "realtime_factor")
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    """One episode to run.
+
+    Attributes:
+        scenario: A scenario file or a :class:`~vfix.scenarios.Scenario` (picklable).
+        controller: A name of :data:`vfix.control.CONTROLLER_NAMES`.
+        seed: Seed of marking and of the hand's noise.
+        tag: Free label carried to the outcome (e.g. which variant of a scenario).
+        post: ``post(result) -> Any`` run in the worker on the full result; its return
+            value (picklable) becomes :attr:`EpisodeOutcome.extra`. Must be a
+            module-level function (it is pickled by reference).
+    """
+
+    scenario: str | Path | Scenario
+    controller: str
+    seed: int
+    tag: str = ""
+    post: Callable[[EpisodeResult], Any] | None = None
+
+
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    """What a worker sends back for one job.
+
+    Attributes:
+        job: The job.
+        scenario_name: The scenario's ``name``.
+        metrics: :meth:`EpisodeMetrics.to_dict` of the episode.
+        extra: ``job.post(result)``, or None without ``post``.
+        wall_time_s: Wall time of the episode in the worker, marking included [s].
+    """
+
+    job: EpisodeJob
+    scenario_name: str
+    metrics: dict
+    extra: Any
+    wall_time_s: float
+
+
+def non_timing(metrics: dict) -> dict:
+    """``metrics`` without :data:`TIMING_METRICS`: the part a rerun must reproduce."""
+    return {k: v for k, v in metrics.items() if k not in TIMING_METRICS}
+
+
+def run_job(job: EpisodeJob) -> EpisodeOutcome:
+    """Run one job in this process."""
+    start = time.perf_counter()
+    result = run_episode(job.scenario, job.controller, seed=job.seed)
+    metrics = compute_metrics(result).to_dict()
+    extra = job.post(result) if job.post is not None else None
+    return EpisodeOutcome(
+        job=job,
+        scenario_name=result.scenario.name,
+        metrics=metrics,
+        extra=extra,
+        wall_time_s=time.perf_counter() - start,
+    )
+
+
+def run_batch(
+    jobs: Sequence[EpisodeJob],
+    *,
+    processes: int = 2,
+    desc: str = "episodes",
+    progress: bool = True,
+) -> list[EpisodeOutcome]:
+    """Run ``jobs`` on ``processes`` worker processes; outcomes in job order.
+
+    Args:
+        jobs: The episodes, in the order the outcomes are wanted.
+        processes: Worker processes (1: run in this process, no pool).
+        desc: Label of the tqdm progress bar.
+        progress: Show the progress bar (one tick per episode).
+
+    Raises:
+        InvalidInputError: ``processes`` < 1.
+    """
+    if not (isinstance(processes, int) and processes >= 1):
+        raise InvalidInputError(f"processes must be an integer >= 1, got {processes!r}")
+    jobs = list(jobs)
+    bar = tqdm(total=len(jobs), desc=desc, unit="episode", disable=not progress)
+    outcomes: list[EpisodeOutcome] = []
+    try:
+        if processes == 1 or len(jobs) <= 1:
+            for job in jobs:
+                outcomes.append(run_job(job))
+                bar.update()
+        else:
+            ctx = multiprocessing.get_context("fork")
+            with ctx.Pool(min(processes, len(jobs))) as pool:
+                # chunksize 1: episodes take seconds, and a bar that moves per episode.
+                for outcome in pool.imap(run_job, jobs, chunksize=1):
+                    outcomes.append(outcome)
+                    bar.update()
+    finally:
+        bar.close()
+    return outcomes

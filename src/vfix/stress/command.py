@@ -1,0 +1,178 @@
+"""``vfix stress``: the argument parser and the command (registered by :mod:`vfix.cli`).
+
+Run a campaign (resumable: rerun the same command after an interruption)::
+
+    vfix stress --episodes 1000 --seed 0 --json comparisons/results/stress/stress.json
+
+Replay one episode of it (the seed is in ``failing_seeds`` or the ``.jsonl``)::
+
+    vfix stress --replay 3587916967 --controller qp --out out/stress_3587916967
+
+which writes ``scenario.toml`` there and runs it like ``vfix run``; afterwards
+``vfix run out/stress_3587916967/scenario.toml --controller qp`` runs it again. Try a fix
+on a whole campaign with ``--set NAME.FIELD=VALUE`` (a controller override for every
+episode, e.g. ``--set qp.max_joint_accel_rad_s2=20``; give it to ``--replay`` too).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from vfix.stress.campaign import DEFAULT_CONTROLLERS, DEFAULT_DURATION_S
+
+_COLUMNS = (
+    ("episodes", "episodes"),
+    ("judge_collisions", "collisions"),
+    ("fixture_penetrations", "penetrations>0.5mm"),
+    ("max_penetration_m", "max depth [mm]"),
+    ("rcm_violations", "RCM>1mm"),
+    ("infeasible_cycles", "infeasible cycles"),
+    ("overruns", "overruns>1ms"),
+)
+
+
+def _int_at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def _duration(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not 0.1 <= value <= 60.0:
+        raise argparse.ArgumentTypeError(f"must be within [0.1, 60] s, got {text}")
+    return value
+
+
+def _controllers(text: str) -> tuple[str, ...]:
+    from vfix.control.registry import CONTROLLER_NAMES
+
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    unknown = [n for n in names if n not in CONTROLLER_NAMES]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(
+            f"unknown controller {unknown[0] if unknown else text!r}; choose among "
+            f"{','.join(CONTROLLER_NAMES)}"
+        )
+    return names
+
+
+def _override(text: str) -> tuple[str, str, object]:
+    """``NAME.FIELD=VALUE`` -> (controller, field, value); VALUE is read as a TOML value
+    (``20``, ``true``, ``"daqp"``), else taken as a string."""
+    import tomllib
+
+    from vfix.control.registry import CONTROLLER_NAMES
+
+    key, sep, raw = text.partition("=")
+    name, dot, field = key.strip().partition(".")
+    if not (sep and dot and field and name in CONTROLLER_NAMES):
+        raise argparse.ArgumentTypeError(
+            f"expected NAME.FIELD=VALUE with NAME one of {','.join(CONTROLLER_NAMES)}, got {text!r}"
+        )
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return name, field.strip(), value
+
+
+def add_stress_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``stress`` subcommand to ``vfix``'s subparsers."""
+    p = sub.add_parser(
+        "stress",
+        help="randomized adversarial campaign (resumable), or --replay one of its episodes",
+        description=(
+            "Random scenes, adversarial operator, every controller judged by MuJoCo. "
+            "Interrupted? Run the same command again: finished episodes are kept in "
+            "FILE.jsonl. --replay SEED writes one episode's scenario.toml and runs it."
+        ),
+    )
+    p.add_argument("--episodes", type=_int_at_least(1), default=1000)
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="campaign seed")
+    p.add_argument("--json", type=Path, help="summary file (episodes go to FILE.jsonl)")
+    p.add_argument(
+        "--controllers",
+        type=_controllers,
+        default=DEFAULT_CONTROLLERS,
+        help=f"comma-separated names (default {','.join(DEFAULT_CONTROLLERS)})",
+    )
+    p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes")
+    p.add_argument("--duration", type=_duration, default=DEFAULT_DURATION_S, help="task time [s]")
+    p.add_argument(
+        "--set",
+        type=_override,
+        action="append",
+        default=[],
+        metavar="NAME.FIELD=VALUE",
+        help="controller override for every episode, e.g. qp.max_joint_accel_rad_s2=20",
+    )
+    p.add_argument("--replay", type=_int_at_least(0), metavar="SEED", help="an episode seed")
+    p.add_argument("--controller", default="qp", help="controller of --replay")
+    p.add_argument("--out", type=Path, default=None, help="output folder of --replay")
+    p.set_defaults(func=run_stress_command)
+
+
+def _table(summary: dict) -> str:
+    rows = [" | ".join(["controller", *(title for _, title in _COLUMNS)])]
+    for name, c in summary["controllers"].items():
+        cells = [name]
+        for key, _ in _COLUMNS:
+            value = c[key]
+            if key == "max_penetration_m":
+                cells.append(f"{value * 1e3:.2f}")
+            elif key == "infeasible_cycles":
+                cells.append(str(value["total"]))
+            else:
+                cells.append(str(value))
+        rows.append(" | ".join(cells))
+    return "\n".join(rows)
+
+
+def run_stress_command(args: argparse.Namespace) -> int:
+    """The command: a campaign, or a replay."""
+    from vfix.stress.campaign import replay, run_campaign
+
+    overrides: dict[str, dict[str, object]] = {}
+    for name, field, value in args.set:
+        overrides.setdefault(name, {})[field] = value
+    if args.replay is not None:
+        out = args.out or Path("out") / f"stress_{args.replay}"
+        metrics = replay(
+            args.replay, args.controller, out, duration_s=args.duration, overrides=overrides
+        )
+        print(json.dumps(metrics, indent=2))
+        print(f"wrote {out}; run it again: vfix run {out / 'scenario.toml'} --controller "
+              f"{args.controller}")  # fmt: skip
+        return 0
+    if args.json is None:
+        print("vfix stress: error: give --json FILE (or --replay SEED)", file=sys.stderr)
+        return 2
+    try:
+        summary = run_campaign(
+            args.episodes, args.seed, args.json, controllers=args.controllers,
+            workers=args.workers, duration_s=args.duration, overrides=overrides,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(
+            f"\nvfix stress: interrupted; the finished episodes are kept in {args.json}.jsonl: "
+            "run the same command again to resume",
+            file=sys.stderr,
+        )
+        return 130
+    print(_table(summary))
+    print(f"wrote {args.json} ({summary['timing']['wall_time_s_this_run']} s this run)")
+    return 0

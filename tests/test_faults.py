@@ -1,0 +1,324 @@
+"""Faults in the control loop end in a documented safe state, for every controller.
+
+The states are listed in :mod:`vfix.control.controller` (and the stale-command hold in
+:mod:`vfix.control.watchdog`): each test drives a fault into ``Controller.step`` (or the
+watchdog) and checks the status, that the command is finite, that a hold is exactly zero,
+and that nothing raises. Determinism: two runs of one short episode give bit-identical
+logs (timing columns excepted).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from vfix.control import CONTROLLER_NAMES, CommandWatchdog, ControlStatus, make_controller
+from vfix.errors import FixtureFileError, InvalidInputError
+from vfix.fixtures import Fixture, FixtureSet
+from vfix.robot import RobotModel, panda_lap_description
+from vfix.scenarios import loads_scenario
+from vfix.sim import EpisodeLog, run_episode
+
+DT = 1e-3
+DOWN = np.array([0.0, 0.0, -0.05])  # [m/s]
+TIMING = ("step_time_us", "cycle_time_us")
+HOLDS = (ControlStatus.HOLD, ControlStatus.INVALID_INPUT)
+
+
+def box(name: str, lo, hi) -> Fixture:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    corners = [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    return Fixture.from_points(np.array(corners), merge_radius=1e-4, inflation=1.0, name=name)
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel(panda_lap_description())
+
+
+def below_tip(gap_m: float = 0.015) -> Fixture:
+    """A box whose top face is ``gap_m`` below the home tip (0.45, 0, 0.12)."""
+    return box("below", [0.40, -0.05, 0.0], [0.50, 0.05, 0.12 - gap_m])
+
+
+def controller(name: str, robot: RobotModel, fixtures: FixtureSet, **overrides):
+    return make_controller(name, robot, fixtures, robot.description.trocar_in_base, **overrides)
+
+
+def assert_safe(out, statuses=None) -> None:
+    assert np.all(np.isfinite(out.qdot)) and np.all(np.isfinite(out.force))
+    if out.status in HOLDS:
+        assert not out.qdot.any() and not out.force.any()
+        assert out.diagnostics.message
+    if statuses is not None:
+        assert out.status in statuses, out.diagnostics.message
+
+
+# --- operator input stale --------------------------------------------------------------
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_a_stale_command_holds_and_fresh_commands_resume(robot, name) -> None:
+    guard = CommandWatchdog(controller(name, robot, FixtureSet([below_tip()])), timeout_s=0.02)
+    q = robot.home_q.copy()
+    first = guard.step(q, DT, now_s=0.0)
+    assert_safe(first, [ControlStatus.HOLD])
+    assert "no operator command" in first.diagnostics.message
+    statuses = []
+    for k in range(80):
+        t = k * DT
+        if k < 30 or k >= 60:  # the master stops sending between 30 ms and 60 ms
+            guard.command(DOWN, t_s=t)
+        out = guard.step(q, DT, now_s=t)
+        assert_safe(out)
+        statuses.append(out.status)
+        q = q + out.qdot * DT
+    # The last command (t = 29 ms) is used until it is 20 ms old, then the arm holds.
+    assert ControlStatus.HOLD not in statuses[:50]
+    assert set(statuses[50:60]) == {ControlStatus.HOLD}
+    assert ControlStatus.HOLD not in statuses[60:]
+    assert guard.stale_cycles == 1 + 10
+    for now, text in ((0.05, "future"), (float("nan"), "stale")):
+        guard.command(DOWN, t_s=0.06)
+        out = guard.step(q, DT, now_s=now)
+        assert_safe(out, [ControlStatus.HOLD])
+        assert text in out.diagnostics.message
+
+
+def test_watchdog_rejects_bad_construction(robot) -> None:
+    c = controller("qp", robot, FixtureSet())
+    for kwargs in ({"timeout_s": 0.0}, {"timeout_s": float("nan")}, {"timeout_s": "1"}):
+        with pytest.raises(InvalidInputError, match="timeout_s"):
+            CommandWatchdog(c, **kwargs)
+    with pytest.raises(InvalidInputError, match="Controller"):
+        CommandWatchdog(object())
+
+
+# --- NaN/inf and mis-shaped input, joints outside their limits ------------------------------
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_nan_inf_and_bad_shapes_in_any_input_hold(robot, name) -> None:
+    c = controller(name, robot, FixtureSet([below_tip()]))
+    q = robot.home_q
+    nan_q = q.copy()
+    nan_q[3] = np.nan
+    cases = [
+        (nan_q, DOWN, DT, 0.0),
+        (q + np.inf, DOWN, DT, 0.0),
+        (q, [np.nan, 0, 0], DT, 0.0),
+        (q, [0, -np.inf, 0], DT, 0.0),
+        (q, DOWN, np.nan, 0.0),
+        (q, DOWN, np.inf, 0.0),
+        (q, DOWN, 0.0, 0.0),
+        (q, DOWN, -DT, 0.0),
+        (q, DOWN, DT, np.nan),
+        (q, DOWN, DT, np.inf),
+        (q[:5], DOWN, DT, 0.0),
+        (q, DOWN[:2], DT, 0.0),
+        (np.array([]), DOWN, DT, 0.0),
+        ("q", DOWN, DT, 0.0),
+        (q, None, DT, 0.0),
+        (q, DOWN, "1e-3", 0.0),
+        ([[0.0] * 7], DOWN, DT, 0.0),
+    ]
+    for args in cases:
+        assert_safe(c.step(*args), [ControlStatus.INVALID_INPUT])
+    assert_safe(c.step(q, DOWN, DT), [ControlStatus.OK, ControlStatus.CONSTRAINED])
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_joints_outside_their_limits_are_rejected_beyond_the_tolerance(robot, name) -> None:
+    c = controller(name, robot, FixtureSet([below_tip()]))
+    q = robot.home_q.copy()
+    q[3] = robot.q_upper[3] + 0.3  # an implausible measurement
+    out = c.step(q, DOWN, DT)
+    assert_safe(out, [ControlStatus.INVALID_INPUT])
+    assert "joint 4" in out.diagnostics.message and "limits" in out.diagnostics.message
+    q[3] = robot.q_upper[3] + 0.5 * c.joint_limit_tolerance_rad  # encoder noise: accepted
+    out = c.step(q, DOWN, DT)  # (far from home: the shaft is off the trocar here)
+    assert_safe(out)
+    assert out.status is not ControlStatus.INVALID_INPUT, out.diagnostics.message
+    with pytest.raises(InvalidInputError, match="joint_limit_tolerance_rad"):
+        c.set_joint_limit_tolerance(-1.0)
+
+
+# --- solver failure, internal errors, non-finite results --------------------------------
+def pinch(robot: RobotModel) -> FixtureSet:
+    """Two slabs 2 cm apart around the home tip: with a 3 cm safety distance both
+    demand to move away, so no command is feasible."""
+    robot.update(robot.home_q)
+    tip = robot.tip_position()
+    left = box("left", tip + [-0.06, -0.05, -0.05], tip + [-0.01, 0.05, 0.05])
+    right = box("right", tip + [0.01, -0.05, -0.05], tip + [0.06, 0.05, 0.05])
+    return FixtureSet([left, right])
+
+
+SOLVERS = [n for n in CONTROLLER_NAMES if n.startswith(("qp", "placo"))]
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_an_impossible_problem_holds(robot, name) -> None:
+    c = controller(name, robot, pinch(robot), safety_distance_m=0.03, activation_distance_m=0.05)
+    for _ in range(3):
+        out = c.step(robot.home_q, DOWN, DT)
+        assert_safe(out, [ControlStatus.HOLD])
+
+
+@pytest.mark.parametrize("name", [n for n in SOLVERS if n.startswith("qp")])
+@pytest.mark.parametrize("setting", [("max_iter", 1), ("eps_abs", 0.0)])
+def test_a_solver_that_stops_early_or_never_converges_falls_back_safely(robot, name, setting):
+    c = controller(name, robot, FixtureSet([below_tip(0.005)]))
+    make_qp = c._new_proxsuite
+
+    def crippled(n_in: int):
+        qp = make_qp(n_in)
+        setattr(qp.settings, *setting)  # one iteration, or a tolerance never met
+        return qp
+
+    c._new_proxsuite = crippled
+    q, fallbacks = robot.home_q.copy(), []
+    for _ in range(30):
+        out = c.step(q, DOWN, DT)
+        assert_safe(out)
+        fallbacks.append(out.status)
+        q = q + out.qdot * DT
+    if setting[0] == "max_iter":  # cold starts fail, warm-started solves then converge
+        assert {ControlStatus.RCM_RELAXED, ControlStatus.HOLD} & set(fallbacks)
+    else:
+        assert set(fallbacks) == {ControlStatus.HOLD}
+
+
+@pytest.mark.parametrize("name", [n for n in SOLVERS if n.startswith("qp")])
+def test_a_qpsolvers_backend_that_fails_holds(robot, name) -> None:
+    c = controller(name, robot, pinch(robot), solver="daqp", safety_distance_m=0.03,
+                   activation_distance_m=0.05)  # fmt: skip
+    assert_safe(c.step(robot.home_q, DOWN, DT), [ControlStatus.HOLD])
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+@pytest.mark.parametrize("fault", ["raises", "nan"])
+def test_an_internal_failure_holds_and_restarts_from_rest(robot, name, fault) -> None:
+    c = controller(name, robot, FixtureSet([below_tip()]))
+    assert_safe(c.step(robot.home_q, DOWN, DT))
+    good_step, resets = c._step, []
+
+    def broken(q, v_des, dt, roll_rate, t0):
+        out = good_step(q, v_des, dt, roll_rate, t0)
+        if fault == "raises":
+            raise RuntimeError("solver crashed")
+        return dataclasses.replace(out, qdot=np.full_like(out.qdot, np.nan))
+
+    c._step = broken
+    good_reset = c.reset
+    c.reset = lambda q: resets.append(q) or good_reset(q)
+    out = c.step(robot.home_q, DOWN, DT)
+    assert_safe(out, [ControlStatus.HOLD])
+    assert ("internal error" if fault == "raises" else "non-finite") in out.diagnostics.message
+    assert len(resets) == 1
+    c._step = good_step
+    assert_safe(c.step(robot.home_q, DOWN, DT), [ControlStatus.OK, ControlStatus.CONSTRAINED])
+
+
+# --- fixture files at start-up, fixtures replaced while moving -------------------------
+def test_a_missing_or_corrupt_fixture_file_fails_at_start_up_with_nothing_loaded(tmp_path):
+    good = tmp_path / "fixtures.json"
+    FixtureSet([below_tip(), box("side", [0.5, 0.1, 0.0], [0.6, 0.2, 0.1])]).save(good)
+    doc = json.loads(good.read_text())
+    doc["fixtures"][1]["hull_vertices"][0][0] = "oops"  # the second fixture is corrupt
+    corrupt = tmp_path / "corrupt.json"
+    corrupt.write_text(json.dumps(doc))
+    truncated = tmp_path / "truncated.json"
+    truncated.write_text(good.read_text()[:300])
+    live = FixtureSet([below_tip()])
+    for path in (tmp_path / "missing.json", corrupt, truncated):
+        with pytest.raises(FixtureFileError) as info:
+            for f in FixtureSet.load(path):  # a reload: all fixtures or none
+                live.replace(f)
+        assert str(path) in str(info.value)
+        assert live.version == 0 and live.names == ("below",)
+    assert FixtureSet.load(good).names == ("below", "side")
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_a_fixture_replaced_mid_motion_is_used_from_the_next_cycle(robot, name) -> None:
+    fixtures = FixtureSet([below_tip(0.10)])
+    c = controller(name, robot, fixtures)
+    q = robot.home_q.copy()
+    for k in range(60):
+        if k == 30:  # the surgeon re-marks: the fixture now lies 1 cm below the tip
+            robot.update(q)
+            top = robot.tip_position()[2] - 0.01
+            fixtures.replace(box("below", [0.40, -0.05, 0.0], [0.50, 0.05, top]))
+        out = c.step(q, DOWN, DT)
+        assert_safe(out, [ControlStatus.OK, ControlStatus.CONSTRAINED])
+        if k == 29:
+            assert out.diagnostics.min_distance_m > 0.05
+        if k == 30:  # the new geometry, not the old one (placo: its collision model too)
+            assert out.diagnostics.min_distance_m < 0.0101
+        q = q + out.qdot * DT
+
+
+# --- a step over its time budget ---------------------------------------------------------
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_overruns_are_reported_and_persistent_ones_hold(robot, name) -> None:
+    c = controller(name, robot, FixtureSet([below_tip()]), budget_s=1e-9)
+    outs = [c.step(robot.home_q, DOWN, DT) for _ in range(4)]
+    assert all(o.diagnostics.overrun for o in outs) and c.overruns == 4
+    for out in outs[:2]:  # late but valid: used
+        assert_safe(out, [ControlStatus.OK, ControlStatus.CONSTRAINED])
+    for out in outs[2:]:  # three in a row: hold until a step fits again
+        assert_safe(out, [ControlStatus.HOLD])
+        assert "budget" in out.diagnostics.message
+    c.set_budget(10.0)
+    out = c.step(robot.home_q, DOWN, DT)
+    assert_safe(out, [ControlStatus.OK, ControlStatus.CONSTRAINED])
+    assert not out.diagnostics.overrun
+    for bad in (0.0, -1.0, float("inf"), "1ms"):
+        with pytest.raises(InvalidInputError, match="budget_s"):
+            c.set_budget(bad)
+
+
+# --- determinism ------------------------------------------------------------------------
+SHORT = """
+name = "determinism"
+seed = 4
+duration_s = 0.4
+[controller]
+threshold_m = 0.02
+[[organs]]
+name = "box"
+shape = "box"
+half_extents_m = [0.03, 0.03, 0.02]
+center_m = [0.45, 0.0, 0.07]
+[[fixtures]]
+name = "vf_box"
+organ = "box"
+n_points = 16
+[operator]
+max_speed_m_s = 0.2
+noise_force_n = 0.3
+tremor_amplitude_m = 0.0005
+[[operator.goals]]
+position_m = [0.46, 0.01, 0.07]
+t_s = 0.25
+[sim]
+marking_phase = false
+body_wall = false
+"""
+# proxsuite 0.8.0's dense solver returns last-bit-different solutions for bit-identical
+# problems depending on where its buffers land in memory (fresh solver objects alternate
+# between two answers); contact sliding amplifies that. See the stress report.
+_PROXSUITE = pytest.mark.xfail(reason="proxsuite 0.8.0 is not bit-deterministic", strict=False)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(n, marks=_PROXSUITE) if n.startswith("qp") else n for n in CONTROLLER_NAMES],
+)
+def test_same_scenario_and_seed_give_bit_identical_logs(name) -> None:
+    scenario = loads_scenario(SHORT)
+    a, b = (run_episode(scenario, name, seed=7) for _ in range(2))
+    for f in dataclasses.fields(EpisodeLog):
+        if f.name not in TIMING:
+            assert np.array_equal(getattr(a.log, f.name), getattr(b.log, f.name)), f.name
+    assert a.messages == b.messages
