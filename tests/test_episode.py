@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pytest
 
 from vfix.control.registry import CONTROLLER_NAMES
-from vfix.errors import SimulationError, UnknownBackendError
+from vfix.errors import UnknownBackendError
 from vfix.scenarios import load_scenario
 from vfix.sim import (
     compute_metrics,
@@ -160,12 +159,8 @@ def test_plots_and_renders_are_written(result, tmp_path):
     paths = plot_episode(result, tmp_path)
     assert [p.name for p in paths] == ["trajectory.png", "distance.png", "force.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
-    if os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"):
-        pytest.skip("offscreen rendering needs MUJOCO_GL=egl or osmesa")
-    try:
-        png = save_png(result.scene, tmp_path / "overview.png", width=320, height=240)
-    except SimulationError as e:  # no GL library on this machine
-        pytest.skip(str(e))
+    # vfix.sim defaults MUJOCO_GL to egl and the Makefile installs EGL: a render must work.
+    png = save_png(result.scene, tmp_path / "overview.png", width=320, height=240)
     assert png.stat().st_size > 5_000
 
 
