@@ -125,7 +125,10 @@ class RobotModel:
 
     def check_q(self, q: np.ndarray) -> np.ndarray:
         """Return ``q`` as a float array of shape (nq,), or raise InvalidInputError."""
-        q = np.asarray(q, dtype=float)
+        try:
+            q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError) as e:
+            raise InvalidInputError(f"q must be {self.nq} joint angles [rad], got {q!r}") from e
         if q.shape != (self.nq,) or not np.all(np.isfinite(q)):
             raise InvalidInputError(
                 f"q must be {self.nq} finite joint angles [rad], got shape {q.shape}"
