@@ -267,7 +267,10 @@ def test_step_never_returns_nan(robot):
         assert np.all(np.abs(out.qdot) <= robot.v_max + 1e-12)
         assert np.linalg.norm(out.force) <= ctrl.params.max_force_n + 1e-9
     bad = ctrl.step(np.full(robot.nq, np.nan), np.zeros(3), 1e-3)
-    assert bad.status is ControlStatus.INVALID_INPUT and not bad.qdot.any()
+    # A controlled stop: the last command, decelerated by one step of the stop.
+    assert bad.status is ControlStatus.INVALID_INPUT
+    assert np.all(np.abs(bad.qdot - out.qdot) <= ctrl.stop_decel_rad_s2 * 1e-3 + 1e-12)
+    assert np.all(np.abs(bad.qdot) <= np.abs(out.qdot)) and np.any(bad.qdot)
 
 
 def test_admittance_keeps_the_slave_off_the_fixture(robot):

@@ -2,7 +2,8 @@
 
 The states are listed in :mod:`vfix.control.controller` (and the stale-command hold in
 :mod:`vfix.control.watchdog`): each test drives a fault into ``Controller.step`` (or the
-watchdog) and checks the status, that the command is finite, that a hold is exactly zero,
+watchdog) and checks the status, that the command is finite, that a hold is the
+controlled stop of the previous command (decelerated within the stop's rate, zero force),
 and that nothing raises. Determinism: two runs of one short episode give bit-identical
 logs (timing columns excepted).
 """
@@ -10,6 +11,7 @@ logs (timing columns excepted).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 
 import numpy as np
@@ -24,8 +26,14 @@ from vfix.sim import EpisodeLog, run_episode
 
 DT = 1e-3
 DOWN = np.array([0.0, 0.0, -0.05])  # [m/s]
-TIMING = ("step_time_us", "cycle_time_us")
-HOLDS = (ControlStatus.HOLD, ControlStatus.INVALID_INPUT)
+TIMING = ("step_time_us", "step_cpu_us", "cycle_time_us")
+HOLDS = (
+    ControlStatus.HOLD,
+    ControlStatus.INVALID_INPUT,
+    ControlStatus.HOLD_INFEASIBLE,
+    ControlStatus.HOLD_SOLVER,
+)
+STOP_STEP = 20.0 * DT  # the default controlled stop's change per cycle [rad/s]
 
 
 def box(name: str, lo, hi) -> Fixture:
@@ -48,10 +56,15 @@ def controller(name: str, robot: RobotModel, fixtures: FixtureSet, **overrides):
     return make_controller(name, robot, fixtures, robot.description.trocar_in_base, **overrides)
 
 
-def assert_safe(out, statuses=None) -> None:
+def assert_safe(out, statuses=None, prev=None) -> None:
+    """``prev``: the command before this one (None: at rest)."""
     assert np.all(np.isfinite(out.qdot)) and np.all(np.isfinite(out.force))
     if out.status in HOLDS:
-        assert not out.qdot.any() and not out.force.any()
+        prev = np.zeros_like(out.qdot) if prev is None else prev
+        # The controlled stop: the previous command scaled toward zero, one step at a time.
+        assert not out.force.any()
+        assert np.all(np.abs(out.qdot - prev) <= STOP_STEP + 1e-12)
+        assert np.all(out.qdot * prev >= 0) and np.all(np.abs(out.qdot) <= np.abs(prev))
         assert out.diagnostics.message
     if statuses is not None:
         assert out.status in statuses, out.diagnostics.message
@@ -65,15 +78,15 @@ def test_a_stale_command_holds_and_fresh_commands_resume(robot, name) -> None:
     first = guard.step(q, DT, now_s=0.0)
     assert_safe(first, [ControlStatus.HOLD])
     assert "no operator command" in first.diagnostics.message
-    statuses = []
+    statuses, prev = [], first.qdot
     for k in range(80):
         t = k * DT
         if k < 30 or k >= 60:  # the master stops sending between 30 ms and 60 ms
             guard.command(DOWN, t_s=t)
         out = guard.step(q, DT, now_s=t)
-        assert_safe(out)
+        assert_safe(out, prev=prev)
         statuses.append(out.status)
-        q = q + out.qdot * DT
+        q, prev = q + out.qdot * DT, out.qdot
     # The last command (t = 29 ms) is used until it is 20 ms old, then the arm holds.
     assert ControlStatus.HOLD not in statuses[:50]
     assert set(statuses[50:60]) == {ControlStatus.HOLD}
@@ -82,8 +95,9 @@ def test_a_stale_command_holds_and_fresh_commands_resume(robot, name) -> None:
     for now, text in ((0.05, "future"), (float("nan"), "stale")):
         guard.command(DOWN, t_s=0.06)
         out = guard.step(q, DT, now_s=now)
-        assert_safe(out, [ControlStatus.HOLD])
+        assert_safe(out, [ControlStatus.HOLD], prev=prev)
         assert text in out.diagnostics.message
+        prev = out.qdot
 
 
 def test_watchdog_rejects_bad_construction(robot) -> None:
@@ -159,47 +173,53 @@ SOLVERS = [n for n in CONTROLLER_NAMES if n.startswith(("qp", "placo"))]
 @pytest.mark.parametrize("name", SOLVERS)
 def test_an_impossible_problem_holds(robot, name) -> None:
     c = controller(name, robot, pinch(robot), safety_distance_m=0.03, activation_distance_m=0.05)
+    stop = ControlStatus.HOLD if name == "placo" else ControlStatus.HOLD_INFEASIBLE
     for _ in range(3):
         out = c.step(robot.home_q, DOWN, DT)
-        assert_safe(out, [ControlStatus.HOLD])
+        assert_safe(out, [stop])
+        assert "infeasible" in out.diagnostics.message
 
 
 @pytest.mark.parametrize("name", [n for n in SOLVERS if n.startswith("qp")])
 @pytest.mark.parametrize("setting", [("max_iter", 1), ("eps_abs", 0.0)])
 def test_a_solver_that_stops_early_or_never_converges_falls_back_safely(robot, name, setting):
-    c = controller(name, robot, FixtureSet([below_tip(0.005)]))
-    make_qp = c._new_proxsuite
+    c = controller(name, robot, FixtureSet([below_tip(0.005)]), solver="proxsuite")
+    make_qp = c.backend._new
 
-    def crippled(n_in: int):
-        qp = make_qp(n_in)
+    def crippled(n_in: int, n_eq: int):
+        qp = make_qp(n_in, n_eq)
         setattr(qp.settings, *setting)  # one iteration, or a tolerance never met
         return qp
 
-    c._new_proxsuite = crippled
-    q, fallbacks = robot.home_q.copy(), []
+    c.backend._new = crippled
+    q, fallbacks, prev = robot.home_q.copy(), [], np.zeros(robot.nq)
     for _ in range(30):
         out = c.step(q, DOWN, DT)
-        assert_safe(out)
+        assert_safe(out, prev=prev)
+        assert np.all(np.abs(out.qdot - prev) <= c.rate_limit_rad_s2 * DT + 1e-9)
         fallbacks.append(out.status)
-        q = q + out.qdot * DT
+        q, prev = q + out.qdot * DT, out.qdot
     if setting[0] == "max_iter":  # cold starts fail, warm-started solves then converge
-        assert {ControlStatus.RCM_RELAXED, ControlStatus.HOLD} & set(fallbacks)
+        assert {ControlStatus.RCM_RELAXED, ControlStatus.HOLD_SOLVER} & set(fallbacks)
     else:
-        assert set(fallbacks) == {ControlStatus.HOLD}
+        assert set(fallbacks) == {ControlStatus.HOLD_SOLVER}
+        assert "not_converged" in out.diagnostics.message
 
 
 @pytest.mark.parametrize("name", [n for n in SOLVERS if n.startswith("qp")])
 def test_a_qpsolvers_backend_that_fails_holds(robot, name) -> None:
-    c = controller(name, robot, pinch(robot), solver="daqp", safety_distance_m=0.03,
+    c = controller(name, robot, pinch(robot), solver="quadprog", safety_distance_m=0.03,
                    activation_distance_m=0.05)  # fmt: skip
-    assert_safe(c.step(robot.home_q, DOWN, DT), [ControlStatus.HOLD])
+    # qpsolvers does not say why a solve failed: reported as "did not converge".
+    assert_safe(c.step(robot.home_q, DOWN, DT), [ControlStatus.HOLD_SOLVER])
 
 
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
 @pytest.mark.parametrize("fault", ["raises", "nan"])
-def test_an_internal_failure_holds_and_restarts_from_rest(robot, name, fault) -> None:
+def test_an_internal_failure_stops_and_restarts_from_the_stop(robot, name, fault) -> None:
     c = controller(name, robot, FixtureSet([below_tip()]))
-    assert_safe(c.step(robot.home_q, DOWN, DT))
+    first = c.step(robot.home_q, DOWN, DT)
+    assert_safe(first)
     good_step, resets = c._step, []
 
     def broken(q, v_des, dt, roll_rate, t0):
@@ -210,11 +230,12 @@ def test_an_internal_failure_holds_and_restarts_from_rest(robot, name, fault) ->
 
     c._step = broken
     good_reset = c.reset
-    c.reset = lambda q: resets.append(q) or good_reset(q)
+    c.reset = lambda q, qdot=None: resets.append(qdot) or good_reset(q, qdot)
     out = c.step(robot.home_q, DOWN, DT)
-    assert_safe(out, [ControlStatus.HOLD])
+    assert_safe(out, [ControlStatus.HOLD], prev=first.qdot)
     assert ("internal error" if fault == "raises" else "non-finite") in out.diagnostics.message
-    assert len(resets) == 1
+    assert len(resets) == 1 and np.array_equal(resets[0], out.qdot)
+    assert np.array_equal(c.qdot_prev, out.qdot)  # the rate limit goes on from the stop
     c._step = good_step
     assert_safe(c.step(robot.home_q, DOWN, DT), [ControlStatus.OK, ControlStatus.CONSTRAINED])
 
@@ -266,8 +287,8 @@ def test_overruns_are_reported_and_persistent_ones_hold(robot, name) -> None:
     assert all(o.diagnostics.overrun for o in outs) and c.overruns == 4
     for out in outs[:2]:  # late but valid: used
         assert_safe(out, [ControlStatus.OK, ControlStatus.CONSTRAINED])
-    for out in outs[2:]:  # three in a row: hold until a step fits again
-        assert_safe(out, [ControlStatus.HOLD])
+    for prev, out in itertools.pairwise(outs[1:]):  # three in a row: stop
+        assert_safe(out, [ControlStatus.HOLD], prev=prev.qdot)
         assert "budget" in out.diagnostics.message
     c.set_budget(10.0)
     out = c.step(robot.home_q, DOWN, DT)
@@ -305,16 +326,9 @@ t_s = 0.25
 marking_phase = false
 body_wall = false
 """
-# proxsuite 0.8.0's dense solver returns last-bit-different solutions for bit-identical
-# problems depending on where its buffers land in memory (fresh solver objects alternate
-# between two answers); contact sliding amplifies that. See the stress report.
-_PROXSUITE = pytest.mark.xfail(reason="proxsuite 0.8.0 is not bit-deterministic", strict=False)
 
 
-@pytest.mark.parametrize(
-    "name",
-    [pytest.param(n, marks=_PROXSUITE) if n.startswith("qp") else n for n in CONTROLLER_NAMES],
-)
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_same_scenario_and_seed_give_bit_identical_logs(name) -> None:
     scenario = loads_scenario(SHORT)
     a, b = (run_episode(scenario, name, seed=7) for _ in range(2))
@@ -322,3 +336,24 @@ def test_same_scenario_and_seed_give_bit_identical_logs(name) -> None:
         if f.name not in TIMING:
             assert np.array_equal(getattr(a.log, f.name), getattr(b.log, f.name)), f.name
     assert a.messages == b.messages
+
+
+def _log_digest(name: str) -> str:
+    """SHA-256 of an episode's log (timing columns excepted)."""
+    import hashlib
+
+    log = run_episode(loads_scenario(SHORT), name, seed=7).log
+    h = hashlib.sha256()
+    for f in dataclasses.fields(EpisodeLog):
+        if f.name not in TIMING:
+            h.update(np.ascontiguousarray(getattr(log, f.name)).tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("name", ["qp", "qp-haptic"])
+def test_a_qp_episode_is_bit_identical_across_processes(name) -> None:
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        other = pool.apply(_log_digest, (name,))
+    assert other == _log_digest(name)

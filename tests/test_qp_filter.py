@@ -133,7 +133,7 @@ def test_a_forced_infeasible_case_holds_and_names_the_rows(robot) -> None:
     params = QPFilterParams(safety_distance_m=0.03, activation_distance_m=0.05)
     qp = QPFilter(robot, FixtureSet([left, right]), robot.description.trocar_in_base, params=params)
     out = qp.step(robot.home_q, np.zeros(3), DT)
-    assert out.status is ControlStatus.HOLD
+    assert out.status is ControlStatus.HOLD_INFEASIBLE
     assert np.all(out.qdot == 0.0)
     rows = out.diagnostics.conflicting_rows
     assert any("left" in r for r in rows) and any("right" in r for r in rows)
@@ -181,3 +181,71 @@ def test_a_fixture_added_mid_motion_is_respected_next_cycle(robot) -> None:
         q = q + out.qdot * DT
     assert out.diagnostics.active_constraints > 0
     assert out.diagnostics.min_distance_m > 0.0
+
+
+def test_build_is_pure_and_step_is_build_then_solve(robot, below_tip) -> None:
+    trocar = robot.description.trocar_in_base
+    a, b = QPFilter(robot, below_tip, trocar), QPFilter(robot, below_tip, trocar)
+    q, v = robot.home_q.copy(), np.array([0.0, 0.02, -0.1])
+    for k in range(400):  # into the fixture and along it: rows enter, planes are kept
+        first, again = a.build(q, v, DT), a.build(q, v, DT)
+        for name in ("P", "q", "G", "h", "A", "b", "lb", "ub"):
+            x, y = getattr(first, name), getattr(again, name)
+            assert (x is None and y is None) or np.array_equal(x, y), (k, name)
+        out_a, out_b = a.step(q, v, DT), b.step(q, v, DT)  # b never built
+        assert np.array_equal(out_a.qdot, out_b.qdot), k
+        q = q + out_a.qdot * DT
+    assert out_a.status is ControlStatus.CONSTRAINED
+
+
+@pytest.mark.parametrize("decel", [0.5, 1.5, 20.0])
+def test_the_viability_bound_stops_in_time_and_is_tight(decel) -> None:
+    from vfix.control.constraints import braking_speed
+
+    rng = np.random.default_rng(4)
+    for gap in rng.uniform(1e-5, 0.05, size=200):
+        v = braking_speed(gap, decel, DT)
+
+        def travel(v0: float) -> float:  # one cycle at v0, then brake at decel per cycle
+            total, speed = v0 * DT, v0
+            while speed > 0:
+                speed = max(0.0, speed - decel * DT)
+                total += speed * DT
+            return total
+
+        assert travel(v) <= gap + 1e-12
+        assert travel(v * 1.05 + 2 * decel * DT) > gap  # a faster approach does not stop
+    assert braking_speed(0.0, decel, DT) == 0.0 and braking_speed(-1.0, decel, DT) == 0.0
+
+
+def test_the_joint_box_is_never_empty_and_never_leaves_the_rate_limit(robot) -> None:
+    from vfix.control.constraints import JointBox
+
+    box = JointBox(robot.q_lower, robot.q_upper, robot.v_max, margin_rad=0.05,
+                   gain_per_s=10.0, max_accel_rad_s2=15.0)  # fmt: skip
+    rng = np.random.default_rng(5)
+    lb, ub = np.zeros(robot.nq), np.zeros(robot.nq)
+    step = 15.0 * DT
+    for _ in range(2000):
+        q = rng.uniform(robot.q_lower - 0.01, robot.q_upper + 0.01)
+        prev = rng.uniform(-robot.v_max, robot.v_max)
+        box.write(q, prev, DT, lb, ub)
+        assert np.all(lb <= ub)
+        assert np.all(lb >= prev - step - 1e-15) and np.all(ub <= prev + step + 1e-15)
+        # Where the joint may keep its speed, it may: the box is not tighter than needed.
+        gap_hi = robot.q_upper - 0.05 - q
+        free = (gap_hi > 0.5) & (q - robot.q_lower - 0.05 > 0.5)
+        assert np.all((lb <= prev) & (prev <= ub) | ~free)
+
+
+def test_a_controlled_stop_decelerates_within_the_rate_limit_to_rest() -> None:
+    from vfix.control.constraints import stop_command
+
+    qdot, step = np.array([0.4, -1.2, 0.0, 0.05, 2.0, -0.3, 0.7]), 15.0 * DT
+    cycles = 0
+    while qdot.any() and cycles < 1000:
+        nxt = stop_command(qdot, step, np.empty(7))
+        assert np.all(np.abs(nxt - qdot) <= step + 1e-15)
+        assert np.all(nxt * qdot >= 0) and np.all(np.abs(nxt) <= np.abs(qdot))
+        qdot, cycles = nxt, cycles + 1
+    assert cycles == int(np.ceil(2.0 / step))  # the fastest joint at full deceleration

@@ -70,16 +70,9 @@ def test_scenario_files_round_trip() -> None:
                 assert np.allclose(qx, qy, atol=1e-14)
 
 
-# Known failure (comparisons/results/stress/README.md). This test found the QP/servo
-# instability fixed in 69edebb (acceleration limit 100 -> 20 rad/s^2, soft-RCM fallback).
-# Still open: episodes 79 and 85 (seeds 2822899807, 525698223) can end 0.7-1.4 mm inside a
-# fixture after the "acceleration limit dropped" fallback jumps the joints to their
-# velocity limits. Not strict: proxsuite is not bit-deterministic, so whether the
-# borderline episode fails depends on the process (the committed run failed, a test run
-# passed). Any other exception still fails the test. Remove the marker with the fix.
-@pytest.mark.xfail(
-    raises=AssertionError, strict=False, reason="QP 'acceleration limit dropped' fallback"
-)
+# The QP filter's target on 100 campaign episodes (the 1000-episode campaign is
+# comparisons/results/stress): no collision, no penetration, no RCM error, and no
+# fallback, every command within the rate limit.
 def test_the_qp_meets_its_target_on_100_episodes(tmp_path) -> None:
     summary = run_campaign(
         100, 0, tmp_path / "stress.json", controllers=("qp",), workers=2, progress=False
@@ -89,6 +82,9 @@ def test_the_qp_meets_its_target_on_100_episodes(tmp_path) -> None:
     assert qp["episodes"] == 100
     assert qp["judge_collisions"] == 0, qp["failing_seeds"]
     assert qp["fixture_penetrations"] == 0, qp["failing_seeds"]
+    assert qp["rcm_violations"] == 0, qp["failing_seeds"]
+    assert qp["infeasible_cycles"]["total"] == 0, qp["infeasible_cycles"]
+    assert qp["rate_limit_violations"] == 0
 
 
 class InterruptError(Exception):

@@ -10,9 +10,10 @@ garbage collector disabled, after a warm-up pass (JIT compilation, solver set-up
 third, untimed pass judges every step (minimum distance of every capsule by brute
 force, lateral RCM error from vfix's kinematics).
 
-Timed: the whole-arm QP filter (8 capsules x 5 fixtures, RCM, limits) with persistent
-proxsuite and with the fastest qpsolvers backend (chosen by a short probe of all
-installed ones), the APF controller (repulsive, and repulsive + guiding), the placo
+Timed: the whole-arm QP filter (8 capsules x 5 fixtures, RCM, limits) with daqp (the
+default), with persistent proxsuite, and with the fastest other qpsolvers backend (chosen
+by a short probe of the installed ones), the APF controller (repulsive, and repulsive +
+guiding), the placo
 controller (without and with its min-distance diagnostic, a second coal pass), and
 mink's ``solve_ik`` with ``CollisionAvoidanceLimit`` on a MuJoCo model of the same arm
 (capsule geoms from the robot description, the fixtures as mesh geoms).
@@ -147,7 +148,7 @@ def _time_controller(name, robot, fixtures, n_steps, n_warm, judge, **overrides)
     def step(q, v):
         out = controller.step(q, v, DT_S)
         counts["constrained_steps"] += out.status is not ControlStatus.OK
-        counts["fallback_steps"] += out.status.is_safe_fallback
+        counts["fallback_steps"] += out.status.is_fallback
         return out.qdot
 
     def reset():
@@ -222,11 +223,12 @@ def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
 
     Returns:
         Medians and 99th percentiles [µs] per controller, e.g. ``qp_step_median_us``,
-        ``qp_step_p99_us``, ``qp_fastest_solver``, ``qp_fastest_step_median_us``,
+        ``qp_step_p99_us`` (daqp, the default), ``qp_proxsuite_step_median_us``,
+        ``qp_qpsolvers_step_median_us`` (the fastest other backend, ``qp_qpsolvers_solver``),
         ``apf_step_median_us``, ``placo_step_median_us``, ``mink_step_median_us``, and a
         ``details`` entry per run: the judged minimum distance [m] (every capsule, brute
         force) and maximum lateral RCM error [m], and the controller's count of
-        constrained and hold steps.
+        constrained and fallback steps.
     """
     robot = RobotModel(panda_lap_description())
     fixtures = bench_fixtures()
@@ -237,10 +239,12 @@ def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
     def run(name: str, n: int = n_steps, **overrides) -> dict:
         return _time_controller(name, robot, fixtures, n, n_warm, judge, **overrides)
 
+    details["qp (daqp)"] = run("qp")
     details["qp (proxsuite)"] = run("qp", solver="proxsuite")
-    probes = {s: run("qp", n_probe, solver=s)["median_us"] for s in qpsolvers.available_solvers}
+    others = [s for s in qpsolvers.available_solvers if s not in ("daqp", "proxqp")]
+    probes = {s: run("qp", n_probe, solver=s)["median_us"] for s in others}
     fastest = min(probes, key=probes.get)
-    details[f"qp ({fastest})"] = run("qp", solver=fastest)
+    details[f"qp ({fastest}, qpsolvers)"] = run("qp", solver=fastest)
     details["apf"] = run("apf")
     details["apf-guided"] = run("apf-guided")
     # placo's min-distance diagnostic is a second coal pass over every pair: timed apart.
@@ -253,8 +257,9 @@ def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
 
     stats = ("median", "p99")
     runs = {
-        "qp": "qp (proxsuite)",
-        "qp_fastest": f"qp ({fastest})",
+        "qp": "qp (daqp)",
+        "qp_proxsuite": "qp (proxsuite)",
+        "qp_qpsolvers": f"qp ({fastest}, qpsolvers)",
         "apf": "apf",
         "apf_guided": "apf-guided",
         "placo": "placo",
@@ -262,7 +267,7 @@ def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
         "mink": f"mink ({mink_solver})",
     }
     result = {f"{k}_step_{s}_us": details[r][f"{s}_us"] for k, r in runs.items() for s in stats}
-    result.update(qp_fastest_solver=fastest, qp_solver_probe_median_us=probes)
+    result.update(qp_qpsolvers_solver=fastest, qp_solver_probe_median_us=probes)
     result.update(mink_solver=mink_solver, n_steps=n_steps, dt_s=DT_S, details=details)
     _print_table(details, n_steps)
     if json_path is not None:
@@ -274,7 +279,7 @@ def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
 def _print_table(details: dict[str, dict], n_steps: int) -> None:
     print(f"\ncontroller step, {n_steps} steps at 1 kHz (8 capsules x 5 fixtures x 100 faces)")
     print("min d, rcm: judged after every step (brute-force distances, vfix kinematics)")
-    head = ("run", "median µs", "p99 µs", "min d mm", "rcm µm", "constr.", "hold")
+    head = ("run", "median µs", "p99 µs", "min d mm", "rcm µm", "constr.", "fallback")
     print(f"{head[0]:<22}" + "".join(f"{h:>10}" for h in head[1:]))
     for name, s in details.items():
         min_d, rcm, n_c, n_hold = (

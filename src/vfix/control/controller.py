@@ -6,32 +6,37 @@ operator's command and returns joint velocities, the force for the master device
 status and diagnostics. ``step`` never raises and never returns NaN: bad input or an
 internal failure ends in a documented safe state, reported in the status.
 
-Safe states (``qdot = 0`` is a *hold*; the servos keep the arm where it is):
+Safe states. Every hold is a *controlled stop* (IEC 60204-1 category 2): the previous
+command, scaled down by at most ``stop_decel_rad_s2 * dt`` per joint and cycle, to rest
+(:func:`~vfix.control.constraints.braking.stop_command`), never a dead stop from speed:
 
-==============================  =================  ==========================================
-fault                           status             what happens
-==============================  =================  ==========================================
-NaN/inf, wrong shape, dt <= 0   ``INVALID_INPUT``  hold this cycle
-joints beyond their limits by   ``INVALID_INPUT``  hold (an implausible measurement or an arm
-> ``joint_limit_tolerance_rad``                    moved by hand: jog it back, nothing moves it
-                                                   automatically); inside the tolerance the
-                                                   controller's limit dampers steer it back
-exception inside the controller ``HOLD``           hold, then :meth:`reset` (restart from rest)
-non-finite command computed     ``HOLD``           hold, then :meth:`reset`
-QP infeasible                   ``RCM_RELAXED`` /  the controller's own fallback (QP filter:
-                                ``HOLD``           drop the rate limit, then the RCM, then hold)
-step slower than ``budget_s``   unchanged          the (late but valid) command is used and
-                                                   ``diagnostics.overrun`` set; after
-                                                   ``max_consecutive_overruns`` in a row:
-                                                   ``HOLD`` and :meth:`reset` until a step fits
-stale operator command          ``HOLD``           :class:`~vfix.control.watchdog.CommandWatchdog`
-==============================  =================  ==========================================
+==============================  ===================  ========================================
+fault                           status               what happens
+==============================  ===================  ========================================
+NaN/inf, wrong shape, dt <= 0   ``INVALID_INPUT``    stop this cycle
+joints beyond their limits by   ``INVALID_INPUT``    stop (an implausible measurement or an
+> ``joint_limit_tolerance_rad``                      arm moved by hand: jog it back, nothing
+                                                     moves it automatically); inside the
+                                                     tolerance the limit dampers steer it back
+exception inside the controller ``HOLD``             stop, then :meth:`reset` (restart from
+                                                     the stop's command)
+non-finite command computed     ``HOLD``             stop, then :meth:`reset`
+QP infeasible                   ``RCM_RELAXED`` /    the QP filter's own fallback: the RCM
+                                ``HOLD_INFEASIBLE``  as a heavy cost within the rate limit,
+                                                     else stop, naming the rows
+QP solver did not converge      ``HOLD_SOLVER``      stop (iterations are bounded)
+step slower than ``budget_s``   unchanged            the (late but valid) command is used and
+                                                     ``diagnostics.overrun`` set; after
+                                                     ``max_consecutive_overruns`` in a row:
+                                                     ``HOLD`` and :meth:`reset`
+stale operator command          ``HOLD``             :class:`~vfix.control.watchdog.CommandWatchdog`
+==============================  ===================  ========================================
 
 Why a single late command is used rather than dropped: it satisfies every constraint for
 the state it was computed from, whereas an unplanned stop on a timing hiccup is itself a
 jerk on the arm; a loop that stays late no longer tracks the state it constrains, so it
-stops. After every hold the controller restarts from rest, so its own rate limit ramps the
-next command up from zero.
+stops. After a reset the controller's rate limit (if it has one) starts from the command
+it last sent, or from the measured velocity passed to :meth:`Controller.reset`.
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ import numpy as np
 from numba import njit
 
 from vfix._log import logger
+from vfix.control.constraints.braking import stop_command
 from vfix.errors import InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
@@ -54,6 +60,11 @@ from vfix.robot import RobotModel
 #: Default tolerance on the measured joints beyond their limits [rad] (encoder noise, a
 #: servo overshoot); farther out the measurement is rejected.
 JOINT_LIMIT_TOLERANCE_RAD = 0.01
+#: Default deceleration of a controlled stop [rad/s^2] (the QP filter uses its own rate
+#: limit): within the Panda's published 7.5-20 rad/s^2 joint accelerations.
+STOP_DECEL_RAD_S2 = 20.0
+#: Period assumed for a stop when the cycle's own ``dt`` is invalid [s].
+_DEFAULT_DT_S = 1e-3
 
 
 class ControlStatus(enum.Enum):
@@ -61,13 +72,31 @@ class ControlStatus(enum.Enum):
 
     OK = "ok"  # command followed, no constraint active
     CONSTRAINED = "constrained"  # command modified by active constraints
-    RCM_RELAXED = "rcm_relaxed"  # QP infeasible; fixtures kept, RCM band dropped
-    HOLD = "hold"  # safe state: zero joint velocity (see diagnostics.message)
+    RCM_RELAXED = "rcm_relaxed"  # QP infeasible; fixtures kept, RCM as a heavy cost
+    HOLD = "hold"  # controlled stop: failure, overrun, stale command (diagnostics.message)
     INVALID_INPUT = "invalid_input"  # NaN/inf, wrong shape, dt <= 0, joints out of range
+    HOLD_INFEASIBLE = "hold_infeasible"  # controlled stop: the QP had no solution
+    HOLD_SOLVER = "hold_solver"  # controlled stop: the QP solver did not converge
 
     @property
     def is_safe_fallback(self) -> bool:
-        return self in (ControlStatus.HOLD, ControlStatus.INVALID_INPUT)
+        """A controlled stop of any cause."""
+        return self in _STOPS
+
+    @property
+    def is_fallback(self) -> bool:
+        """Anything but the controller's normal answer (``OK`` / ``CONSTRAINED``)."""
+        return self not in (ControlStatus.OK, ControlStatus.CONSTRAINED)
+
+
+_STOPS = frozenset(
+    (
+        ControlStatus.HOLD,
+        ControlStatus.INVALID_INPUT,
+        ControlStatus.HOLD_INFEASIBLE,
+        ControlStatus.HOLD_SOLVER,
+    )
+)
 
 
 @dataclass(frozen=True)
@@ -133,7 +162,13 @@ class Controller(ABC):
         budget_s: Time budget of one step [s], or None (no check); see :meth:`set_budget`.
         max_consecutive_overruns: Overruns in a row after which the controller holds.
         overruns: Number of steps that exceeded ``budget_s`` since construction.
+        stop_decel_rad_s2: Deceleration of a controlled stop [rad/s^2].
+        rate_limit_rad_s2: The controller's own bound on
+            :math:`|\\dot q_k - \\dot q_{k-1}| / dt` [rad/s^2], or None if it has none.
+        qdot_prev: The last command :meth:`step` returned [rad/s], (nq,).
     """
+
+    rate_limit_rad_s2: float | None = None
 
     name: str = "controller"
 
@@ -153,12 +188,14 @@ class Controller(ABC):
         self.robot = robot
         self.fixtures = fixtures
         self.trocar_in_base = trocar
-        self._zero_q = np.zeros(robot.nq)
         self._zero_f = np.zeros(3)
         self.budget_s: float | None = None
         self.max_consecutive_overruns = 3
         self.overruns = 0
         self._late = 0  # overruns in a row
+        self.stop_decel_rad_s2 = STOP_DECEL_RAD_S2
+        self.qdot_prev = np.zeros(robot.nq)
+        self._dt = _DEFAULT_DT_S
         self.set_joint_limit_tolerance(JOINT_LIMIT_TOLERANCE_RAD)
 
     def set_joint_limit_tolerance(self, tolerance_rad: float) -> None:
@@ -206,8 +243,13 @@ class Controller(ABC):
             roll_rate: Desired rotation rate about the shaft [rad/s].
 
         Returns:
-            The command; on bad input or internal failure a zero-velocity hold.
+            The command; on bad input or internal failure a controlled stop.
         """
+        out = self._checked_step(q, v_des, dt, roll_rate)
+        np.copyto(self.qdot_prev, out.qdot)
+        return out
+
+    def _checked_step(self, q, v_des, dt, roll_rate) -> ControlOutput:
         t0 = time.perf_counter_ns()
         try:
             q = np.asarray(q, dtype=float)
@@ -223,6 +265,7 @@ class Controller(ABC):
             valid = False
         if not valid:
             return self._hold(ControlStatus.INVALID_INPUT, "non-finite or mis-shaped input", t0)
+        self._dt = float(dt)
         if not _within(np.ascontiguousarray(q), self._q_low, self._q_high):
             return self._hold(ControlStatus.INVALID_INPUT, self._limit_message(q), t0)
         try:
@@ -259,8 +302,38 @@ class Controller(ABC):
             f"{self.joint_limit_tolerance_rad} rad: move it back into range"
         )
 
-    def reset(self, q: np.ndarray) -> None:  # noqa: B027  (optional hook)
-        """Forget per-episode state (warm starts, filters) before starting at ``q``."""
+    def reset(self, q: np.ndarray, qdot: np.ndarray | None = None) -> None:
+        """Forget per-episode state (warm starts, filters, memory) before starting at ``q``
+        [rad]; the next command's rate limit starts from ``qdot`` [rad/s] (the measured
+        joint velocity; None: at rest).
+
+        Raises:
+            InvalidInputError: ``qdot`` is not nq finite numbers.
+        """
+        if qdot is None:
+            self.qdot_prev[:] = 0.0
+        else:
+            v = np.asarray(qdot, dtype=float)
+            if v.shape != (self.robot.nq,) or not np.all(np.isfinite(v)):
+                raise InvalidInputError(
+                    f"qdot must be {self.robot.nq} finite joint velocities [rad/s], got {qdot!r}"
+                )
+            self.qdot_prev[:] = v
+        self._reset_state(q)
+
+    def _reset_state(self, q: np.ndarray) -> None:  # noqa: B027  (optional hook)
+        """Subclasses forget their own per-episode state here."""
+
+    def hold(self, message: str, dt: float | None = None) -> ControlOutput:
+        """A controlled stop (status ``HOLD``): the last command decelerated by one cycle
+        of ``dt`` [s] (None: the last valid period). For a supervisor such as
+        :class:`~vfix.control.watchdog.CommandWatchdog`; the command is remembered as
+        :attr:`qdot_prev`."""
+        if dt is not None and _is_number(dt) and dt > 0:
+            self._dt = float(dt)
+        out = self._hold(ControlStatus.HOLD, message, time.perf_counter_ns())
+        np.copyto(self.qdot_prev, out.qdot)
+        return out
 
     @abstractmethod
     def _step(
@@ -269,22 +342,30 @@ class Controller(ABC):
         """The controller's cycle on validated input; may raise (caught by ``step``)."""
 
     def _hold_and_reset(self, q: np.ndarray, message: str, t0: int) -> ControlOutput:
-        """Hold, and restart from rest next cycle (the state that failed may be corrupt)."""
+        """Stop, and restart from the stop's command (the state that failed may be
+        corrupt)."""
+        out = self._hold(ControlStatus.HOLD, message, t0)
         try:
-            self.reset(q)
+            self.reset(q, out.qdot)
         except Exception:  # a failing reset must not escape either
             logger.exception("%s: reset after a failure failed", self.name)
-        return self._hold(ControlStatus.HOLD, message, t0)
+        return out
 
     def _hold(
         self, status: ControlStatus, message: str, t0: int, conflicting: tuple[str, ...] = ()
     ) -> ControlOutput:
+        """The controlled stop's command for this cycle (module docstring)."""
+        qdot = stop_command(
+            self.qdot_prev, self.stop_decel_rad_s2 * self._dt, np.empty(self.robot.nq)
+        )
+        if not np.all(np.isfinite(qdot)):  # a corrupt previous command: nothing to follow
+            qdot[:] = 0.0
         diagnostics = ControlDiagnostics(
             solve_time_us=(time.perf_counter_ns() - t0) / 1e3,
             conflicting_rows=conflicting,
             message=message,
         )
-        return ControlOutput(self._zero_q.copy(), self._zero_f.copy(), status, diagnostics)
+        return ControlOutput(qdot, self._zero_f.copy(), status, diagnostics)
 
 
 def _flag_overrun(out: ControlOutput) -> ControlOutput:

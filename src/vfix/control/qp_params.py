@@ -40,9 +40,16 @@ class QPFilterParams:
         joint_limit_gain_per_s: Joint-limit damper gain [1/s].
         max_joint_accel_rad_s2: Limit on :math:`|\dot q_k - \dot q_{k-1}| / dt`
             [rad/s^2]. The arm must be able to follow: the Panda's published limits
-            are 7.5-20 rad/s^2, and at 100 rad/s^2 the simulated wrist servos
-            (12 N m) saturated under adversarial commands, so the real arm left the
-            commanded path (RCM error, fixture penetration; see the stress results).
+            are 7.5-20 rad/s^2; at 100 rad/s^2 the simulated wrist servos (12 N m)
+            saturated under adversarial commands (RCM error, fixture penetration), and
+            at 20 rad/s^2 an operator oscillating at 10 Hz still made them lag the
+            shaft 1.1 mm off the trocar (stress seed 3053077280); 15 holds it at 0.85.
+        max_approach_decel_mps2: :math:`\alpha_{max}`, the largest deceleration a fixture
+            row may ask of its witness point [m/s^2] (braking distance and the smoothness
+            of rows entering; see :mod:`vfix.control.constraints.fixture_damper`).
+        brake_share: :math:`\beta \in (0, 1]`, the share of the rate limit a row's
+            deceleration budget may count on (the rest is left to the RCM and the other
+            rows).
         max_distance_rows: Capacity of distance rows (the closest pairs win).
         haptic: Render a proxy force on the master (the velocity the filter removed).
         haptic_stiffness_n_per_m: Spring between commanded and filtered position [N/m].
@@ -67,7 +74,9 @@ class QPFilterParams:
     posture_gain_per_s: float = 1.0
     joint_limit_margin_rad: float = 0.05
     joint_limit_gain_per_s: float = 10.0
-    max_joint_accel_rad_s2: float = 20.0
+    max_joint_accel_rad_s2: float = 15.0
+    max_approach_decel_mps2: float = 1.5
+    brake_share: float = 0.5
     max_distance_rows: int = 24
     haptic: bool = False
     haptic_stiffness_n_per_m: float = 200.0
@@ -85,6 +94,8 @@ class QPFilterParams:
             "tracking_weight",
             "joint_limit_gain_per_s",
             "max_joint_accel_rad_s2",
+            "max_approach_decel_mps2",
+            "brake_share",
             "haptic_leak_time_s",
             "haptic_max_offset_m",
             "solver_eps_abs",
@@ -113,6 +124,10 @@ class QPFilterParams:
             raise InvalidInputError(
                 "QPFilterParams: safety_distance_m must be below activation_distance_m "
                 f"({self.safety_distance_m} >= {self.activation_distance_m})"
+            )
+        if self.brake_share > 1.0:
+            raise InvalidInputError(
+                f"QPFilterParams.brake_share must be in (0, 1], got {self.brake_share!r}"
             )
         if self.rcm_mode not in RCM_MODES:
             raise InvalidInputError(

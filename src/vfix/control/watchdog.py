@@ -9,12 +9,12 @@ not be replayed forever. :class:`CommandWatchdog` wraps any
 * :meth:`CommandWatchdog.command` stores a command with its time stamp;
 * :meth:`CommandWatchdog.step` runs the controller on the latest command while its age
   :math:`a = t_{now} - t_{cmd}` satisfies :math:`0 \\le a \\le` ``timeout_s``; otherwise
-  (no command yet, too old, stamped in the future, or a NaN time) it returns a hold
-  (zero joint velocity, zero force) with status ``HOLD`` and a message giving the age.
+  (no command yet, too old, stamped in the future, or a NaN time) it returns the
+  controller's controlled stop (:meth:`~vfix.control.Controller.hold`: the last command
+  decelerated to rest, zero force) with status ``HOLD`` and a message giving the age.
 
-On the transition into a hold the controller is :meth:`~vfix.control.Controller.reset`,
-so when fresh commands return it restarts from rest and its own rate limit ramps the
-motion up from zero instead of resuming the stale velocity.
+When fresh commands return, the controller goes on from the stop's last command, so its
+own rate limit ramps the motion up again instead of resuming the stale velocity.
 """
 
 from __future__ import annotations
@@ -25,8 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from vfix._log import logger
-from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
+from vfix.control.controller import Controller, ControlOutput
 from vfix.errors import InvalidInputError
 
 
@@ -69,7 +68,6 @@ class CommandWatchdog:
         self._v_des: np.ndarray | None = None
         self._roll_rate = 0.0
         self._t_command = -math.inf
-        self._holding = True
 
     def command(
         self, v_des: np.ndarray, roll_rate: float = 0.0, *, t_s: float | None = None
@@ -94,24 +92,17 @@ class CommandWatchdog:
             now_s: The current time [s] on the watchdog's clock; None: ``clock()``.
 
         Returns:
-            The controller's output, or a zero-velocity ``HOLD`` naming the command's age.
+            The controller's output, or its controlled stop (``HOLD``) naming the
+            command's age.
         """
-        t0 = time.perf_counter_ns()
         now = self.clock() if now_s is None else now_s
         try:
             age = float(now) - float(self._t_command)
         except (TypeError, ValueError):
             age = math.nan
         if self._v_des is not None and 0.0 <= age <= self.timeout_s:  # False for NaN
-            self._holding = False
             return self.controller.step(q, self._v_des, dt, self._roll_rate)
         self.stale_cycles += 1
-        if not self._holding:
-            self._holding = True
-            try:
-                self.controller.reset(q)
-            except Exception:  # the hold below is the safe answer either way
-                logger.exception("watchdog: %s.reset failed", self.controller.name)
         if self._v_des is None:
             message = "no operator command yet: holding"
         elif age < 0.0:
@@ -121,8 +112,4 @@ class CommandWatchdog:
                 f"operator command stale (age {age * 1e3:.1f} ms > timeout "
                 f"{self.timeout_s * 1e3:.1f} ms): holding"
             )
-        nq = self.controller.robot.nq
-        diagnostics = ControlDiagnostics(
-            solve_time_us=(time.perf_counter_ns() - t0) / 1e3, message=message
-        )
-        return ControlOutput(np.zeros(nq), np.zeros(3), ControlStatus.HOLD, diagnostics)
+        return self.controller.hold(message, dt)

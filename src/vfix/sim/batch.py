@@ -37,7 +37,9 @@ if TYPE_CHECKING:
     from vfix.scenarios.schema import Scenario
 
 #: Metrics that measure the machine, not the episode: they differ between runs.
-TIMING_METRICS: tuple[str, ...] = ("step_time_us", "cycle_time_us", "realtime_factor")
+TIMING_METRICS: tuple[str, ...] = (
+    "step_time_us", "step_cpu_us", "cycle_time_us", "realtime_factor",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)

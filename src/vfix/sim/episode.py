@@ -131,12 +131,13 @@ class _Runner:
         log = {k: np.zeros((n, 3)) for k in ("tip", "tip_reference", "v_des", "force")}
         for k in ("fixture_distance", "controller_distance", "clearance", "rcm_error"):
             log[k] = np.zeros(n)
-        log.update(q=np.zeros((n, scene.nq)), status=np.zeros(n, np.int8))
-        log.update(step_time_us=np.zeros(n), cycle_time_us=np.zeros(n))
+        log.update(q=np.zeros((n, scene.nq)), qdot=np.zeros((n, scene.nq)))
+        log.update(status=np.zeros(n, np.int8))
+        log.update(step_time_us=np.zeros(n), step_cpu_us=np.zeros(n), cycle_time_us=np.zeros(n))
         scene.begin_cycle()
         for reset in (self.odometer.reset, self.organ_judge.reset, self.fixture_judge.reset):
             reset()
-        controller.reset(scene.data.qpos.copy())
+        controller.reset(scene.data.qpos.copy(), scene.data.qvel.copy())
         hand = Operator(s.operator.params, s.operator.goals, scene.tip_position(), seed=self.seed)
         steps = range(n)
         if progress:
@@ -162,6 +163,7 @@ class _Runner:
         pending = list(self.scenario.scheduled_fixtures)
         events: list[tuple[float, str]] = []
         data, tip_id, clock = scene.data, scene.tip_body_id, time.perf_counter_ns
+        cpu_clock = time.thread_time_ns
         messages = self.messages
         start = clock()
         for k in steps:
@@ -178,12 +180,13 @@ class _Runner:
             q = data.qpos.copy()
             tip = data.xpos[tip_id].copy()
             v_des = hand.command(t, tip)
-            t1 = clock()
+            c1, t1 = cpu_clock(), clock()
             out = controller.step(q, v_des, dt)
-            t2 = clock()
+            t2, c2 = clock(), cpu_clock()
             scene.end_cycle(out.qdot, dt)
             hand.step(t, out.force, dt)
             log["q"][k], log["tip"][k], log["v_des"][k], log["force"][k] = q, tip, v_des, out.force
+            log["qdot"][k] = out.qdot
             log["tip_reference"][k] = hand.tip_reference(t)
             log["clearance"][k], log["fixture_distance"][k] = clearance, fixture_d
             log["controller_distance"][k] = out.diagnostics.min_distance_m
@@ -192,6 +195,7 @@ class _Runner:
             if out.diagnostics.message:  # what each fallback did, e.g. "RCM dropped"
                 messages[out.diagnostics.message] = messages.get(out.diagnostics.message, 0) + 1
             log["step_time_us"][k] = (t2 - t1) / 1e3
+            log["step_cpu_us"][k] = (c2 - c1) / 1e3
             log["cycle_time_us"][k] = (clock() - t0) / 1e3
         return tuple(events), (clock() - start) / 1e9
 
@@ -260,6 +264,7 @@ def run_episode(
         marking_wall_time_s=marking_wall,
         scene=runner.scene,
         messages=dict(runner.messages),
+        rate_limit_rad_s2=runner.controller.rate_limit_rad_s2,
     )
     logger.info(
         "%s/%s: %.1fx real time, %d judge collisions, min clearance %.4f m",

@@ -13,11 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from vfix.control.controller import ControlStatus
 from vfix.sim.results import STATUS_NAMES, EpisodeResult
 
-#: The tip trajectory is resampled at this period before differentiating for the jerk [s]:
-#: at 1 ms a third difference measures servo noise, not the hand's motion.
+#: The tip trajectory is resampled at this period before differentiating for the jerk and
+#: the acceleration [s]: at 1 ms a third difference measures servo noise, not the motion.
 JERK_SAMPLE_S = 0.01
+#: Slack on the rate limit when counting violations [rad/s] (rounding of the command).
+RATE_LIMIT_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -49,13 +52,19 @@ class EpisodeMetrics:
     final_tip_error_m: float
     path_length_m: float
     jerk_rms: float
+    tip_accel_max_mps2: float
+    reference_accel_max_mps2: float
     distance_oscillations: int
     master_force_max_n: float
     master_force_rms_n: float
     step_time_us: dict[str, float]
+    step_cpu_us: dict[str, float]
     cycle_time_us: dict[str, float]
     realtime_factor: float
     status_counts: dict[str, int]
+    fallback_cycles: int
+    rate_limit_violations: int | None
+    max_joint_accel_rad_s2: float
     judge_checks: int
     judge_cycles: int
     judge_pairs: int
@@ -120,12 +129,32 @@ def count_oscillations(distance_m: np.ndarray, band_m: float, hysteresis_m: floa
 def jerk_rms(tip_m: np.ndarray, dt_s: float) -> float:
     """RMS norm of the tip's jerk [m/s^3] from the trajectory resampled every
     :data:`JERK_SAMPLE_S`."""
+    jerk = _resampled_difference(tip_m, dt_s, 3)
+    return float(np.sqrt(np.mean(np.sum(jerk**2, axis=1)))) if len(jerk) else 0.0
+
+
+def _resampled_difference(p: np.ndarray, dt_s: float, order: int) -> np.ndarray:
+    """The ``order``-th difference of ``p`` (N,3) resampled every :data:`JERK_SAMPLE_S`,
+    divided by the sample period to that power."""
     stride = max(1, round(JERK_SAMPLE_S / dt_s))
-    p = tip_m[::stride]
-    if len(p) < 4:
-        return 0.0
-    jerk = np.diff(p, n=3, axis=0) / (stride * dt_s) ** 3
-    return float(np.sqrt(np.mean(np.sum(jerk**2, axis=1))))
+    q = p[::stride]
+    if len(q) <= order:
+        return np.zeros((0, 3))
+    return np.diff(q, n=order, axis=0) / (stride * dt_s) ** order
+
+
+def tip_accel_max(tip_m: np.ndarray, dt_s: float) -> float:
+    """Largest norm of the tip's acceleration [m/s^2], from the trajectory resampled
+    every :data:`JERK_SAMPLE_S` (as :func:`jerk_rms`)."""
+    a = _resampled_difference(tip_m, dt_s, 2)
+    return float(np.sqrt(np.sum(a**2, axis=1)).max(initial=0.0))
+
+
+def joint_accel(qdot: np.ndarray, dt_s: float) -> np.ndarray:
+    """Largest per-joint change of the command per cycle over ``dt_s`` [rad/s^2], (N-1,)."""
+    if len(qdot) < 2:
+        return np.zeros(0)
+    return np.abs(np.diff(qdot, axis=0)).max(axis=1) / dt_s
 
 
 def compute_metrics(result: EpisodeResult) -> EpisodeMetrics:
@@ -138,6 +167,14 @@ def compute_metrics(result: EpisodeResult) -> EpisodeMetrics:
     judge, fixture_judge = result.judge, result.fixture_judge
     codes, counts = np.unique(log.status, return_counts=True)
     marking = result.marking
+    accel = joint_accel(log.qdot, s.dt_s)
+    limit = result.rate_limit_rad_s2
+    violations = (
+        None
+        if limit is None
+        else int(np.count_nonzero(accel * s.dt_s > limit * s.dt_s + RATE_LIMIT_SLACK))
+    )
+    fallback = np.array([ControlStatus(n).is_fallback for n in STATUS_NAMES])
     return EpisodeMetrics(
         scenario=s.name,
         controller=result.controller_name,
@@ -158,15 +195,21 @@ def compute_metrics(result: EpisodeResult) -> EpisodeMetrics:
         final_tip_error_m=float(error[-1]) if error.size else math.inf,
         path_length_m=float(np.linalg.norm(np.diff(log.tip, axis=0), axis=1).sum()),
         jerk_rms=jerk_rms(log.tip, s.dt_s),
+        tip_accel_max_mps2=tip_accel_max(log.tip, s.dt_s),
+        reference_accel_max_mps2=tip_accel_max(log.tip_reference, s.dt_s),
         distance_oscillations=count_oscillations(
             log.fixture_distance, s.threshold_m, s.oscillation_hysteresis_m
         ),
         master_force_max_n=float(force.max(initial=0.0)),
         master_force_rms_n=float(np.sqrt(np.mean(force**2))) if force.size else 0.0,
         step_time_us=_timing(log.step_time_us),
+        step_cpu_us=_timing(log.step_cpu_us),
         cycle_time_us=_timing(log.cycle_time_us),
         realtime_factor=result.realtime_factor,
         status_counts={STATUS_NAMES[c]: int(n) for c, n in zip(codes, counts, strict=True)},
+        fallback_cycles=int(np.count_nonzero(fallback[log.status])),
+        rate_limit_violations=violations,
+        max_joint_accel_rad_s2=float(accel.max(initial=0.0)),
         judge_checks=judge.checks + fixture_judge.checks,
         judge_cycles=judge.cycles,
         judge_pairs=judge.pairs + fixture_judge.pairs,

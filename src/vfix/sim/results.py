@@ -27,13 +27,15 @@ class EpisodeLog:
         t: (N,) task time [s]. q: (N, nq) measured joints [rad]. tip: (N,3) tip [m].
         tip_reference: (N,3) where the hand asks the tip to be [m].
         v_des: (N,3) commanded tip velocity [m/s]. force: (N,3) master force [N].
+        qdot: (N, nq) the controller's joint-velocity command [rad/s].
         fixture_distance: (N,) judge's arm-to-active-fixture distance [m] (inf: none).
         controller_distance: (N,) the controller's own minimum distance [m].
         clearance: (N,) judge's arm-to-protected-organ distance [m].
         rcm_error: (N,) MuJoCo's lateral shaft-trocar distance [m].
         status: (N,) index into :data:`STATUS_NAMES`.
-        step_time_us: (N,) wall time of ``Controller.step`` [µs]; ``cycle_time_us`` of
-            the whole cycle (MuJoCo, judge, hand, log) [µs].
+        step_time_us: (N,) wall time of ``Controller.step`` [µs]; ``step_cpu_us`` the CPU
+            time of this thread in it [µs] (the wall time less any preemption by the OS);
+            ``cycle_time_us`` the wall time of the whole cycle (MuJoCo, judge, hand, log).
     """
 
     t: np.ndarray
@@ -42,12 +44,14 @@ class EpisodeLog:
     tip_reference: np.ndarray
     v_des: np.ndarray
     force: np.ndarray
+    qdot: np.ndarray
     fixture_distance: np.ndarray
     controller_distance: np.ndarray
     clearance: np.ndarray
     rcm_error: np.ndarray
     status: np.ndarray
     step_time_us: np.ndarray
+    step_cpu_us: np.ndarray
     cycle_time_us: np.ndarray
 
 
@@ -85,6 +89,8 @@ class EpisodeResult:
         scene: The scene in its final state (for rendering).
         messages: The controller's ``diagnostics.message`` texts -> number of task cycles
             that carried each (what its fallbacks did).
+        rate_limit_rad_s2: The controller's own joint-acceleration limit [rad/s^2], or
+            None if it has none.
     """
 
     scenario: Scenario
@@ -100,6 +106,7 @@ class EpisodeResult:
     marking_wall_time_s: float
     scene: Scene
     messages: dict[str, int] = field(default_factory=dict)
+    rate_limit_rad_s2: float | None = None
 
     @property
     def realtime_factor(self) -> float:

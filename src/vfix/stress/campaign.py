@@ -40,6 +40,7 @@ from vfix.stress.summary import STEP_BUDGET_US, episode_record, summarize
 #: Controllers run by default: the whole-arm QP filter and the paper's two APF variants.
 DEFAULT_CONTROLLERS = ("qp", "apf", "apf-guided")
 DEFAULT_DURATION_S = 2.5
+_SINGLE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 Overrides = dict[str, dict[str, Any]]
 
 
@@ -253,6 +254,10 @@ def _records(pending: list, workers: int):
         yield from map(run_stress_episode, pending)
         return
     # spawn: fresh interpreters, nothing inherited from a parent that may hold threads.
+    # One thread per worker: BLAS threads that spin between calls took the other worker's
+    # core (measured: 194 -> 86 steps over 1 ms in 100 episodes, 49 -> 34 s).
+    for name in _SINGLE_THREAD:
+        os.environ.setdefault(name, "1")
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(min(workers, len(pending))) as pool:
         yield from pool.imap_unordered(run_stress_episode, pending, chunksize=1)

@@ -55,6 +55,10 @@ def episode_record(
         "fallback_messages": dict(sorted(messages.items())),
         "overruns": int(np.count_nonzero(log.step_time_us > STEP_BUDGET_US)),
         "step_time_us_max": round(float(log.step_time_us.max(initial=0.0)), 1),
+        "step_cpu_us_max": round(float(log.step_cpu_us.max(initial=0.0)), 1),
+        "rate_limit_violations": m.rate_limit_violations,
+        "max_joint_accel_rad_s2": round(m.max_joint_accel_rad_s2, 3),
+        "tip_accel_max_mps2": round(m.tip_accel_max_mps2, 4),
     }
 
 
@@ -68,8 +72,12 @@ def failed(r: dict[str, Any]) -> bool:
     )
 
 
+#: The statuses of the QP filter's fallbacks (what "infeasible cycles" counts).
+INFEASIBLE_STATUSES = ("rcm_relaxed", "hold_infeasible", "hold_solver")
+
+
 def _infeasible(r: dict[str, Any]) -> int:
-    return r["status_counts"].get("hold", 0) + r["status_counts"].get("rcm_relaxed", 0)
+    return sum(r["status_counts"].get(s, 0) for s in INFEASIBLE_STATUSES)
 
 
 def _controller_summary(records: list[dict[str, Any]], name: str) -> dict[str, Any]:
@@ -82,7 +90,7 @@ def _controller_summary(records: list[dict[str, Any]], name: str) -> dict[str, A
         fallbacks.update(r["fallback_messages"])
     collided = [(rec, r) for rec, r in ok if r["judge_collisions"]]
     uncovered = [r for _, r in collided if (r["collision_organ_coverage"] or 0.0) < 1.0]
-    hold, relaxed = status["hold"], status["rcm_relaxed"]
+    violations = [r.get("rate_limit_violations") for r in rs]
     return {
         "episodes": len(ok),
         "errors": len(runs) - len(ok),
@@ -94,9 +102,8 @@ def _controller_summary(records: list[dict[str, Any]], name: str) -> dict[str, A
         "rcm_violations": sum(r["max_rcm_error_m"] > MAX_RCM_ERROR_M for r in rs),
         "max_rcm_error_m": max((r["max_rcm_error_m"] for r in rs), default=0.0),
         "infeasible_cycles": {
-            "total": hold + relaxed,
-            "hold": hold,
-            "rcm_relaxed": relaxed,
+            "total": sum(status[s] for s in INFEASIBLE_STATUSES),
+            **{s: status[s] for s in INFEASIBLE_STATUSES},
             "episodes": sum(_infeasible(r) > 0 for r in rs),
             "fallback_messages": dict(sorted(fallbacks.items())),
         },
@@ -106,6 +113,13 @@ def _controller_summary(records: list[dict[str, Any]], name: str) -> dict[str, A
         "overruns": sum(r["overruns"] for r in rs),
         "overrun_episodes": sum(r["overruns"] > 0 for r in rs),
         "step_time_us_max": max((r["step_time_us_max"] for r in rs), default=0.0),
+        "max_step_us": max((r["step_time_us_max"] for r in rs), default=0.0),
+        "max_step_cpu_us": max((r.get("step_cpu_us_max", 0.0) for r in rs), default=0.0),
+        # None: the controller has no rate limit of its own to violate.
+        "rate_limit_violations": None if any(v is None for v in violations) else sum(violations),
+        "rate_limit_violation_episodes": sum(bool(v) for v in violations),
+        "max_joint_accel_rad_s2": max((r["max_joint_accel_rad_s2"] for r in rs), default=0.0),
+        "tip_accel_max_mps2": max((r["tip_accel_max_mps2"] for r in rs), default=0.0),
         "failing_seeds": [rec["seed"] for rec, r in runs if failed(r)],
     }
 

@@ -1,0 +1,45 @@
+"""The QP filter's constraint families, one class each, stacked by
+:class:`~vfix.control.qp_filter.QPFilter`:
+
+================================  ==========================================================
+family                            rows
+================================  ==========================================================
+:class:`FixtureDamper`            brake-aware velocity dampers, every capsule x fixture pair,
+                                  with the anti-chatter supporting-plane memory
+:class:`RCMEquality`              the shaft through the trocar, :math:`J_r \\dot q = -K r`
+:class:`RCMBand`                  the same as a band :math:`|r + \\tau J_r \\dot q| \\le b`
+:class:`JointBox`                 velocity limits, brake-aware position limits and the rate
+                                  limit, as box bounds (never dropped)
+================================  ==========================================================
+
+:mod:`~vfix.control.constraints.braking` holds the viability bound they share and the
+controlled stop. A new family is one :class:`ConstraintFamily` subclass plus its place in
+the filter's stack.
+"""
+
+from vfix.control.constraints import braking, joint_box, rcm
+from vfix.control.constraints.base import ConstraintFamily, Cycle
+from vfix.control.constraints.braking import braked_upper, braking_speed, stop_command
+from vfix.control.constraints.fixture_damper import FixtureDamper
+from vfix.control.constraints.joint_box import JointBox
+from vfix.control.constraints.rcm import RCMBand, RCMEquality
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every family's kernels."""
+    for module in (braking, joint_box, rcm):
+        module.warm_up()
+
+
+__all__ = [
+    "ConstraintFamily",
+    "Cycle",
+    "FixtureDamper",
+    "JointBox",
+    "RCMBand",
+    "RCMEquality",
+    "braked_upper",
+    "braking_speed",
+    "stop_command",
+    "warm_up",
+]

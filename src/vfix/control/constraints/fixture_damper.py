@@ -1,0 +1,391 @@
+r"""Fixture dampers: no capsule of the arm may cross a fixture, and none approaches faster
+than it can stop.
+
+For a capsule-fixture pair at distance :math:`d` with unit normal :math:`n` (capsule to
+fixture) and witness point :math:`p` on the capsule axis, the distance changes at
+:math:`\dot d = -n^T J_p \dot q` (:mod:`vfix.robot.point_rows`). The row bounds the
+approach rate :math:`c = n^T J_p \dot q`:
+
+.. math::
+
+    c \le u = \max\!\Big(\underbrace{\min\big(\xi \tfrac{d - d_s}{d_i - d_s},\;
+    \bar v_{\alpha/2}(d - d_s)\big)}_{u_{nominal}},\;
+    \min(u_{prev}, c_{prev}) - \alpha\Delta t,\; c_{prev} - \beta a \Delta t
+    \|n^T J_p\|_1\Big)
+
+* the velocity damper :math:`\xi (d - d_s)/(d_i - d_s)` (Kanoun / Faverjon-Tournassoud),
+  applied below the activation distance :math:`d_i`, converges to :math:`d_s`;
+* the viability bound :math:`\bar v` (:mod:`~vfix.control.constraints.braking`) keeps
+  the approach slow enough to stop before :math:`d_s` at *half* the row's deceleration
+  budget :math:`\alpha`: the budget depends on the configuration (a link's lever shrinks
+  as it turns), and a brake planned at :math:`\alpha` stopped 1 mm late in a stress
+  episode where the lever halved during the brake;
+* the braking profile (:func:`~vfix.control.constraints.braking.braked_upper`), with
+  :math:`c_{prev} = n^T J_p \dot q_{prev}` and :math:`u_{prev}` the pair's bound last
+  cycle, makes the bound reachable from the previous command within the rate limit: a
+  row that enters while the arm approaches fast (or whose normal turned) brakes the arm
+  at :math:`\alpha`, whatever the row's own turning adds, instead of demanding an
+  impossible jump. This is also what keeps the command smooth when rows enter.
+
+The budget :math:`\alpha = \min(\alpha_{max}, \tfrac12 \rho)` [m/s^2] with the reach
+:math:`\rho = \beta a \|rN\|_2^2 / \|rN\|_\infty`, the row :math:`r = n^T J_p`
+and :math:`N` the null-space projector of the lateral RCM rows: changing :math:`\dot q`
+by :math:`-\beta a\Delta t\, N r^T / \|rN\|_\infty` moves no joint by more than
+:math:`\beta a\Delta t`, leaves the RCM rows' rate unchanged (the shaft stays pivoting
+about the trocar) and lowers :math:`c` by :math:`\beta a\Delta t \|rN\|_2^2 /
+\|rN\|_\infty`. :math:`\beta = 1/2` leaves the
+other half of the rate limit to the RCM's own corrections and the other rows, and the
+profile plans with half the reach (two rows braking at once still fit: with the full
+reach, a plane row and its pair's closest-point row made the problem infeasible in a
+stress episode). :math:`\alpha_{max}` bounds the deceleration felt at the instrument.
+:math:`\rho` is the braking profile's reach term.
+
+Which pairs get a row: every pair closer than :math:`d_i`, and every farther pair whose
+viability bound :math:`\bar v(d - d_s)` could bind within two cycles: where
+:math:`c_{prev} + 2 a\Delta t \|n^T J_p\|_1 \ge \bar v` (the rate limit lets the
+approach grow by :math:`a\Delta t \|n^T J_p\|_1` per cycle), so a fast link is braked
+before it is near; at most ``max_rows``, the closest first.
+
+Plane memory (anti-chatter): when a pair's closest feature switches (face to edge, edge
+to vertex), last cycle's supporting plane :math:`\{x: n^T x = o\}` is kept as a second
+row. The fixture lies beyond that plane, so the plane distance
+:math:`o - \max(n^T a, n^T b) - r` of the capsule :math:`[a, b]` is a lower bound of
+:math:`d`; its row is built at the capsule end nearest the plane, and only while the
+plane distance exceeds :math:`d_s` (a plane must never push the arm). A plane row only
+keeps the approach toward the old plane from growing: its bound is never below the last
+command's rate on it, :math:`u = \max(u_{nominal}, c_{prev})`, so it can never make the
+problem infeasible (safety rests on the pair's closest-point row). The plane lets go
+gradually: its bound is raised by :math:`\alpha` per second of its age,
+:math:`u + \alpha\,t_{age}`, and it is dropped after :math:`\xi / \alpha_{max}`
+seconds, when its bound has grown past the damper's largest speed. A plane that was
+holding the arm back thus releases it at the row's deceleration budget, not in one
+cycle (dropping a binding plane at once let the tip jump from 0.04 to 0.12 m/s in
+12 ms, 6.6 m/s^2, on ``paper_box``). Safety never rests on a plane: the pair's own
+closest-point row stays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from vfix.control.constraints.base import ConstraintFamily, Cycle
+from vfix.control.constraints.braking import braked_upper, braking_speed
+from vfix.robot.point_rows import normal_velocity_rows
+
+KIND_CLOSEST = 0  # the pair's closest points this cycle
+KIND_PLANE = 1  # a supporting plane kept after the closest feature switched
+KIND_SLIDE = 2  # the sliding speed around a fixture's edge or vertex
+_KIND_NAMES = ("distance", "plane", "slide")
+_EDGE, _VERTEX = 1, 2  # FeatureType values (numba compiles plain ints)
+_AXES = np.eye(3)
+NO_BOUND = 1e20
+#: The viability bound plans with this share of the deceleration the floor may use: the
+#: budget :math:`\alpha` shrinks when the witness point's lever does during a brake.
+VIABILITY_SHARE = 0.5
+#: The braking profile uses at most this share of a row's reach, so that two rows braking
+#: at once, or a row and the RCM's own correction, still fit in the rate limit together.
+PROFILE_SHARE = 0.5
+
+
+@njit(cache=True)
+def rcm_null_projector(J_r2, out):  # pragma: no cover  (compiled)
+    """:math:`N = I - J^T (J J^T)^{-1} J` for the (2, n) lateral RCM rows (identity where
+    they are singular), into ``out`` (n, n)."""
+    n = J_r2.shape[1]
+    a, b, c = J_r2[0] @ J_r2[0], J_r2[0] @ J_r2[1], J_r2[1] @ J_r2[1]
+    det = a * c - b * b
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 1.0 if i == j else 0.0
+    if det <= 1e-12 * max(a * c, 1e-30):
+        return out
+    ia, ib, ic = c / det, -b / det, a / det
+    for i in range(n):
+        for j in range(n):
+            x0, x1 = J_r2[0, i], J_r2[1, i]
+            y0, y1 = J_r2[0, j], J_r2[1, j]
+            out[i, j] -= x0 * (ia * y0 + ib * y1) + x1 * (ib * y0 + ic * y1)
+    return out
+
+
+@njit(cache=True)
+def _null_space_reach(row, N, beta_a):  # pragma: no cover  (compiled)
+    """How fast [m/s^2] a change of the command inside the RCM's null space, at most
+    ``beta_a`` per joint, can lower the rate ``row @ qdot``: along :math:`\\Delta \\dot q
+    \\propto -N r^T` scaled to :math:`\\beta a` on its largest joint, the rate falls at
+    :math:`\\beta a \\|r N\\|_2^2 / \\|r N\\|_\\infty`."""
+    n = row.size
+    sq, peak = 0.0, 0.0
+    for j in range(n):
+        v = 0.0
+        for i in range(n):
+            v += row[i] * N[i, j]
+        sq += v * v
+        peak = max(peak, abs(v))
+    return beta_a * sq / peak if peak > 0.0 else 0.0
+
+
+@njit(cache=True)
+def fixture_damper_rows(  # pragma: no cover  (compiled)
+    pairs, features, capsules, memory, next_memory, settings, kinematics, qdot_prev, dt, out
+):
+    """Fill the damper rows (module docstring) and the pairs' next memory.
+
+    Args:
+        pairs: (distance (S,M), point_on_segment, normal, point_on_fixture (S,M,3)).
+        features: (feature_type, feature_index), (S,M) each.
+        capsules: (segments (S,2,3) [m], radii (S,) [m]).
+        memory: (feature (S,M) int64, plane (S,M,4) [n, offset], plane_cycles (S,M) int64,
+            kept_plane (S,M,4), bounds (S,M,2) [closest row, plane row; inf: none] [m/s])
+            of the last committed cycle; read only.
+        next_memory: The same arrays, written for this cycle.
+        settings: (d_i, d_s, xi, plane lifetime [s], alpha_max, beta a, max_rows,
+            the rate limit a [rad/s^2]).
+        kinematics: (J_world (6,n), capsule support (L,n), owner link of each capsule (S,),
+            the RCM rows' null-space projector (n,n)).
+        qdot_prev: (n,) previous command [rad/s].
+        dt: Period [s].
+        out: (rows (K,n), lower (K,), upper (K,), pair s (K,), pair m (K,), kind (K,)).
+
+    Returns:
+        (rows written, smallest distance of any pair [m]).
+    """
+    distance, p_seg, normal, p_fix = pairs
+    ftype, fidx = features
+    segments, radii = capsules
+    feat, plane, cycles, kept, last_u = memory
+    n_feat, n_plane, n_cycles, n_kept, n_last_u = next_memory
+    n_last_u[:] = np.inf
+    d_act, d_safe, xi = settings[0], settings[1], settings[2]
+    alpha_max, beta_a = settings[4], settings[5]
+    memory_cycles = int(np.ceil(settings[3] / dt))
+    max_rows, accel = int(settings[6]), settings[7]
+    J_world, support, owner_of, rcm_null = kinematics
+    rows, lower, upper, out_s, out_m, out_kind = out
+    S, M = distance.shape
+    cand_d = np.empty(3 * S * M)
+    cand_s = np.empty(3 * S * M, np.int64)
+    cand_m = np.empty(3 * S * M, np.int64)
+    cand_kind = np.empty(3 * S * M, np.int64)
+    cand_p = np.empty((3 * S * M, 3))
+    cand_n = np.empty((3 * S * M, 3))
+    cand_age = np.zeros(3 * S * M)
+    cand_rho = np.zeros(3 * S * M)
+    n_cand = 0
+    d_min = np.inf
+    # Every pair's closest-point row, to know how fast the last command approaches it.
+    n = qdot_prev.size
+    pair_p, pair_n = np.empty((S * M, 3)), np.empty((S * M, 3))
+    pair_owner = np.empty(S * M, np.int64)
+    for s in range(S):
+        for m in range(M):
+            pair_p[s * M + m], pair_n[s * M + m] = p_seg[s, m], normal[s, m]
+            pair_owner[s * M + m] = owner_of[s]
+    pair_rows = normal_velocity_rows(
+        J_world, support, pair_owner, pair_p, pair_n, np.empty((S * M, n))
+    )
+    for s in range(S):
+        for m in range(M):
+            d = distance[s, m]
+            d_min = min(d_min, d)
+            feature = ftype[s, m] * 1_000_000 + fidx[s, m]
+            row = pair_rows[s * M + m]
+            rate, grow = 0.0, 0.0
+            for j in range(n):
+                rate += row[j] * qdot_prev[j]
+                grow += abs(row[j])
+            reach = _null_space_reach(row, rcm_null, beta_a)
+            decel = max(min(alpha_max, PROFILE_SHARE * reach), 1e-9)
+            # Two cycles at the full rate limit: how fast the pair may approach by then.
+            soon = rate + 2.0 * accel * dt * grow
+            active = d < d_act or soon >= braking_speed(d - d_safe, VIABILITY_SHARE * decel, dt)
+            n_cycles[s, m] = cycles[s, m]
+            n_kept[s, m] = kept[s, m]
+            if not active:
+                n_cycles[s, m] = 0
+            elif feat[s, m] >= 0 and feature != feat[s, m]:
+                n_cycles[s, m] = memory_cycles
+                n_kept[s, m] = plane[s, m]
+            n_feat[s, m] = feature
+            for a in range(3):
+                n_plane[s, m, a] = normal[s, m, a]
+            n_plane[s, m, 3] = (
+                normal[s, m, 0] * p_fix[s, m, 0]
+                + normal[s, m, 1] * p_fix[s, m, 1]
+                + normal[s, m, 2] * p_fix[s, m, 2]
+            )
+            if active:
+                cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d, s, m
+                cand_kind[n_cand] = KIND_CLOSEST
+                cand_p[n_cand] = p_seg[s, m]
+                cand_n[n_cand] = normal[s, m]
+                n_cand += 1
+            if active and (ftype[s, m] == _EDGE or ftype[s, m] == _VERTEX) and d > 0.0:
+                # The witness point's velocity under the last command, less its approach.
+                at_p = np.empty((3, 3))
+                for a in range(3):
+                    at_p[a] = p_seg[s, m]
+                owner3 = np.full(3, pair_owner[s * M + m])
+                axes_rows = normal_velocity_rows(
+                    J_world, support, owner3, at_p, _AXES, np.empty((3, n))
+                )
+                v = axes_rows @ qdot_prev
+                vn = v[0] * normal[s, m, 0] + v[1] * normal[s, m, 1] + v[2] * normal[s, m, 2]
+                t = v - vn * normal[s, m]
+                speed = np.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+                if speed > 1e-6:
+                    cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d, s, m
+                    cand_kind[n_cand] = KIND_SLIDE
+                    cand_p[n_cand] = p_seg[s, m]
+                    cand_n[n_cand] = t / speed
+                    cand_rho[n_cand] = d + radii[s]
+                    n_cand += 1
+            if n_cycles[s, m] > 0:
+                n_cycles[s, m] -= 1
+                nk = n_kept[s, m]
+                a_, b_ = segments[s, 0], segments[s, 1]
+                da = nk[0] * a_[0] + nk[1] * a_[1] + nk[2] * a_[2]
+                db = nk[0] * b_[0] + nk[1] * b_[1] + nk[2] * b_[2]
+                d_plane = nk[3] - max(da, db) - radii[s]
+                if d_plane > d_safe:
+                    cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d_plane, s, m
+                    cand_kind[n_cand] = KIND_PLANE
+                    cand_p[n_cand] = b_ if db > da else a_
+                    cand_n[n_cand] = nk[:3]
+                    cand_age[n_cand] = (memory_cycles - n_cycles[s, m]) * dt
+                    n_cand += 1
+    order = np.argsort(cand_d[:n_cand], kind="mergesort")[:max_rows]
+    k = order.size
+    for i in range(k):
+        c = order[i]
+        out_s[i], out_m[i], out_kind[i] = cand_s[c], cand_m[c], cand_kind[c]
+    owners = owner_of[out_s[:k]]
+    normal_velocity_rows(J_world, support, owners, cand_p[order], cand_n[order], rows[:k])
+    for i in range(k):
+        rate = 0.0
+        for j in range(n):
+            rate += rows[i, j] * qdot_prev[j]
+        reach = _null_space_reach(rows[i], rcm_null, beta_a)
+        decel = min(alpha_max, PROFILE_SHARE * reach)
+        c, s, m, kind = order[i], out_s[i], out_m[i], out_kind[i]
+        gap = cand_d[c] - d_safe
+        u = braking_speed(gap, VIABILITY_SHARE * decel, dt)
+        if cand_d[c] < d_act:
+            u = min(u, xi * gap / (d_act - d_safe))
+        if kind == KIND_SLIDE:  # around the edge at most sqrt(alpha rho): v^2 / rho <= alpha
+            u = np.sqrt(decel * cand_rho[c])
+        if kind == KIND_PLANE:  # never asks for a change: the last command meets it
+            u = max(u + decel * cand_age[c], rate)
+        else:
+            u = braked_upper(u, last_u[s, m, kind], rate, decel, reach, dt)
+        upper[i] = n_last_u[s, m, kind] = u
+        lower[i] = -NO_BOUND
+    return k, d_min
+
+
+class PairMemory:
+    """Per-pair memory of the damper, double-buffered: ``write`` fills ``next``,
+    ``advance`` swaps it in (sized on first use and whenever the fixture count changes)."""
+
+    def __init__(self) -> None:
+        self.shape: tuple[int, int] | None = None
+
+    def fit(self, S: int, M: int) -> None:
+        if self.shape != (S, M):
+            self.shape = (S, M)
+            self.current, self.next = self._fresh(S, M), self._fresh(S, M)
+
+    @staticmethod
+    def _fresh(S: int, M: int):
+        return (
+            np.full((S, M), -1, np.int64),
+            np.zeros((S, M, 4)),
+            np.zeros((S, M), np.int64),
+            np.zeros((S, M, 4)),
+            np.full((S, M, 3), np.inf),
+        )
+
+    def advance(self) -> None:
+        if self.shape is not None:
+            self.current, self.next = self.next, self.current
+
+
+class FixtureDamper(ConstraintFamily):
+    """Brake-aware velocity dampers between the arm's capsules and every fixture (module
+    docstring). Rows go into the inequality part: :math:`-\\infty \\le c \\le u`.
+
+    Args:
+        fixtures: The live fixture set.
+        engine: The distance engine on it.
+        capsule_indices: Robot capsule index of each constrained capsule (S,).
+        capsule_names: Every robot capsule's name (for labels).
+        radii: Radii of the constrained capsules [m], (S,).
+        activation_distance_m, safety_distance_m, damper_speed_mps: :math:`d_i, d_s, \\xi`.
+        max_decel_mps2: :math:`\\alpha_{max}` [m/s^2].
+        decel_per_m: :math:`\\beta a` [1/s^2].
+        memory_cycles: Cycles a supporting plane is kept after a feature switch.
+        max_rows: Row capacity.
+    """
+
+    def __init__(
+        self, fixtures, engine, capsule_indices, capsule_names, radii, *, activation_distance_m,
+        safety_distance_m, damper_speed_mps, max_decel_mps2, decel_per_m, max_accel_rad_s2,
+        max_rows,
+    ) -> None:  # fmt: skip
+        self.fixtures, self.engine = fixtures, engine
+        self.capacity = int(max_rows)
+        self._caps = np.asarray(capsule_indices, dtype=np.int64)
+        self._names = capsule_names
+        self._radii = np.asarray(radii, dtype=float)
+        self._settings = np.array(
+            [activation_distance_m, safety_distance_m, damper_speed_mps,
+             damper_speed_mps / max_decel_mps2, max_decel_mps2, decel_per_m, max_rows,
+             max_accel_rad_s2],
+            dtype=float,
+        )  # fmt: skip
+        self._memory = PairMemory()
+        self._s = np.zeros(self.capacity, np.int64)
+        self._m = np.zeros(self.capacity, np.int64)
+        self._kind = np.zeros(self.capacity, np.int64)
+        self._fixture_names: tuple[str, ...] = ()
+        self._rcm_null = np.zeros((0, 0))  # the RCM null-space projector, sized on use
+        self.min_distance_m = np.inf
+
+    def write(self, cycle: Cycle, rows, lower, upper) -> int:
+        self.min_distance_m = np.inf
+        if len(self.fixtures) == 0:
+            return 0
+        robot = cycle.robot
+        segments = robot.capsule_segments()[self._caps]
+        res = self.engine.query(segments, self._radii)
+        self._memory.fit(*res.distance.shape)
+        self._fixture_names = res.fixture_names
+        if self._rcm_null.shape != (robot.nq, robot.nq):
+            self._rcm_null = np.eye(robot.nq)
+        rcm_null_projector(cycle.J_r2, self._rcm_null)
+        k, self.min_distance_m = fixture_damper_rows(
+            (res.distance, res.point_on_segment, res.normal, res.point_on_fixture),
+            (res.feature_type, res.feature_index),
+            (segments, self._radii),
+            self._memory.current,
+            self._memory.next,
+            self._settings,
+            (robot.J_world, robot.capsule_support, self._caps, self._rcm_null),
+            cycle.qdot_prev,
+            cycle.dt,
+            (rows, lower, upper, self._s, self._m, self._kind),
+        )
+        return k
+
+    def labels(self, count: int) -> tuple[str, ...]:
+        return tuple(
+            f"{_KIND_NAMES[kind]}[{self._names[self._caps[s]]},{self._fixture_names[m]}]"
+            for s, m, kind in zip(self._s[:count], self._m[:count], self._kind[:count], strict=True)
+        )
+
+    def advance(self) -> None:
+        self._memory.advance()
+
+    def reset(self) -> None:
+        self._memory = PairMemory()

@@ -1,0 +1,91 @@
+r"""Joint box: velocity limits, brake-aware position limits and the rate limit, as bounds.
+
+For joint :math:`j` with position gap :math:`g^+ = q_{max} - \mu - q` to the upper limit
+(less the margin :math:`\mu`), and :math:`g^-` likewise below, the nominal interval is
+
+.. math::
+
+    \underline v = \max(-v_{max},\, -k g^-,\, -\bar v(g^-)), \qquad
+    \overline v = \min(v_{max},\, k g^+,\, \bar v(g^+))
+
+with the position damper gain :math:`k` and the viability bound :math:`\bar v` of
+:mod:`~vfix.control.constraints.braking` at the rate limit :math:`a`: the joint can
+always stop before :math:`q_{max} - \mu`. The rate limit
+:math:`|\dot q - \dot q_{prev}| \le a\Delta t` is never dropped: the bounds are the
+nominal interval *projected* onto the rate interval,
+
+.. math::
+
+    lb = \mathrm{clip}(\underline v, \dot q_{prev} - a\Delta t, \dot q_{prev} + a\Delta t),
+    \quad ub = \mathrm{clip}(\overline v, \dots),
+
+which keeps :math:`lb \le ub` (clipping is monotone) and every command within the rate
+limit, by construction. Where the nominal interval lies outside the rate interval (the
+arm moves toward a limit faster than it may), the box is the one value nearest to it:
+the joint brakes at :math:`a`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from vfix.control.constraints.braking import braking_speed
+
+
+@njit(cache=True)
+def joint_box_bounds(q, limits, qdot_prev, gains, dt, lb, ub):  # pragma: no cover
+    """Write ``lb``, ``ub`` (nq,) [rad/s].
+
+    Args:
+        q: (nq,) joints [rad].
+        limits: (3, nq) rows q_lower, q_upper [rad], v_max [rad/s].
+        qdot_prev: (nq,) previous command [rad/s].
+        gains: (margin [rad], position damper gain [1/s], rate limit [rad/s^2]).
+        dt: Period [s].
+    """
+    margin, k, accel = gains[0], gains[1], gains[2]
+    step = accel * dt
+    for j in range(q.size):
+        gap_hi = limits[1, j] - margin - q[j]
+        gap_lo = q[j] - limits[0, j] - margin
+        v = limits[2, j]
+        hi = min(v, k * gap_hi, braking_speed(gap_hi, accel, dt))
+        lo = max(-v, -k * gap_lo, -braking_speed(gap_lo, accel, dt))
+        if hi < lo:  # beyond a margin by more than v_max / k: go back at the speed limit
+            hi = lo
+        lo_rate, hi_rate = qdot_prev[j] - step, qdot_prev[j] + step
+        lb[j] = min(max(lo, lo_rate), hi_rate)
+        ub[j] = min(max(hi, lo_rate), hi_rate)
+
+
+class JointBox:
+    """The joint box of the QP filter (see the module docstring). Writes ``lb``/``ub``.
+
+    Args:
+        q_lower, q_upper: Position limits [rad], (nq,).
+        v_max: Velocity limits [rad/s], (nq,).
+        margin_rad: :math:`\\mu`, where the position damper stops [rad].
+        gain_per_s: :math:`k` [1/s].
+        max_accel_rad_s2: :math:`a`, the rate limit [rad/s^2].
+    """
+
+    def __init__(self, q_lower, q_upper, v_max, *, margin_rad, gain_per_s, max_accel_rad_s2):
+        self._limits = np.ascontiguousarray(np.vstack([q_lower, q_upper, v_max]), dtype=float)
+        self._gains = np.array([margin_rad, gain_per_s, max_accel_rad_s2], dtype=float)
+        self.max_accel_rad_s2 = float(max_accel_rad_s2)
+
+    def write(self, q: np.ndarray, qdot_prev: np.ndarray, dt: float, lb, ub) -> None:
+        """Bounds for this cycle into ``lb``, ``ub`` (nq,) [rad/s]."""
+        joint_box_bounds(q, self._limits, qdot_prev, self._gains, dt, lb, ub)
+
+    @staticmethod
+    def labels(nq: int) -> tuple[str, ...]:
+        """Names of the box rows, joint order."""
+        return tuple(f"joint_box[{j + 1}]" for j in range(nq))
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) before the first control cycle."""
+    e = np.zeros(2)
+    joint_box_bounds(e, np.ones((3, 2)), e, np.ones(3), 1e-3, e.copy(), e.copy())

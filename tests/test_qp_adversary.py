@@ -1,0 +1,132 @@
+"""The QP filter against an adversarial operator, judged by an independent distance.
+
+Each seed builds its own odd scene (1-3 randomly rotated boxes under the instrument, a
+thin slab, sometimes a block beside the forearm) and an operator that rams the tip into a
+fixture at 0.1-0.3 m/s, sweeps sideways, snaps back and reverses, with noise. The joint
+velocities are integrated exactly as commanded. Judged after every cycle with coal
+(GJK/EPA: not the filter's own tracker): no capsule more than 0.1 mm into any fixture,
+lateral RCM error within 1 mm, every command within the rate limit, and every fallback
+reported (a status of its own and a message).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vfix.control import ControlStatus, QPFilter, QPFilterParams
+from vfix.distance import DistanceEngine
+from vfix.fixtures import Fixture, FixtureSet
+from vfix.robot import RobotModel, panda_lap_description
+
+DT = 1e-3
+STEPS = 2500
+MAX_PENETRATION_M = 1e-4
+MAX_RCM_M = 1e-3
+NORMAL = (ControlStatus.OK, ControlStatus.CONSTRAINED)
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel(panda_lap_description())
+
+
+def _rotation(rng: np.random.Generator, max_angle: float) -> np.ndarray:
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    angle = rng.uniform(-max_angle, max_angle)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def _box(rng, name: str, centre, half) -> Fixture:
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
+    points = corners @ _rotation(rng, 0.6).T + centre
+    return Fixture.from_points(points, merge_radius=1e-4, inflation=1.0, name=name)
+
+
+def adversarial_scene(rng: np.random.Generator, robot: RobotModel) -> FixtureSet:
+    """1-3 rotated boxes 1-3 cm under the home tip (0.45, 0, 0.12), one of them maybe a
+    thin slab, and with probability 1/2 a block beside the forearm."""
+    robot.update(robot.home_q)
+    tip = robot.tip_position()
+    fixtures = []
+    for i in range(int(rng.integers(1, 4))):
+        half = rng.uniform([0.01, 0.01, 0.004], [0.05, 0.05, 0.03])
+        offset = np.array([*rng.uniform(-0.04, 0.04, size=2), 0.0])
+        top = tip[2] - rng.uniform(0.012, 0.03)
+        centre = tip + offset
+        centre[2] = top - 1.8 * half[2]  # rotated: keep the top clear of the tip
+        fixtures.append(_box(rng, f"organ{i}", centre, half))
+    if rng.uniform() < 0.5:
+        elbow = robot.capsule_segments()[robot.capsule_names.index("link4")].mean(axis=0)
+        side = np.array([0.0, rng.choice([-1.0, 1.0]) * 0.12, 0.0])
+        fixtures.append(_box(rng, "beside_arm", elbow + side, np.array([0.05, 0.03, 0.05])))
+    return FixtureSet(fixtures)
+
+
+def adversary(rng: np.random.Generator, fixtures: FixtureSet, tip0: np.ndarray):
+    """The operator's tip velocity [m/s] as a function of the cycle: ram into a fixture,
+    sweep sideways across it and back, with reversals and noise."""
+    target = fixtures[str(rng.choice([f.name for f in fixtures if f.name != "beside_arm"]))]
+    into = target.hull.centroid - tip0
+    into /= np.linalg.norm(into)
+    speed = rng.uniform(0.1, 0.3)
+    side = np.cross(into, rng.normal(size=3))
+    side /= np.linalg.norm(side)
+    t_ram, t_sweep = rng.uniform(0.3, 0.8), rng.uniform(0.4, 0.8)
+    reversals = set(rng.integers(0, STEPS, size=4).tolist())
+    sign = 1.0
+
+    def command(k: int) -> np.ndarray:
+        nonlocal sign
+        if k in reversals:
+            sign = -sign
+        t = k * DT
+        if t < t_ram:
+            v = into
+        elif t < t_ram + t_sweep:
+            v = side + 0.3 * into
+        else:
+            v = -side + 0.3 * into
+        return speed * (sign * v if t >= t_ram else v) + rng.normal(scale=0.02, size=3)
+
+    return command
+
+
+def run_adversary(robot: RobotModel, seed: int, **params) -> dict:
+    rng = np.random.default_rng(seed)
+    fixtures = adversarial_scene(rng, robot)
+    qp = QPFilter(
+        robot, fixtures, robot.description.trocar_in_base, params=QPFilterParams(**params)
+    )
+    judge = DistanceEngine(fixtures, backend="coal")
+    robot.update(robot.home_q)
+    command = adversary(rng, fixtures, robot.tip_position())
+    q, prev = robot.home_q.copy(), np.zeros(robot.nq)
+    limit = qp.params.max_joint_accel_rad_s2 * DT + 1e-9
+    worst = {"penetration": -np.inf, "rcm": 0.0, "rate": 0.0, "unreported": 0, "fallbacks": 0}
+    for k in range(STEPS):
+        out = qp.step(q, command(k), DT)
+        if out.status in NORMAL:
+            worst["unreported"] += bool(out.diagnostics.message)
+        else:
+            worst["fallbacks"] += 1
+            worst["unreported"] += not out.diagnostics.message
+        worst["rate"] = max(worst["rate"], float(np.max(np.abs(out.qdot - prev))) - limit)
+        q, prev = q + out.qdot * DT, out.qdot
+        robot.update(q)
+        d = judge.query(robot.capsule_segments(), robot.capsule_radii).distance.min()
+        worst["penetration"] = max(worst["penetration"], -float(d))
+        r, _ = robot.rcm(robot.description.trocar_in_base)
+        worst["rcm"] = max(worst["rcm"], float(np.hypot(r[0], r[1])))
+    return worst
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_adversary_cannot_break_the_filter(robot, seed) -> None:
+    worst = run_adversary(robot, seed)
+    assert worst["penetration"] <= MAX_PENETRATION_M, worst
+    assert worst["rcm"] <= MAX_RCM_M, worst
+    assert worst["rate"] <= 0.0, worst  # |qdot_k - qdot_k-1| <= a dt + 1e-9, every cycle
+    assert worst["unreported"] == 0, worst
