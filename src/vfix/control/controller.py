@@ -21,9 +21,10 @@ joints beyond their limits by   ``INVALID_INPUT``    stop (an implausible measur
 exception inside the controller ``HOLD``             stop, then :meth:`reset` (restart from
                                                      the stop's command)
 non-finite command computed     ``HOLD``             stop, then :meth:`reset`
-QP infeasible                   ``RCM_RELAXED`` /    the QP filter's own fallback: the RCM
-                                ``HOLD_INFEASIBLE``  as a heavy cost within the rate limit,
-                                                     else stop, naming the rows
+QP infeasible                   ``COMFORT_RELAXED``  the QP filter's own fallbacks: without
+                                / ``RCM_RELAXED`` /  its comfort rows; the RCM as a heavy
+                                ``HOLD_INFEASIBLE``  cost within the rate limit; else stop,
+                                                     naming the rows
 QP solver did not converge      ``HOLD_SOLVER``      stop (iterations are bounded)
 step slower than ``budget_s``   unchanged            the (late but valid) command is used and
                                                      ``diagnostics.overrun`` set; after
@@ -77,6 +78,7 @@ class ControlStatus(enum.Enum):
     INVALID_INPUT = "invalid_input"  # NaN/inf, wrong shape, dt <= 0, joints out of range
     HOLD_INFEASIBLE = "hold_infeasible"  # controlled stop: the QP had no solution
     HOLD_SOLVER = "hold_solver"  # controlled stop: the QP solver did not converge
+    COMFORT_RELAXED = "comfort_relaxed"  # QP infeasible with its comfort rows, solved without
 
     @property
     def is_safe_fallback(self) -> bool:

@@ -27,10 +27,12 @@ half the rate limit reaches). Their intersection with the RCM equality can still
 empty (two fixtures pinching the shaft, a joint at its limit that the RCM needs); then,
 in order, and every command still within the rate limit:
 
-1. ``RCM_RELAXED``: the RCM as a heavy cost term instead of an equality, fixtures and
+1. ``COMFORT_RELAXED``: without the damper's comfort rows (supporting planes, sliding
+   speed), which never carry the safety claim;
+2. ``RCM_RELAXED``: the RCM as a heavy cost term instead of an equality, fixtures and
    box hard, accepted only while the predicted lateral error stays within
    ``rcm_fallback_max_m``;
-2. ``HOLD_INFEASIBLE`` (no solution) or ``HOLD_SOLVER`` (the solver did not converge in
+3. ``HOLD_INFEASIBLE`` (no solution) or ``HOLD_SOLVER`` (the solver did not converge in
    its bounded iterations, or its answer broke a row): the controlled stop of
    :mod:`vfix.control.controller`, naming the rows.
 
@@ -237,14 +239,23 @@ class QPFilter(Controller):
     def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
         qp = self._assemble(q, v_des, dt, roll_rate)
         n_rows = self._counts[-1]
-        x, outcome, message = self._solve(qp)
         status = ControlStatus.CONSTRAINED if n_rows else ControlStatus.OK
+        x, outcome, message = self._solve(qp)
         conflicting: tuple[str, ...] = ()
+        full = qp.n_in
+        comfort = full - (n_rows - self.damper.safety_rows)  # the damper's last rows
+        if x is None and comfort < full:
+            labels, qp.n_in = self.row_labels, comfort
+            x, outcome, message = self._solve(qp)
+            if x is not None:
+                status, conflicting = ControlStatus.COMFORT_RELAXED, labels[comfort:]
+                message = "QP infeasible: comfort rows dropped"
         if x is None and self._equalities:
             x = self._solve_soft_rcm(qp)
             if x is not None:
                 status, conflicting = ControlStatus.RCM_RELAXED, ("rcm_x", "rcm_y")
                 message = f"{message}: RCM softened, fixtures kept"
+        qp.n_in = full
         if x is None:
             conflicting = self.row_labels + self.rcm.labels(2 if self._equalities else 0)
             stop = (

@@ -72,8 +72,9 @@ def failed(r: dict[str, Any]) -> bool:
     )
 
 
-#: The statuses of the QP filter's fallbacks (what "infeasible cycles" counts).
-INFEASIBLE_STATUSES = ("rcm_relaxed", "hold_infeasible", "hold_solver")
+#: The statuses of the QP filter's fallbacks (what "infeasible cycles" counts): the full
+#: problem had no solution, or the solver gave none.
+INFEASIBLE_STATUSES = ("comfort_relaxed", "rcm_relaxed", "hold_infeasible", "hold_solver")
 
 
 def _infeasible(r: dict[str, Any]) -> int:

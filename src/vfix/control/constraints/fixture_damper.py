@@ -53,15 +53,26 @@ row. The fixture lies beyond that plane, so the plane distance
 :math:`d`; its row is built at the capsule end nearest the plane, and only while the
 plane distance exceeds :math:`d_s` (a plane must never push the arm). A plane row only
 keeps the approach toward the old plane from growing: its bound is never below the last
-command's rate on it, :math:`u = \max(u_{nominal}, c_{prev})`, so it can never make the
-problem infeasible (safety rests on the pair's closest-point row). The plane lets go
+command's rate on it, :math:`u = \max(u_{nominal}, c_{prev})`. The plane lets go
 gradually: its bound is raised by :math:`\alpha` per second of its age,
 :math:`u + \alpha\,t_{age}`, and it is dropped after :math:`\xi / \alpha_{max}`
 seconds, when its bound has grown past the damper's largest speed. A plane that was
 holding the arm back thus releases it at the row's deceleration budget, not in one
 cycle (dropping a binding plane at once let the tip jump from 0.04 to 0.12 m/s in
-12 ms, 6.6 m/s^2, on ``paper_box``). Safety never rests on a plane: the pair's own
-closest-point row stays.
+12 ms, 6.6 m/s^2, on ``paper_box``).
+
+Sliding speed: a capsule sliding at speed :math:`v_t` around a fixture's edge or vertex
+at distance :math:`d` follows a curve of radius :math:`\rho = d + r` (the level set of
+the distance), so the witness point accelerates by :math:`v_t^2/\rho` (3.3 m/s^2 at
+0.1 m/s and 3 mm). Where the closest feature is an edge or a vertex, a row along the
+witness point's sliding direction :math:`t` under the last command bounds
+:math:`t^T J_p \dot q \le \max(\sqrt{\alpha\rho}, t^T J_p \dot q_{prev})`: the slide
+may not speed up past the speed whose turn costs :math:`\alpha`.
+
+Planes and sliding-speed rows are *comfort* rows: the filter's rows are written with
+the closest-point (safety) rows first and the comfort rows as a suffix, which the filter
+drops when the whole problem has no solution (:class:`~vfix.control.ControlStatus`
+``COMFORT_RELAXED``). Safety never rests on them.
 """
 
 from __future__ import annotations
@@ -86,6 +97,9 @@ VIABILITY_SHARE = 0.5
 #: The braking profile uses at most this share of a row's reach, so that two rows braking
 #: at once, or a row and the RCM's own correction, still fit in the rate limit together.
 PROFILE_SHARE = 0.5
+#: A sliding-speed row slows the slide at this share of the row's budget at most (it is
+#: comfort, not safety: it must not compete with the distance rows for the rate limit).
+SLIDE_SHARE = 0.0
 
 
 @njit(cache=True)
@@ -149,7 +163,8 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         out: (rows (K,n), lower (K,), upper (K,), pair s (K,), pair m (K,), kind (K,)).
 
     Returns:
-        (rows written, smallest distance of any pair [m]).
+        (rows written, of which closest-point rows (first), smallest distance of any pair
+        [m]).
     """
     distance, p_seg, normal, p_fix = pairs
     ftype, fidx = features
@@ -255,7 +270,11 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                     cand_n[n_cand] = nk[:3]
                     cand_age[n_cand] = (memory_cycles - n_cycles[s, m]) * dt
                     n_cand += 1
-    order = np.argsort(cand_d[:n_cand], kind="mergesort")[:max_rows]
+    # The closest pairs win the capacity; within it the safety rows come first, so that
+    # the comfort rows (planes, sliding speed) are a suffix the filter can drop.
+    chosen = np.argsort(cand_d[:n_cand], kind="mergesort")[:max_rows]
+    safety = chosen[cand_kind[chosen] == KIND_CLOSEST]
+    order = np.concatenate((safety, chosen[cand_kind[chosen] != KIND_CLOSEST]))
     k = order.size
     for i in range(k):
         c = order[i]
@@ -274,14 +293,14 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         if cand_d[c] < d_act:
             u = min(u, xi * gap / (d_act - d_safe))
         if kind == KIND_SLIDE:  # around the edge at most sqrt(alpha rho): v^2 / rho <= alpha
-            u = np.sqrt(decel * cand_rho[c])
-        if kind == KIND_PLANE:  # never asks for a change: the last command meets it
+            u = max(np.sqrt(decel * cand_rho[c]), rate - SLIDE_SHARE * decel * dt)
+        elif kind == KIND_PLANE:  # never asks for a change: the last command meets it
             u = max(u + decel * cand_age[c], rate)
         else:
             u = braked_upper(u, last_u[s, m, kind], rate, decel, reach, dt)
         upper[i] = n_last_u[s, m, kind] = u
         lower[i] = -NO_BOUND
-    return k, d_min
+    return k, safety.size, d_min
 
 
 class PairMemory:
@@ -351,9 +370,10 @@ class FixtureDamper(ConstraintFamily):
         self._fixture_names: tuple[str, ...] = ()
         self._rcm_null = np.zeros((0, 0))  # the RCM null-space projector, sized on use
         self.min_distance_m = np.inf
+        self.safety_rows = 0  # the first rows of the last write: closest points
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
-        self.min_distance_m = np.inf
+        self.min_distance_m, self.safety_rows = np.inf, 0
         if len(self.fixtures) == 0:
             return 0
         robot = cycle.robot
@@ -364,7 +384,7 @@ class FixtureDamper(ConstraintFamily):
         if self._rcm_null.shape != (robot.nq, robot.nq):
             self._rcm_null = np.eye(robot.nq)
         rcm_null_projector(cycle.J_r2, self._rcm_null)
-        k, self.min_distance_m = fixture_damper_rows(
+        k, self.safety_rows, self.min_distance_m = fixture_damper_rows(
             (res.distance, res.point_on_segment, res.normal, res.point_on_fixture),
             (res.feature_type, res.feature_index),
             (segments, self._radii),
