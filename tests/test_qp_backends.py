@@ -92,3 +92,19 @@ def test_an_infeasible_problem_is_not_solved(solver, outcomes) -> None:
     qp = StackedQP(np.eye(N), np.zeros(N), M, lo, hi, 0, 1)
     x, outcome = make_backend(solver, N, 0, 1, 1e-10).solve(qp)
     assert x is None and outcome in outcomes
+
+
+def test_daqp_gives_way_on_soft_rows_only() -> None:
+    """A hard row x0 <= -0.5 against a soft row x0 >= 0 (the last row): daqp keeps the
+    hard row and violates the soft one; a backend without soft rows finds no solution."""
+    lo = np.concatenate([np.full(N, -1.0), [-NO_BOUND, 0.0]])
+    hi = np.concatenate([np.full(N, 1.0), [-0.5, NO_BOUND]])
+    M = np.zeros((2, N))
+    M[:, 0] = 1.0
+    qp = StackedQP(np.eye(N), np.zeros(N), M, lo, hi, 0, 2, n_soft=1)
+    x, outcome = make_backend("daqp", N, 0, 2, 1e-10).solve(qp)
+    assert outcome is SolveOutcome.SOLVED and x[0] <= -0.5 + 1e-9
+    x, outcome = make_backend("quadprog", N, 0, 2, 1e-10).solve(qp)
+    assert x is None
+    qp.n_soft = 0  # both hard: daqp must call it infeasible
+    assert make_backend("daqp", N, 0, 2, 1e-10).solve(qp)[1] is SolveOutcome.INFEASIBLE

@@ -30,7 +30,10 @@ NO_BOUND = 1e20
 DAQP_ITER_LIMIT = 200
 PROXSUITE_MAX_ITER = 200
 PROXSUITE_MAX_ITER_IN = 100
-_EQUALITY = 5  # daqp's sense flag
+_EQUALITY, _SOFT = 5, 8  # daqp's sense flags
+#: daqp's soft-constraint parameter: a slack s on a soft row costs s^2 / (2 rho) against a
+#: tracking cost of order (0.1 m/s)^2, so a comfort row gives way only to a hard one.
+DAQP_RHO_SOFT = 1e-6
 
 
 class SolveOutcome(enum.Enum):
@@ -51,7 +54,9 @@ class StackedQP:
         lo \le \begin{bmatrix} I \\ M \end{bmatrix} \dot q \le hi
 
     with ``M`` = [equality rows (``n_eq``, lo = hi); inequality rows (``n_in``)] and
-    ``lo``/``hi`` = [box (n); equality (n_eq); inequality (n_in)].
+    ``lo``/``hi`` = [box (n); equality (n_eq); inequality (n_in)]. The last ``n_soft``
+    inequality rows are *soft*: a backend that can may violate them, at a heavy cost,
+    where the other rows leave no room (daqp); the others treat them as hard.
     """
 
     H: np.ndarray
@@ -61,6 +66,12 @@ class StackedQP:
     hi: np.ndarray
     n_eq: int
     n_in: int
+    n_soft: int = 0
+
+    @property
+    def n_hard(self) -> int:
+        """Rows of ``M`` that must hold: equality and hard inequality rows."""
+        return self.n_eq + self.n_in - self.n_soft
 
     @property
     def n(self) -> int:
@@ -103,27 +114,24 @@ class QPBackend(ABC):
 
 
 class DaqpBackend(QPBackend):
-    """daqp's dual active-set solver, called directly (no allocation of the problem)."""
+    """daqp's dual active-set solver, called directly (no allocation of the problem).
+    Soft rows are daqp's soft constraints: a slack on each, of weight
+    ``1 / DAQP_RHO_SOFT``."""
 
     name = "daqp"
 
     def __init__(self, n: int, n_eq: int, max_rows: int) -> None:
-        self._size = n + n_eq + max_rows
-        self._senses: dict[int, np.ndarray] = {}
-
-    def _sense(self, n: int, n_eq: int) -> np.ndarray:
-        """daqp's constraint types: the equality rows flagged (one array per layout)."""
-        sense = self._senses.get(n_eq)
-        if sense is None:
-            sense = self._senses[n_eq] = np.zeros(self._size, dtype=c_int)
-            sense[n : n + n_eq] = _EQUALITY
-        return sense
+        self._sense = np.zeros(n + n_eq + max_rows, dtype=c_int)
 
     def solve(self, qp: StackedQP) -> tuple[np.ndarray | None, SolveOutcome]:
-        m = qp.n_eq + qp.n_in
+        n, m = qp.n, qp.n_eq + qp.n_in
+        sense = self._sense[: n + m]
+        sense[:] = 0
+        sense[n : n + qp.n_eq] = _EQUALITY
+        sense[n + qp.n_hard : n + m] = _SOFT
         x, _, flag, _ = daqp.solve(
-            qp.H, qp.g, qp.M[:m], qp.hi[: qp.n + m], qp.lo[: qp.n + m],
-            self._sense(qp.n, qp.n_eq)[: qp.n + m], iter_limit=DAQP_ITER_LIMIT,
+            qp.H, qp.g, qp.M[:m], qp.hi[: n + m], qp.lo[: n + m], sense,
+            iter_limit=DAQP_ITER_LIMIT, rho_soft=DAQP_RHO_SOFT,
         )  # fmt: skip
         if flag > 0:
             return x, SolveOutcome.SOLVED

@@ -28,7 +28,9 @@ empty (two fixtures pinching the shaft, a joint at its limit that the RCM needs)
 in order, and every command still within the rate limit:
 
 1. ``COMFORT_RELAXED``: without the damper's comfort rows (supporting planes, sliding
-   speed), which never carry the safety claim;
+   speed), which never carry the safety claim. With daqp (the default) this stage never
+   runs: the comfort rows are soft constraints of the one solve, violated at a heavy cost
+   only where the hard rows leave no room;
 2. ``RCM_RELAXED``: the RCM as a heavy cost term instead of an equality, fixtures and
    box hard, accepted only while the predicted lateral error stays within
    ``rcm_fallback_max_m``;
@@ -219,6 +221,7 @@ class QPFilter(Controller):
             self._counts[i] = k
             row += k
         qp.n_in = row - qp.n_eq
+        qp.n_soft = self._counts[-1] - self.damper.safety_rows  # the comfort rows, last
         self.box.write(q, self.qdot_prev, dt, qp.lo[:n], qp.hi[:n])
         return qp
 
@@ -227,7 +230,7 @@ class QPFilter(Controller):
         x, outcome = self.backend.solve(qp)
         if x is None:
             return None, outcome, f"QP {outcome.value} ({self.backend.name})"
-        violation = max_violation(x, qp.M, qp.lo, qp.hi, qp.n_eq + qp.n_in)
+        violation = max_violation(x, qp.M, qp.lo, qp.hi, qp.n_hard)
         if violation > _FEASIBILITY_TOL:
             return (
                 None,
@@ -242,10 +245,10 @@ class QPFilter(Controller):
         status = ControlStatus.CONSTRAINED if n_rows else ControlStatus.OK
         x, outcome, message = self._solve(qp)
         conflicting: tuple[str, ...] = ()
-        full = qp.n_in
-        comfort = full - (n_rows - self.damper.safety_rows)  # the damper's last rows
-        if x is None and comfort < full:
-            labels, qp.n_in = self.row_labels, comfort
+        full, soft = qp.n_in, qp.n_soft
+        comfort = full - soft
+        if x is None and soft:  # a backend that took the comfort rows as hard ones
+            labels, qp.n_in, qp.n_soft = self.row_labels, comfort, 0
             x, outcome, message = self._solve(qp)
             if x is not None:
                 status, conflicting = ControlStatus.COMFORT_RELAXED, labels[comfort:]
@@ -255,7 +258,7 @@ class QPFilter(Controller):
             if x is not None:
                 status, conflicting = ControlStatus.RCM_RELAXED, ("rcm_x", "rcm_y")
                 message = f"{message}: RCM softened, fixtures kept"
-        qp.n_in = full
+        qp.n_in, qp.n_soft = full, soft
         if x is None:
             conflicting = self.row_labels + self.rcm.labels(2 if self._equalities else 0)
             stop = (
@@ -291,7 +294,7 @@ class QPFilter(Controller):
         the abdominal wall)."""
         p, c, n, e = self.params, self._cycle, qp.n, qp.n_eq
         rows = slice(n + e, n + e + qp.n_in)
-        soft = StackedQP(
+        relaxed = StackedQP(
             qp.H + _SOFT_RCM_WEIGHT * (c.J_r2.T @ c.J_r2),
             qp.g + _SOFT_RCM_WEIGHT * p.rcm_gain_per_s * (c.J_r2.T @ c.r2),
             qp.M[e : e + qp.n_in].copy(),
@@ -299,8 +302,9 @@ class QPFilter(Controller):
             np.concatenate([qp.hi[:n], qp.hi[rows]]),
             0,
             qp.n_in,
+            qp.n_soft,
         )
-        x, _, _ = self._solve(soft)
+        x, _, _ = self._solve(relaxed)
         if x is None:
             return None
         r_next = c.r2 + c.dt * (c.J_r2 @ x)

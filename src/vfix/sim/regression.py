@@ -3,7 +3,8 @@
 Two kinds of checks per scenario:
 
 * safety, absolute (the claim this library makes): no judge collision with a protected
-  organ, fixture penetration <= 0.5 mm, RCM error <= 1 mm, and the goal reached, or,
+  organ, fixture penetration <= 0.5 mm, RCM error <= 1 mm, no command beyond the
+  controller's own rate limit, no fallback cycle, and the goal reached, or,
   where the goal lies inside a fixture, the tip stopped within 1 mm of the closest point
   it may reach (on the fixture's surface, pushed out by the shaft radius and the
   controller's safety distance);
@@ -78,6 +79,14 @@ def safety_failures(result: EpisodeResult, metrics: dict, safety_distance_m: flo
         )
     if metrics["max_rcm_error_m"] > MAX_RCM_ERROR_M:
         failures.append(f"RCM error {metrics['max_rcm_error_m'] * 1e3:.3f} mm > 1 mm")
+    if metrics.get("rate_limit_violations"):
+        failures.append(
+            f"{metrics['rate_limit_violations']} commands beyond the controller's own rate limit"
+        )
+    if metrics["fallback_cycles"]:
+        failures.append(
+            f"{metrics['fallback_cycles']} fallback cycles ({metrics['status_counts']}), expected 0"
+        )
     gap = boundary_gap_m(result, safety_distance_m)
     metrics["boundary_gap_m"] = gap
     if gap is None and not metrics["goal_reached"]:

@@ -71,8 +71,9 @@ may not speed up past the speed whose turn costs :math:`\alpha`.
 
 Planes and sliding-speed rows are *comfort* rows: the filter's rows are written with
 the closest-point (safety) rows first and the comfort rows as a suffix, which the filter
-drops when the whole problem has no solution (:class:`~vfix.control.ControlStatus`
-``COMFORT_RELAXED``). Safety never rests on them.
+passes as soft constraints (daqp), or drops when a backend that takes them as hard finds
+no solution (:class:`~vfix.control.ControlStatus` ``COMFORT_RELAXED``). Safety never
+rests on them.
 """
 
 from __future__ import annotations
