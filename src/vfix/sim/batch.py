@@ -11,10 +11,10 @@ The pool forks (``multiprocessing.get_context("fork")``): ``post`` functions def
 script loaded by path (``vfix compare``) exist in the children only because they inherit
 the parent's modules.
 
-Caveat, measured here: the QP filter's output depends in the last bit (~1e-14) on what
-the process allocated before (proxsuite's answer changes with the memory alignment of
-the arrays it is given), so a QP episode's metrics can differ slightly with the history
-of the worker that ran it; the APF and placo controllers are bit-exact.
+Every shipped controller is bit-exact for its seed, in any process (the QP filter's
+default solver is daqp). With ``solver="proxsuite"`` it is not: proxsuite 0.8.0's answer
+changes in the last bit with the memory placement of its buffers (4 digests from 4
+processes on ``paper_box``), so such an episode can differ with the worker's history.
 """
 
 from __future__ import annotations
