@@ -33,7 +33,7 @@ HOLDS = (
     ControlStatus.HOLD_INFEASIBLE,
     ControlStatus.HOLD_SOLVER,
 )
-STOP_STEP = 20.0 * DT  # the default controlled stop's change per cycle [rad/s]
+STOP_STEP = 15.0 * DT  # the default controlled stop's change per cycle [rad/s]
 
 
 def box(name: str, lo, hi) -> Fixture:
@@ -192,6 +192,8 @@ def test_a_solver_that_stops_early_or_never_converges_falls_back_safely(robot, n
         return qp
 
     c.backend._new = crippled
+    c.backend._qps.clear()  # the solvers built while the filter warmed up
+    c.backend.reset()
     q, fallbacks, prev = robot.home_q.copy(), [], np.zeros(robot.nq)
     for _ in range(30):
         out = c.step(q, DOWN, DT)

@@ -23,7 +23,10 @@ from vfix.stress.random_scene import MIN_COVERAGE, START_CLEARANCE_M
 from vfix.stress.workspace import REACH_CONE_RAD, REACH_M, shipped_robot
 
 #: Keys that measure the machine, not the episodes (they differ between two runs).
-TIMING_KEYS = {"timing", "overruns", "overrun_episodes", "step_time_us_max", "wall_time_s"}
+TIMING_KEYS = {
+    "timing", "overruns", "overrun_episodes", "step_time_us_max", "step_cpu_us_max",
+    "max_step_us", "max_step_cpu_us", "wall_time_s",
+}  # fmt: skip
 
 
 def without_timing(x):

@@ -62,8 +62,8 @@ from vfix.robot import RobotModel
 #: servo overshoot); farther out the measurement is rejected.
 JOINT_LIMIT_TOLERANCE_RAD = 0.01
 #: Default deceleration of a controlled stop [rad/s^2] (the QP filter uses its own rate
-#: limit): within the Panda's published 7.5-20 rad/s^2 joint accelerations.
-STOP_DECEL_RAD_S2 = 20.0
+#: limit, 15 by default): within the Panda's published 7.5-20 rad/s^2.
+STOP_DECEL_RAD_S2 = 15.0
 #: Period assumed for a stop when the cycle's own ``dt`` is invalid [s].
 _DEFAULT_DT_S = 1e-3
 

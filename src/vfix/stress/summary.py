@@ -113,7 +113,6 @@ def _controller_summary(records: list[dict[str, Any]], name: str) -> dict[str, A
         "goal_reached_episodes": sum(bool(r["goal_reached"]) for r in rs),
         "overruns": sum(r["overruns"] for r in rs),
         "overrun_episodes": sum(r["overruns"] > 0 for r in rs),
-        "step_time_us_max": max((r["step_time_us_max"] for r in rs), default=0.0),
         "max_step_us": max((r["step_time_us_max"] for r in rs), default=0.0),
         "max_step_cpu_us": max((r.get("step_cpu_us_max", 0.0) for r in rs), default=0.0),
         # None: the controller has no rate limit of its own to violate.
