@@ -13,11 +13,12 @@ family                            rows
 ================================  ==========================================================
 
 :mod:`~vfix.control.constraints.braking` holds the viability bound they share and the
-controlled stop. A new family is one :class:`ConstraintFamily` subclass plus its place in
-the filter's stack.
+controlled stop; :mod:`~vfix.control.constraints.reach` the deceleration budget of a row
+inside the RCM's null space. A new family is one :class:`ConstraintFamily` subclass plus
+its place in the filter's stack.
 """
 
-from vfix.control.constraints import braking, joint_box, rcm
+from vfix.control.constraints import braking, joint_box, rcm, reach
 from vfix.control.constraints.base import ConstraintFamily, Cycle
 from vfix.control.constraints.braking import braked_upper, braking_speed, stop_command
 from vfix.control.constraints.fixture_damper import FixtureDamper
@@ -27,7 +28,7 @@ from vfix.control.constraints.rcm import RCMBand, RCMEquality
 
 def warm_up() -> None:
     """Compile (or load from the cache) every family's kernels."""
-    for module in (braking, joint_box, rcm):
+    for module in (braking, joint_box, rcm, reach):
         module.warm_up()
 
 

@@ -83,6 +83,7 @@ from numba import njit
 
 from vfix.control.constraints.base import ConstraintFamily, Cycle
 from vfix.control.constraints.braking import braked_upper, braking_speed
+from vfix.control.constraints.reach import null_space_reach, rcm_null_projector
 from vfix.robot.point_rows import normal_velocity_rows
 
 KIND_CLOSEST = 0  # the pair's closest points this cycle
@@ -101,44 +102,6 @@ PROFILE_SHARE = 0.5
 #: A sliding-speed row slows the slide at this share of the row's budget at most (it is
 #: comfort, not safety: it must not compete with the distance rows for the rate limit).
 SLIDE_SHARE = 0.0
-
-
-@njit(cache=True)
-def rcm_null_projector(J_r2, out):  # pragma: no cover  (compiled)
-    """:math:`N = I - J^T (J J^T)^{-1} J` for the (2, n) lateral RCM rows (identity where
-    they are singular), into ``out`` (n, n)."""
-    n = J_r2.shape[1]
-    a, b, c = J_r2[0] @ J_r2[0], J_r2[0] @ J_r2[1], J_r2[1] @ J_r2[1]
-    det = a * c - b * b
-    for i in range(n):
-        for j in range(n):
-            out[i, j] = 1.0 if i == j else 0.0
-    if det <= 1e-12 * max(a * c, 1e-30):
-        return out
-    ia, ib, ic = c / det, -b / det, a / det
-    for i in range(n):
-        for j in range(n):
-            x0, x1 = J_r2[0, i], J_r2[1, i]
-            y0, y1 = J_r2[0, j], J_r2[1, j]
-            out[i, j] -= x0 * (ia * y0 + ib * y1) + x1 * (ib * y0 + ic * y1)
-    return out
-
-
-@njit(cache=True)
-def _null_space_reach(row, N, beta_a):  # pragma: no cover  (compiled)
-    """How fast [m/s^2] a change of the command inside the RCM's null space, at most
-    ``beta_a`` per joint, can lower the rate ``row @ qdot``: along :math:`\\Delta \\dot q
-    \\propto -N r^T` scaled to :math:`\\beta a` on its largest joint, the rate falls at
-    :math:`\\beta a \\|r N\\|_2^2 / \\|r N\\|_\\infty`."""
-    n = row.size
-    sq, peak = 0.0, 0.0
-    for j in range(n):
-        v = 0.0
-        for i in range(n):
-            v += row[i] * N[i, j]
-        sq += v * v
-        peak = max(peak, abs(v))
-    return beta_a * sq / peak if peak > 0.0 else 0.0
 
 
 @njit(cache=True)
@@ -211,7 +174,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             for j in range(n):
                 rate += row[j] * qdot_prev[j]
                 grow += abs(row[j])
-            reach = _null_space_reach(row, rcm_null, beta_a)
+            reach = null_space_reach(row, rcm_null, beta_a)
             decel = max(min(alpha_max, PROFILE_SHARE * reach), 1e-9)
             # Two cycles at the full rate limit: how fast the pair may approach by then.
             soon = rate + 2.0 * accel * dt * grow
@@ -286,7 +249,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         rate = 0.0
         for j in range(n):
             rate += rows[i, j] * qdot_prev[j]
-        reach = _null_space_reach(rows[i], rcm_null, beta_a)
+        reach = null_space_reach(rows[i], rcm_null, beta_a)
         decel = min(alpha_max, PROFILE_SHARE * reach)
         c, s, m, kind = order[i], out_s[i], out_m[i], out_kind[i]
         gap = cand_d[c] - d_safe
