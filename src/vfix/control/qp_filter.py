@@ -51,6 +51,7 @@ import numpy as np
 
 from vfix.control import constraints, qp_kernels
 from vfix.control.constraints import Cycle, FixtureDamper, JointBox, RCMBand, RCMEquality
+from vfix.control.constraints.reach import rcm_corrected
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.haptic_proxy import HapticProxy
 from vfix.control.qp_backends import NO_BOUND, SolveOutcome, StackedQP, make_backend
@@ -144,7 +145,7 @@ class QPFilter(Controller):
         )
         self._cycle = Cycle(
             robot, self._home, self.qdot_prev, 1e-3, self.trocar_in_base,
-            np.zeros(2), np.zeros((2, n)),
+            np.zeros(2), np.zeros((2, n)), np.zeros(n),
         )  # fmt: skip
         constraints.warm_up()
         qp_kernels.warm_up()
@@ -213,6 +214,10 @@ class QPFilter(Controller):
             end = row + family.capacity
             family.write(cycle, qp.M[row:end], qp.lo[n + row : n + end], qp.hi[n + row : n + end])
             row = end
+        if qp.n_eq:
+            rcm_corrected(cycle.J_r2, qp.lo[n : n + qp.n_eq], self.qdot_prev, cycle.qdot_base)
+        else:
+            cycle.qdot_base[:] = self.qdot_prev
         for i, family in enumerate(self._inequalities):
             end = row + family.capacity
             k = family.write(

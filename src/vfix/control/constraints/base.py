@@ -31,6 +31,9 @@ class Cycle:
         trocar_in_base: Trocar point [m], (3,).
         r2: Lateral RCM error [m], (2,) (filled by the filter).
         J_r2: Its Jacobian, (2, nq).
+        qdot_base: ``qdot_prev`` plus the least-norm change that meets this cycle's RCM
+            equality rows [rad/s], (nq,) (``qdot_prev`` without them): where the
+            command has to go anyway, the reference of the dampers' reachable bounds.
     """
 
     robot: RobotModel
@@ -40,6 +43,7 @@ class Cycle:
     trocar_in_base: np.ndarray
     r2: np.ndarray
     J_r2: np.ndarray
+    qdot_base: np.ndarray
 
 
 class ConstraintFamily(ABC):

@@ -21,11 +21,17 @@ approach rate :math:`c = n^T J_p \dot q`:
   as it turns), and a brake planned at :math:`\alpha` stopped 1 mm late in a stress
   episode where the lever halved during the brake;
 * the braking profile (:func:`~vfix.control.constraints.braking.braked_upper`), with
-  :math:`c_{prev} = n^T J_p \dot q_{prev}` and :math:`u_{prev}` the pair's bound last
-  cycle, makes the bound reachable from the previous command within the rate limit: a
-  row that enters while the arm approaches fast (or whose normal turned) brakes the arm
-  at :math:`\alpha`, whatever the row's own turning adds, instead of demanding an
-  impossible jump. This is also what keeps the command smooth when rows enter.
+  :math:`c_{prev} = n^T J_p \dot q_{base}` and :math:`u_{prev}` the pair's bound last
+  cycle (:math:`\dot q_{base}` is the last command plus the least change that meets this
+  cycle's RCM rows, :attr:`~vfix.control.constraints.Cycle.qdot_base`: the correction of
+  the shaft's drift moves the rows too, and measured from the bare last command a
+  damper asked for a change the RCM correction had already used up), makes the bound
+  reachable from the previous command within the rate limit: a row that enters while
+  the arm approaches fast (or whose normal turned) brakes the arm at :math:`\alpha`,
+  whatever the row's own turning adds, instead of demanding an impossible jump. This is also what keeps the command smooth when rows enter. The
+  hard row asks for at most half the reach per cycle,
+  :math:`\max(u_{nominal}, c_{prev} - \tfrac12\rho\Delta t, u_{profile})`; where the
+  profile asks for more, it is a second, comfort row (kind ``braking``).
 
 The budget :math:`\alpha = \min(\alpha_{max}, \tfrac12 \rho)` [m/s^2] with the reach
 :math:`\rho = \beta a \|rN\|_2^2 / \|rN\|_\infty`, the row :math:`r = n^T J_p`
@@ -69,8 +75,9 @@ witness point's sliding direction :math:`t` under the last command bounds
 :math:`t^T J_p \dot q \le \max(\sqrt{\alpha\rho}, t^T J_p \dot q_{prev})`: the slide
 may not speed up past the speed whose turn costs :math:`\alpha`.
 
-Planes and sliding-speed rows are *comfort* rows: the filter's rows are written with
-the closest-point (safety) rows first and the comfort rows as a suffix, which the filter
+Planes, sliding-speed rows and the braking profile's remainder are *comfort* rows: the
+filter's rows are written with the closest-point (safety) rows first and the comfort
+rows as a suffix, which the filter
 passes as soft constraints (daqp), or drops when a backend that takes them as hard finds
 no solution (:class:`~vfix.control.ControlStatus` ``COMFORT_RELAXED``). Safety never
 rests on them.
@@ -89,7 +96,8 @@ from vfix.robot.point_rows import normal_velocity_rows
 KIND_CLOSEST = 0  # the pair's closest points this cycle
 KIND_PLANE = 1  # a supporting plane kept after the closest feature switched
 KIND_SLIDE = 2  # the sliding speed around a fixture's edge or vertex
-_KIND_NAMES = ("distance", "plane", "slide")
+KIND_PROFILE = 3  # the part of a braking profile beyond what the hard row asks
+_KIND_NAMES = ("distance", "plane", "slide", "braking")
 _EDGE, _VERTEX = 1, 2  # FeatureType values (numba compiles plain ints)
 _AXES = np.eye(3)
 NO_BOUND = 1e20
@@ -99,6 +107,11 @@ VIABILITY_SHARE = 0.5
 #: The braking profile uses at most this share of a row's reach, so that two rows braking
 #: at once, or a row and the RCM's own correction, still fit in the rate limit together.
 PROFILE_SHARE = 0.5
+#: A closest-point row asks, as a hard constraint, for at most this share of its reach per
+#: cycle; the rest of its braking profile is a comfort row (two dampers braking on
+#: opposite sides of the shaft had no common solution with the RCM for 56 cycles of a
+#: stress episode).
+HARD_SHARE = 0.5
 #: A sliding-speed row slows the slide at this share of the row's budget at most (it is
 #: comfort, not safety: it must not compete with the distance rows for the rate limit).
 SLIDE_SHARE = 0.0
@@ -122,7 +135,8 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             the rate limit a [rad/s^2]).
         kinematics: (J_world (6,n), capsule support (L,n), owner link of each capsule (S,),
             the RCM rows' null-space projector (n,n)).
-        qdot_prev: (n,) previous command [rad/s].
+        qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
+            (:attr:`Cycle.qdot_base`) [rad/s].
         dt: Period [s].
         out: (rows (K,n), lower (K,), upper (K,), pair s (K,), pair m (K,), kind (K,)).
 
@@ -245,6 +259,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         out_s[i], out_m[i], out_kind[i] = cand_s[c], cand_m[c], cand_kind[c]
     owners = owner_of[out_s[:k]]
     normal_velocity_rows(J_world, support, owners, cand_p[order], cand_n[order], rows[:k])
+    extra = k  # braking-profile rows are appended after the comfort rows
     for i in range(k):
         rate = 0.0
         for j in range(n):
@@ -256,15 +271,22 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         u = braking_speed(gap, VIABILITY_SHARE * decel, dt)
         if cand_d[c] < d_act:
             u = min(u, xi * gap / (d_act - d_safe))
-        if kind == KIND_SLIDE:  # around the edge at most sqrt(alpha rho): v^2 / rho <= alpha
-            u = max(np.sqrt(decel * cand_rho[c]), rate - SLIDE_SHARE * decel * dt)
-        elif kind == KIND_PLANE:  # never asks for a change: the last command meets it
-            u = max(u + decel * cand_age[c], rate)
-        else:
-            u = braked_upper(u, last_u[s, m, kind], rate, decel, reach, dt)
-        upper[i] = n_last_u[s, m, kind] = u
         lower[i] = -NO_BOUND
-    return k, safety.size, d_min
+        if kind == KIND_SLIDE:  # around the edge at most sqrt(alpha rho): v^2 / rho <= alpha
+            upper[i] = max(np.sqrt(decel * cand_rho[c]), rate - SLIDE_SHARE * decel * dt)
+        elif kind == KIND_PLANE:  # never asks for a change: the last command meets it
+            upper[i] = max(u + decel * cand_age[c], rate)
+        else:
+            profile = braked_upper(u, last_u[s, m, kind], rate, decel, reach, dt)
+            n_last_u[s, m, kind] = profile
+            # Hard: half the reach at most; the rest of the profile as a comfort row.
+            upper[i] = max(u, rate - HARD_SHARE * reach * dt, profile)
+            if profile < upper[i] and extra < rows.shape[0]:
+                rows[extra] = rows[i]
+                upper[extra], lower[extra] = profile, -NO_BOUND
+                out_s[extra], out_m[extra], out_kind[extra] = s, m, KIND_PROFILE
+                extra += 1
+    return extra, safety.size, d_min
 
 
 class PairMemory:
@@ -317,7 +339,7 @@ class FixtureDamper(ConstraintFamily):
         max_rows,
     ) -> None:  # fmt: skip
         self.fixtures, self.engine = fixtures, engine
-        self.capacity = int(max_rows)
+        self.capacity = 2 * int(max_rows)  # each closest-point row may add a profile row
         self._caps = np.asarray(capsule_indices, dtype=np.int64)
         self._names = capsule_names
         self._radii = np.asarray(radii, dtype=float)
@@ -356,7 +378,7 @@ class FixtureDamper(ConstraintFamily):
             self._memory.next,
             self._settings,
             (robot.J_world, robot.capsule_support, self._caps, self._rcm_null),
-            cycle.qdot_prev,
+            cycle.qdot_base,
             cycle.dt,
             (rows, lower, upper, self._s, self._m, self._kind),
         )

@@ -55,7 +55,26 @@ def null_space_reach(row, N, beta_a):  # pragma: no cover  (compiled)
     return beta_a * sq / peak if peak > 0.0 else 0.0
 
 
+@njit(cache=True)
+def rcm_corrected(J_r2, target, qdot_prev, out):  # pragma: no cover  (compiled)
+    r""":math:`\dot q_{prev} + J^T (J J^T)^{-1} (b - J \dot q_{prev})`: the least change of
+    the last command that meets the RCM rows :math:`J\dot q = b` (the command itself
+    where they are singular), into ``out``."""
+    a, b, c = J_r2[0] @ J_r2[0], J_r2[0] @ J_r2[1], J_r2[1] @ J_r2[1]
+    det = a * c - b * b
+    out[:] = qdot_prev
+    if det <= 1e-12 * max(a * c, 1e-30):
+        return out
+    e0 = target[0] - J_r2[0] @ qdot_prev
+    e1 = target[1] - J_r2[1] @ qdot_prev
+    y0, y1 = (c * e0 - b * e1) / det, (a * e1 - b * e0) / det
+    for j in range(out.size):
+        out[j] += J_r2[0, j] * y0 + J_r2[1, j] * y1
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     N = rcm_null_projector(np.eye(2, 3), np.zeros((3, 3)))
     null_space_reach(np.ones(3), N, 1.0)
+    rcm_corrected(np.eye(2, 3), np.zeros(2), np.zeros(3), np.zeros(3))
