@@ -24,14 +24,14 @@ approach rate :math:`c = n^T J_p \dot q`:
   :math:`c_{prev} = n^T J_p \dot q_{base}` and :math:`u_{prev}` the pair's bound last
   cycle (:math:`\dot q_{base}` is the last command plus the least change that meets this
   cycle's RCM rows, :attr:`~vfix.control.constraints.Cycle.qdot_base`: the correction of
-  the shaft's drift moves the rows too, and measured from the bare last command a
-  damper asked for a change the RCM correction had already used up), makes the bound
-  reachable from the previous command within the rate limit: a row that enters while
-  the arm approaches fast (or whose normal turned) brakes the arm at :math:`\alpha`,
-  whatever the row's own turning adds, instead of demanding an impossible jump. This is also what keeps the command smooth when rows enter. The
-  hard row asks for at most half the reach per cycle,
-  :math:`\max(u_{nominal}, c_{prev} - \tfrac12\rho\Delta t, u_{profile})`; where the
-  profile asks for more, it is a second, comfort row (kind ``braking``).
+  the shaft's drift moves the rows too, and measured from the bare last command a damper
+  asked for a change the RCM correction had already used up), makes the bound reachable
+  from the previous command within the rate limit: a row that enters while the arm
+  approaches fast (or whose normal turned) brakes the arm at :math:`\alpha`, whatever
+  the row's own turning adds, instead of demanding an impossible jump. This is also what
+  keeps the command smooth when rows enter. The hard row asks for at most half the reach
+  per cycle, :math:`\max(u_{nominal}, c_{prev} - \tfrac12\rho\Delta t, u_{profile})`;
+  where the profile asks for more, it is a second, comfort row (kind ``braking``).
 
 The budget :math:`\alpha = \min(\alpha_{max}, \tfrac12 \rho)` [m/s^2] with the reach
 :math:`\rho = \beta a \|rN\|_2^2 / \|rN\|_\infty`, the row :math:`r = n^T J_p`
