@@ -249,3 +249,26 @@ def test_a_controlled_stop_decelerates_within_the_rate_limit_to_rest() -> None:
         assert np.all(nxt * qdot >= 0) and np.all(np.abs(nxt) <= np.abs(qdot))
         qdot, cycles = nxt, cycles + 1
     assert cycles == int(np.ceil(2.0 / step))  # the fastest joint at full deceleration
+
+
+def test_the_reach_is_achievable_inside_the_rcm_null_space() -> None:
+    from vfix.control.constraints.reach import null_space_reach, rcm_corrected, rcm_null_projector
+
+    rng = np.random.default_rng(6)
+    beta_a = 7.5
+    for _ in range(200):
+        J = rng.normal(size=(2, 7)) * 0.3
+        r = rng.normal(size=7) * 0.2
+        N = rcm_null_projector(J, np.zeros((7, 7)))
+        reach = null_space_reach(r, N, beta_a)
+        # The change the reach promises: within beta a dt per joint, RCM rows untouched.
+        v = r @ N
+        step = -beta_a * DT * v / np.abs(v).max()
+        assert np.abs(step).max() <= beta_a * DT + 1e-15
+        np.testing.assert_allclose(J @ step, 0.0, atol=1e-12)
+        np.testing.assert_allclose(r @ step, -reach * DT, rtol=1e-12)
+        # The RCM-corrected command meets the RCM rows with the least change.
+        prev, b = rng.normal(size=7), rng.normal(size=2) * 0.01
+        base = rcm_corrected(J, b, prev, np.zeros(7))
+        np.testing.assert_allclose(J @ base, b, atol=1e-12)
+        np.testing.assert_allclose(N @ (base - prev), 0.0, atol=1e-12)
