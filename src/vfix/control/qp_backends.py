@@ -122,13 +122,16 @@ class DaqpBackend(QPBackend):
 
     def __init__(self, n: int, n_eq: int, max_rows: int) -> None:
         self._sense = np.zeros(n + n_eq + max_rows, dtype=c_int)
+        self._layout: tuple[int, int, int] | None = None
 
     def solve(self, qp: StackedQP) -> tuple[np.ndarray | None, SolveOutcome]:
         n, m = qp.n, qp.n_eq + qp.n_in
         sense = self._sense[: n + m]
-        sense[:] = 0
-        sense[n : n + qp.n_eq] = _EQUALITY
-        sense[n + qp.n_hard : n + m] = _SOFT
+        if self._layout != (qp.n_eq, qp.n_hard, m):  # rewritten only when rows change
+            self._layout = (qp.n_eq, qp.n_hard, m)
+            sense[:] = 0
+            sense[n : n + qp.n_eq] = _EQUALITY
+            sense[n + qp.n_hard : n + m] = _SOFT
         x, _, flag, _ = daqp.solve(
             qp.H, qp.g, qp.M[:m], qp.hi[: n + m], qp.lo[: n + m], sense,
             iter_limit=DAQP_ITER_LIMIT, rho_soft=DAQP_RHO_SOFT,

@@ -165,6 +165,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     cand_n = np.empty((3 * S * M, 3))
     cand_age = np.zeros(3 * S * M)
     cand_rho = np.zeros(3 * S * M)
+    cand_pair = np.full(3 * S * M, -1, np.int64)  # closest-point rows: their pair_rows row
     n_cand = 0
     d_min = np.inf
     # Every pair's closest-point row, to know how fast the last command approaches it.
@@ -178,6 +179,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     pair_rows = normal_velocity_rows(
         J_world, support, pair_owner, pair_p, pair_n, np.empty((S * M, n))
     )
+    pair_rate, pair_reach = np.empty(S * M), np.empty(S * M)
     for s in range(S):
         for m in range(M):
             d = distance[s, m]
@@ -189,6 +191,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                 rate += row[j] * qdot_prev[j]
                 grow += abs(row[j])
             reach = null_space_reach(row, rcm_null, beta_a)
+            pair_rate[s * M + m], pair_reach[s * M + m] = rate, reach
             decel = max(min(alpha_max, PROFILE_SHARE * reach), 1e-9)
             # Two cycles at the full rate limit: how fast the pair may approach by then.
             soon = rate + 2.0 * accel * dt * grow
@@ -211,8 +214,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             if active:
                 cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d, s, m
                 cand_kind[n_cand] = KIND_CLOSEST
-                cand_p[n_cand] = p_seg[s, m]
-                cand_n[n_cand] = normal[s, m]
+                cand_pair[n_cand] = s * M + m
                 n_cand += 1
             if active and (ftype[s, m] == _EDGE or ftype[s, m] == _VERTEX) and d > 0.0:
                 # The witness point's velocity under the last command, less its approach.
@@ -257,16 +259,25 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     for i in range(k):
         c = order[i]
         out_s[i], out_m[i], out_kind[i] = cand_s[c], cand_m[c], cand_kind[c]
-    owners = owner_of[out_s[:k]]
-    normal_velocity_rows(J_world, support, owners, cand_p[order], cand_n[order], rows[:k])
+    # Closest-point rows were computed for every pair above; only the comfort rows' are new.
+    n_safe = safety.size
+    comfort = order[n_safe:]
+    normal_velocity_rows(
+        J_world, support, owner_of[out_s[n_safe:k]], cand_p[comfort], cand_n[comfort],
+        rows[n_safe:k],
+    )  # fmt: skip
     extra = k  # braking-profile rows are appended after the comfort rows
     for i in range(k):
-        rate = 0.0
-        for j in range(n):
-            rate += rows[i, j] * qdot_prev[j]
-        reach = null_space_reach(rows[i], rcm_null, beta_a)
-        decel = min(alpha_max, PROFILE_SHARE * reach)
         c, s, m, kind = order[i], out_s[i], out_m[i], out_kind[i]
+        if kind == KIND_CLOSEST:
+            rows[i] = pair_rows[cand_pair[c]]
+            rate, reach = pair_rate[cand_pair[c]], pair_reach[cand_pair[c]]
+        else:
+            rate = 0.0
+            for j in range(n):
+                rate += rows[i, j] * qdot_prev[j]
+            reach = null_space_reach(rows[i], rcm_null, beta_a)
+        decel = min(alpha_max, PROFILE_SHARE * reach)
         gap = cand_d[c] - d_safe
         u = braking_speed(gap, VIABILITY_SHARE * decel, dt)
         if cand_d[c] < d_act:
@@ -286,7 +297,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                 upper[extra], lower[extra] = profile, -NO_BOUND
                 out_s[extra], out_m[extra], out_kind[extra] = s, m, KIND_PROFILE
                 extra += 1
-    return extra, safety.size, d_min
+    return extra, n_safe, d_min
 
 
 class PairMemory:
