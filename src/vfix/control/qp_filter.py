@@ -264,6 +264,7 @@ class QPFilter(Controller):
                 status, conflicting = ControlStatus.RCM_RELAXED, ("rcm_x", "rcm_y")
                 message = f"{message}: RCM softened, fixtures kept"
         qp.n_in, qp.n_soft = full, soft
+        self._advance()  # the command is final either way: the families take their state
         if x is None:
             conflicting = self.row_labels + self.rcm.labels(2 if self._equalities else 0)
             stop = (
@@ -271,9 +272,7 @@ class QPFilter(Controller):
                 if outcome is SolveOutcome.INFEASIBLE
                 else ControlStatus.HOLD_SOLVER
             )
-            self._advance()
             return self._hold(stop, f"{message}: controlled stop", t0, conflicting)
-        self._advance()
         force = np.zeros(3)
         if self.haptic is not None:
             force = self.haptic.force(self.robot.tip_jacobian()[:3] @ x, v_des, dt)
