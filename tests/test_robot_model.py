@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from vfix.errors import InvalidInputError, RobotModelError
@@ -123,6 +124,50 @@ def test_a_users_own_urdf_loads(tmp_path) -> None:
         RobotModel.from_urdf(urdf, tip_frame="nope", shaft_base_frame="sb", capsules=capsules)
     with pytest.raises(RobotModelError, match="shaft"):
         RobotModel.from_urdf(urdf, tip_frame="tip", shaft_base_frame="sb", capsules=capsules[:1])
+
+
+_ODD_URDF = """<robot name="odd"><link name="base"/><link name="l1"/><link name="l2"/>
+<link name="l3"/><link name="sb"/><link name="tip"/>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+<origin xyz="0.1 0 0.2" rpy="0.3 -0.2 0.5"/><axis xyz="0 0.6 0.8"/>
+<limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+<joint name="j2" type="prismatic"><parent link="l1"/><child link="l2"/>
+<origin xyz="0 0.05 0.3" rpy="0 0.4 0"/><axis xyz="1 0 0"/>
+<limit lower="-0.2" upper="0.2" velocity="1" effort="1"/></joint>
+<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+<origin xyz="0 0 0.1"/><axis xyz="0 0 -1"/>
+<limit lower="-2" upper="2" velocity="1" effort="1"/></joint>
+<joint name="f1" type="fixed"><parent link="l3"/><child link="sb"/>
+<origin xyz="0 0 0.1" rpy="0.1 0.2 0.3"/></joint>
+<joint name="f2" type="fixed"><parent link="sb"/><child link="tip"/>
+<origin xyz="0 0 0.2"/></joint></robot>"""
+
+
+def test_compiled_kinematics_equal_pinocchios(robot: RobotModel, tmp_path) -> None:
+    """The chain kernel against Pinocchio's own forward kinematics and WORLD Jacobians,
+    on the Panda and on an arm with an unaligned revolute axis, a prismatic joint, a
+    negative axis and fixed joints with rotations."""
+    urdf = tmp_path / "odd.urdf"
+    urdf.write_text(_ODD_URDF)
+    odd = RobotModel.from_urdf(
+        urdf, tip_frame="tip", shaft_base_frame="sb",
+        capsules=(CapsuleSpec("shaft", "sb", np.zeros(3), np.array([0, 0, 0.2]), 0.004),),
+    )  # fmt: skip
+    for model in (robot, odd):
+        m, d = model.model, model.model.createData()
+        tip, shaft = model.tip_frame_id, model.shaft_frame_id
+        for q in _random_qs(model, 50, seed=3):
+            model.update(q)
+            pin.computeJointJacobians(m, d, q)
+            pin.updateFramePlacements(m, d)
+            np.testing.assert_allclose(model.J_world, d.J, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(model.tip_position(), d.oMf[tip].translation, atol=1e-12)
+            np.testing.assert_allclose(model.tip_rotation(), d.oMf[tip].rotation, atol=1e-12)
+            R, p = model.shaft_pose()
+            np.testing.assert_allclose(R, d.oMf[shaft].rotation, atol=1e-12)
+            np.testing.assert_allclose(p, d.oMf[shaft].translation, atol=1e-12)
+            J_tip = pin.getFrameJacobian(m, d, tip, pin.LOCAL_WORLD_ALIGNED)
+            np.testing.assert_allclose(model.tip_jacobian(), J_tip, atol=1e-12)
 
 
 def test_bad_inputs_raise_typed_errors(robot: RobotModel, tmp_path) -> None:

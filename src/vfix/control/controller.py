@@ -141,11 +141,35 @@ class ControlOutput:
     diagnostics: ControlDiagnostics = field(default_factory=ControlDiagnostics)
 
 
+_VALID, _NOT_FINITE, _OUT_OF_RANGE = 0, 1, 2
+_REAL = (int, float, np.integer, np.floating)  # a str or None period is no number
+
+
 @njit(cache=True)
-def _within(q, lower, upper):  # pragma: no cover  (compiled)
-    """True if every ``lower <= q <= upper`` (False for NaN); ~1 µs less than numpy."""
-    for j in range(q.size):  # noqa: SIM110  (numba compiles loops, not generators)
+def _input_check(q, v_des, dt, roll_rate, lower, upper):  # pragma: no cover  (compiled)
+    """``_NOT_FINITE`` for NaN/inf anywhere or ``dt <= 0``, ``_OUT_OF_RANGE`` for a joint
+    outside ``[lower, upper]``, else ``_VALID``: one call instead of ~6 numpy calls."""
+    if not (np.isfinite(dt) and dt > 0.0 and np.isfinite(roll_rate)):
+        return _NOT_FINITE
+    for a in range(v_des.size):
+        if not np.isfinite(v_des[a]):
+            return _NOT_FINITE
+    for j in range(q.size):
+        if not np.isfinite(q[j]):
+            return _NOT_FINITE
+    for j in range(q.size):
         if not (lower[j] <= q[j] <= upper[j]):
+            return _OUT_OF_RANGE
+    return _VALID
+
+
+@njit(cache=True)
+def _all_finite(a, b):  # pragma: no cover  (compiled)
+    for x in a:
+        if not np.isfinite(x):
+            return False
+    for x in b:  # noqa: SIM110  (numba compiles loops, not generators)
+        if not np.isfinite(x):
             return False
     return True
 
@@ -199,6 +223,9 @@ class Controller(ABC):
         self.qdot_prev = np.zeros(robot.nq)
         self._dt = _DEFAULT_DT_S
         self.set_joint_limit_tolerance(JOINT_LIMIT_TOLERANCE_RAD)
+        # Load the input checks' compiled code now, not in the first cycle.
+        _input_check(self.qdot_prev, self._zero_f, 1e-3, 0.0, self._q_low, self._q_high)
+        _all_finite(self.qdot_prev, self._zero_f)
 
     def set_joint_limit_tolerance(self, tolerance_rad: float) -> None:
         """Accept measured joints up to ``tolerance_rad`` [rad] (>= 0) beyond their limits.
@@ -254,28 +281,33 @@ class Controller(ABC):
     def _checked_step(self, q, v_des, dt, roll_rate) -> ControlOutput:
         t0 = time.perf_counter_ns()
         try:
-            q = np.asarray(q, dtype=float)
-            v_des = np.asarray(v_des, dtype=float)
-            # One finiteness test for everything: NaN/inf propagate through the sums.
-            valid = (
+            q = np.ascontiguousarray(q, dtype=float)
+            v_des = np.ascontiguousarray(v_des, dtype=float)
+            shaped = (
                 q.shape == (self.robot.nq,)
                 and v_des.shape == (3,)
-                and math.isfinite(float(q @ q) + float(v_des @ v_des) + dt + roll_rate)
-                and dt > 0.0
+                and isinstance(dt, _REAL)
+                and isinstance(roll_rate, _REAL)
             )
+            dt, roll_rate = float(dt), float(roll_rate)
         except (TypeError, ValueError):  # strings, None, ragged lists
-            valid = False
-        if not valid:
+            shaped = False
+        check = (
+            _input_check(q, v_des, dt, roll_rate, self._q_low, self._q_high)
+            if shaped
+            else _NOT_FINITE
+        )
+        if check == _NOT_FINITE:
             return self._hold(ControlStatus.INVALID_INPUT, "non-finite or mis-shaped input", t0)
-        self._dt = float(dt)
-        if not _within(np.ascontiguousarray(q), self._q_low, self._q_high):
+        self._dt = dt
+        if check == _OUT_OF_RANGE:
             return self._hold(ControlStatus.INVALID_INPUT, self._limit_message(q), t0)
         try:
-            out = self._step(q, v_des, float(dt), float(roll_rate), t0)
+            out = self._step(q, v_des, dt, roll_rate, t0)
         except Exception as e:  # the control loop must never see an exception
             logger.exception("%s: step failed, holding", self.name)
             return self._hold_and_reset(q, f"internal error: {e}", t0)
-        if not (np.all(np.isfinite(out.qdot)) and np.all(np.isfinite(out.force))):
+        if not _all_finite(out.qdot, out.force):
             return self._hold_and_reset(q, "non-finite command computed", t0)
         if self.budget_s is not None:
             return self._check_budget(q, out, t0)

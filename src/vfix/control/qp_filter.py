@@ -143,9 +143,10 @@ class QPFilter(Controller):
         self._home = (
             robot.home_q if robot.home_q is not None else (robot.q_lower + robot.q_upper) / 2
         )
+        self._rcm = np.zeros(3), np.zeros((3, n))  # r and J_r; the cycle holds their rows 0:2
         self._cycle = Cycle(
             robot, self._home, self.qdot_prev, 1e-3, self.trocar_in_base,
-            np.zeros(2), np.zeros((2, n)), np.zeros(n),
+            self._rcm[0][:2], self._rcm[1][:2], np.zeros(n),
         )  # fmt: skip
         constraints.warm_up()
         qp_kernels.warm_up()
@@ -201,12 +202,11 @@ class QPFilter(Controller):
     def _assemble(self, q, v_des, dt, roll_rate) -> StackedQP:
         robot, qp, cycle = self.robot, self._qp, self._cycle
         robot.update(q)
-        r, J_r = robot.rcm(self.trocar_in_base)
-        cycle.q, cycle.dt, cycle.r2, cycle.J_r2 = q, dt, r[:2], J_r[:2]
-        J_tip_v = robot.point_velocity_jacobian(robot.tip_position())
-        roll_row = robot.tip_rotation()[:, 2] @ robot.J_world[3:]
+        robot.rcm(self.trocar_in_base, out=self._rcm)
+        cycle.q, cycle.dt = q, dt
         assemble_cost(
-            (J_tip_v, roll_row, cycle.J_r2), (v_des, roll_rate, cycle.r2, q, self._home),
+            (robot.tip_linear_jacobian, robot.tip_roll_row, cycle.J_r2),
+            (v_des, roll_rate, cycle.r2, q, self._home),
             self._weights, qp.H, qp.g,
         )  # fmt: skip
         n, row = q.size, 0
@@ -275,7 +275,7 @@ class QPFilter(Controller):
             return self._hold(stop, f"{message}: controlled stop", t0, conflicting)
         force = np.zeros(3)
         if self.haptic is not None:
-            force = self.haptic.force(self.robot.tip_jacobian()[:3] @ x, v_des, dt)
+            force = self.haptic.force(self.robot.tip_linear_jacobian @ x, v_des, dt)
         diagnostics = ControlDiagnostics(
             active_constraints=n_rows,
             min_distance_m=self.damper.min_distance_m,

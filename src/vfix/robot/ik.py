@@ -63,7 +63,7 @@ def solve_tip_ik(
         tip_err, rcm_err = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
         if tip_err < tolerance_m and rcm_err < tolerance_m:
             break
-        J = np.vstack([robot.tip_jacobian()[:3], J_r[:2]])
+        J = np.vstack([robot.tip_linear_jacobian, J_r[:2]])
         dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(5), e)
         q = np.clip(q + dq, robot.q_lower, robot.q_upper)
     return IKResult(q, tip_err, rcm_err, bool(tip_err < tolerance_m and rcm_err < tolerance_m))

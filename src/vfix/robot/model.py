@@ -1,8 +1,10 @@
 """Pinocchio model of an arm with a straight instrument: kinematics and Jacobians.
 
 Call :meth:`RobotModel.update` once per control cycle; every query after it reads the
-cached kinematics of that configuration. All Jacobians are LOCAL_WORLD_ALIGNED: they map
-joint velocities [rad/s] to velocities of points expressed in the base frame [m/s].
+cached kinematics of that configuration, evaluated by :mod:`vfix.robot.chain_kinematics`
+from Pinocchio's model (equal to Pinocchio's own to rounding, tested). All Jacobians are
+LOCAL_WORLD_ALIGNED: they map joint velocities [rad/s] to velocities of points expressed
+in the base frame [m/s].
 """
 
 from __future__ import annotations
@@ -14,8 +16,9 @@ import numpy as np
 
 from vfix.errors import InvalidInputError, RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
+from vfix.robot.chain_kinematics import ChainKinematics
 from vfix.robot.description import RobotDescription
-from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, warm_up
+from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, tip_rows, warm_up
 from vfix.robot.rcm import rcm_kernel
 
 _IDENTITY = np.eye(3)
@@ -76,9 +79,10 @@ class RobotModel:
         self._H = np.zeros((len(self._frames), 4, 4))
         self._J_world = np.zeros((6, self.nq))
         self._segments = np.zeros((s, 2, 3))
-        self._point3 = np.zeros((3, 3))
-        self._q = None
+        self._J_tip_v, self._roll_row = np.zeros((3, self.nq)), np.zeros(self.nq)
+        self._chain = ChainKinematics.from_model(self.model, self._frames)
         warm_up()
+        self.update(np.zeros(self.nq))  # compiles (or loads) the chain kernel now
         home = description.home_q
         self.home_q = None if home is None else self.check_q(home)
 
@@ -137,16 +141,12 @@ class RobotModel:
 
     def update(self, q: np.ndarray) -> None:
         """Compute placements and Jacobians of every frame vfix uses at ``q`` [rad]."""
-        m, d = self.model, self.data
-        pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
-        # One array read per frame; the joint Jacobians come out in the WORLD convention
-        # (spatial velocity at the base origin), so a point p moves at Jv + Jw x p.
-        oMf = d.oMf
-        self._H[:] = [oMf[f].homogeneous for f in self._frames]
-        self._J_world[:] = d.J
+        self._chain.update(q, self._H, self._J_world)  # Pinocchio's model, compiled
         capsule_axes(self._H, self._capsule_slot, self._p_from, self._p_to, self._segments)
-        self._q = q
+        tip_rows(
+            self._H[self._tip_slot], self._J_world, self._instrument_support[0],
+            self._J_tip_v, self._roll_row,
+        )  # fmt: skip
 
     # --- queries on the last update -------------------------------------------------
     def tip_position(self) -> np.ndarray:
@@ -182,9 +182,19 @@ class RobotModel:
     def tip_jacobian(self) -> np.ndarray:
         """(6, nq) Jacobian of the tip: rows 0:3 linear [m/s], 3:6 angular [rad/s], both
         in the base frame (LOCAL_WORLD_ALIGNED)."""
-        return np.vstack(
-            [self.point_velocity_jacobian(self._H[self._tip_slot, :3, 3]), self._J_world[3:]]
-        )
+        return np.vstack([self._J_tip_v, self._J_world[3:]])
+
+    @property
+    def tip_linear_jacobian(self) -> np.ndarray:
+        """(3, nq) linear rows of :meth:`tip_jacobian` [m/s per rad/s], of the last update
+        (read-only use: overwritten by the next update)."""
+        return self._J_tip_v
+
+    @property
+    def tip_roll_row(self) -> np.ndarray:
+        r"""(nq,) the tip's rotation rate about the shaft axis per joint velocity [rad/s per
+        rad/s], :math:`z^T J_\omega`, of the last update (read-only use)."""
+        return self._roll_row
 
     def distance_rows(
         self, capsule_index: np.ndarray, p_in_base: np.ndarray, normal: np.ndarray
@@ -208,11 +218,14 @@ class RobotModel:
         """(S, nq) 0/1: which joints move each capsule."""
         return self._capsule_support
 
-    def rcm(self, trocar_in_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def rcm(
+        self, trocar_in_base: np.ndarray, out: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """RCM error r (3,) [m] and its Jacobian (3, nq) for the trocar point; see
-        :mod:`vfix.robot.rcm`. Fresh arrays each call."""
+        :mod:`vfix.robot.rcm`. Fresh arrays, or written into ``out`` (float64,
+        C-contiguous)."""
         H = self._H[self._shaft_slot]
-        r, J_r = np.empty(3), np.empty((3, self.nq))
+        r, J_r = (np.empty(3), np.empty((3, self.nq))) if out is None else out
         rcm_kernel(
             H[:3, :3], H[:3, 3], self._J_world, self._instrument_support[0], trocar_in_base, r, J_r
         )

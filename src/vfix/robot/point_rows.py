@@ -56,6 +56,21 @@ def capsule_axes(H, slot, p_from, p_to, out):  # pragma: no cover
     return out
 
 
+@njit(cache=True)
+def tip_rows(H_tip, J_world, support, linear, roll):  # pragma: no cover
+    r"""The tip's linear Jacobian ``linear`` (3, n) [m/s per rad/s], :math:`J_v + J_\omega
+    \times p` masked by ``support`` (n,), and its roll row ``roll`` (n,), :math:`z^T
+    J_\omega` (the rate about the shaft axis, column 2 of the tip rotation), from the tip
+    placement ``H_tip`` (4,4)."""
+    px, py, pz = H_tip[0, 3], H_tip[1, 3], H_tip[2, 3]
+    for j in range(J_world.shape[1]):
+        w0, w1, w2 = J_world[3, j], J_world[4, j], J_world[5, j]
+        linear[0, j] = (J_world[0, j] + w1 * pz - w2 * py) * support[j]
+        linear[1, j] = (J_world[1, j] + w2 * px - w0 * pz) * support[j]
+        linear[2, j] = (J_world[2, j] + w0 * py - w1 * px) * support[j]
+        roll[j] = H_tip[0, 2] * w0 + H_tip[1, 2] * w1 + H_tip[2, 2] * w2
+
+
 _IDENTITY = np.eye(3)
 _ZERO3 = np.zeros(3, dtype=np.int64)
 
@@ -69,3 +84,4 @@ def warm_up() -> None:
         np.zeros((1, 4, 4)), np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros((1, 3)),
         np.zeros((1, 2, 3)),
     )  # fmt: skip
+    tip_rows(np.eye(4), np.zeros((6, 2)), np.ones(2), np.zeros((3, 2)), np.zeros(2))

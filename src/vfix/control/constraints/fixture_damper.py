@@ -99,7 +99,6 @@ KIND_SLIDE = 2  # the sliding speed around a fixture's edge or vertex
 KIND_PROFILE = 3  # the part of a braking profile beyond what the hard row asks
 _KIND_NAMES = ("distance", "plane", "slide", "braking")
 _EDGE, _VERTEX = 1, 2  # FeatureType values (numba compiles plain ints)
-_AXES = np.eye(3)
 NO_BOUND = 1e20
 #: The viability bound plans with this share of the deceleration the floor may use: the
 #: budget :math:`\alpha` shrinks when the witness point's lever does during a brake.
@@ -115,6 +114,21 @@ HARD_SHARE = 0.5
 #: A sliding-speed row slows the slide at this share of the row's budget at most (it is
 #: comfort, not safety: it must not compete with the distance rows for the rate limit).
 SLIDE_SHARE = 0.0
+
+
+@njit(cache=True)
+def _point_velocity(J_world, support, p, qdot):  # pragma: no cover  (compiled)
+    r"""Velocity [m/s] of the point ``p`` fixed to the link with joint mask ``support``
+    under ``qdot``: :math:`\sum_j s_j (v_j + \omega_j \times p)\, \dot q_j`."""
+    out = np.zeros(3)
+    for j in range(qdot.size):
+        if support[j] == 0.0:
+            continue
+        w0, w1, w2, qd = J_world[3, j], J_world[4, j], J_world[5, j], qdot[j]
+        out[0] += (J_world[0, j] + w1 * p[2] - w2 * p[1]) * qd
+        out[1] += (J_world[1, j] + w2 * p[0] - w0 * p[2]) * qd
+        out[2] += (J_world[2, j] + w0 * p[1] - w1 * p[0]) * qd
+    return out
 
 
 @njit(cache=True)
@@ -218,22 +232,17 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                 n_cand += 1
             if active and (ftype[s, m] == _EDGE or ftype[s, m] == _VERTEX) and d > 0.0:
                 # The witness point's velocity under the last command, less its approach.
-                at_p = np.empty((3, 3))
+                t = _point_velocity(J_world, support[owner_of[s]], p_seg[s, m], qdot_prev)
+                vn = t[0] * normal[s, m, 0] + t[1] * normal[s, m, 1] + t[2] * normal[s, m, 2]
                 for a in range(3):
-                    at_p[a] = p_seg[s, m]
-                owner3 = np.full(3, pair_owner[s * M + m])
-                axes_rows = normal_velocity_rows(
-                    J_world, support, owner3, at_p, _AXES, np.empty((3, n))
-                )
-                v = axes_rows @ qdot_prev
-                vn = v[0] * normal[s, m, 0] + v[1] * normal[s, m, 1] + v[2] * normal[s, m, 2]
-                t = v - vn * normal[s, m]
+                    t[a] -= vn * normal[s, m, a]
                 speed = np.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
                 if speed > 1e-6:
                     cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d, s, m
                     cand_kind[n_cand] = KIND_SLIDE
                     cand_p[n_cand] = p_seg[s, m]
-                    cand_n[n_cand] = t / speed
+                    for a in range(3):
+                        cand_n[n_cand, a] = t[a] / speed
                     cand_rho[n_cand] = d + radii[s]
                     n_cand += 1
             if n_cycles[s, m] > 0:
@@ -366,8 +375,22 @@ class FixtureDamper(ConstraintFamily):
         self._kind = np.zeros(self.capacity, np.int64)
         self._fixture_names: tuple[str, ...] = ()
         self._rcm_null = np.zeros((0, 0))  # the RCM null-space projector, sized on use
+        self._bound = None  # the engine result the kernel arguments below were taken from
         self.min_distance_m = np.inf
         self.safety_rows = 0  # the first rows of the last write: closest points
+
+    def _bind(self, res, robot) -> None:
+        """The kernel's argument tuples over the engine's result buffers and the robot's,
+        taken once per result object (the engine reuses its buffers until the fixture
+        set changes): building them each cycle cost ~4 µs."""
+        self._bound = res
+        self._memory.fit(*res.distance.shape)
+        self._fixture_names = res.fixture_names
+        if self._rcm_null.shape != (robot.nq, robot.nq):
+            self._rcm_null = np.eye(robot.nq)
+        self._pairs = (res.distance, res.point_on_segment, res.normal, res.point_on_fixture)
+        self._features = (res.feature_type, res.feature_index)
+        self._kinematics = (robot.J_world, robot.capsule_support, self._caps, self._rcm_null)
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
         self.min_distance_m, self.safety_rows = np.inf, 0
@@ -376,19 +399,17 @@ class FixtureDamper(ConstraintFamily):
         robot = cycle.robot
         segments = robot.capsule_segments()[self._caps]
         res = self.engine.query(segments, self._radii)
-        self._memory.fit(*res.distance.shape)
-        self._fixture_names = res.fixture_names
-        if self._rcm_null.shape != (robot.nq, robot.nq):
-            self._rcm_null = np.eye(robot.nq)
+        if res is not self._bound:
+            self._bind(res, robot)
         rcm_null_projector(cycle.J_r2, self._rcm_null)
         k, self.safety_rows, self.min_distance_m = fixture_damper_rows(
-            (res.distance, res.point_on_segment, res.normal, res.point_on_fixture),
-            (res.feature_type, res.feature_index),
+            self._pairs,
+            self._features,
             (segments, self._radii),
             self._memory.current,
             self._memory.next,
             self._settings,
-            (robot.J_world, robot.capsule_support, self._caps, self._rcm_null),
+            self._kinematics,
             cycle.qdot_base,
             cycle.dt,
             (rows, lower, upper, self._s, self._m, self._kind),
@@ -405,4 +426,4 @@ class FixtureDamper(ConstraintFamily):
         self._memory.advance()
 
     def reset(self) -> None:
-        self._memory = PairMemory()
+        self._memory, self._bound = PairMemory(), None

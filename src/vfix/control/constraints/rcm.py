@@ -36,13 +36,18 @@ class RCMEquality(ConstraintFamily):
         self.gain_per_s = float(gain_per_s)
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
-        rows[:] = cycle.J_r2
-        np.multiply(cycle.r2, -self.gain_per_s, out=lower)
-        upper[:] = lower
+        _equality_rows(cycle.J_r2, cycle.r2, self.gain_per_s, rows, lower, upper)
         return 2
 
     def labels(self, count: int) -> tuple[str, ...]:
         return _LABELS[:count]
+
+
+@njit(cache=True)
+def _equality_rows(J_r2, r2, K, rows, lower, upper):  # pragma: no cover  (compiled)
+    for a in range(2):
+        rows[a] = J_r2[a]
+        lower[a] = upper[a] = -K * r2[a]
 
 
 @njit(cache=True)
@@ -90,6 +95,7 @@ class RCMBand(ConstraintFamily):
 def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     z = np.zeros((2, 2))
+    _equality_rows(z, np.zeros(2), 1.0, z.copy(), np.zeros(2), np.zeros(2))
     _band_rows(
         z, np.zeros(2), 1e-3, 1.0, np.zeros(2), 1.0, 1e-3, z.copy(), np.zeros(2), np.zeros(2)
     )
