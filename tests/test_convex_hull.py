@@ -143,9 +143,30 @@ def test_inflated_hull_strictly_contains_the_hull(factor, margin):
         assert big.volume == pytest.approx(factor**3 * hull.volume, rel=1e-12)
         assert np.allclose(big.centroid, hull.centroid, atol=1e-15)
     else:
-        r_old = np.linalg.norm(hull.vertices - hull.centroid, axis=1)
-        r_new = np.linalg.norm(big.vertices - hull.centroid, axis=1)
-        assert np.allclose(np.sort(r_new), np.sort(factor * r_old + margin), atol=1e-12)
+        assert_offset_by(big, hull.inflated(factor), margin)
+
+
+def assert_offset_by(big: ConvexHull, inner: ConvexHull, margin: float) -> None:
+    """``big`` is ``inner`` with every face plane moved out by ``margin`` [m]: each plane
+    of ``inner`` appears in ``big`` moved by exactly ``margin``, and the exact Euclidean
+    distance from ``big``'s surface (dense samples, vertices, edge midpoints) to ``inner``
+    is never below ``margin`` and reaches it."""
+    planes = np.column_stack([big.normals, big.offsets])
+    for n, o in zip(inner.normals, inner.offsets, strict=True):
+        gap = np.abs(planes - np.append(n, o + margin)).max(axis=1)
+        assert gap.min() < 1e-9, "a face plane was not moved by exactly the margin"
+    rng = np.random.default_rng(7)
+    tri = big.vertices[big.triangles]
+    u, v = rng.uniform(size=(2, 5000))
+    u, v = np.where(u + v > 1, 1 - u, u), np.where(u + v > 1, 1 - v, v)
+    f = rng.integers(len(tri), size=5000)
+    surface = (
+        tri[f, 0] + u[:, None] * (tri[f, 1] - tri[f, 0]) + v[:, None] * (tri[f, 2] - tri[f, 0])
+    )
+    edges = big.vertices[big.edges].mean(axis=1)
+    clearance = inner.signed_distance(np.vstack([surface, big.vertices, edges]))
+    assert clearance.min() >= margin - 1e-9
+    assert clearance.min() <= margin + 1e-6
 
 
 def test_inflated_identity_and_bad_arguments():

@@ -33,12 +33,20 @@ def test_from_points_runs_the_paper_pipeline():
     assert (fx.name, fx.inflation, fx.margin) == ("stomach", 1.2, 0.0)
 
 
-def test_margin_grows_the_hull():
+def test_margin_is_a_clearance_around_the_inflated_hull():
+    """The margin's promise, measured independently: points of the inflated hull's surface
+    pushed out along its face normals by less than the margin are inside the fixture, and
+    the fixture's surface is exactly ``margin`` away from the inflated hull at its faces."""
     marks = _marks()
     plain = Fixture.from_points(marks, merge_radius=0.01, inflation=1.1, name="a")
     wide = Fixture.from_points(marks, merge_radius=0.01, inflation=1.1, margin=0.005, name="a")
     assert wide.hull.volume > plain.hull.volume
-    assert np.all(wide.signed_distance(plain.vertices) < 0)
+    tri = plain.vertices[plain.triangles]
+    face_centres = tri.mean(axis=1)
+    pushed = face_centres + 0.005 * plain.hull.normals
+    assert np.all(np.abs(wide.signed_distance(pushed)) < 1e-9)  # on the moved planes
+    assert np.all(wide.signed_distance(face_centres + 0.0049 * plain.hull.normals) < 0)
+    assert np.all(wide.signed_distance(plain.vertices) <= -0.005 + 1e-9)
 
 
 def test_too_few_key_points_says_how_many_and_what_to_do():

@@ -17,7 +17,12 @@ import pytest
 from vfix.cli import main as cli_main
 from vfix.errors import InvalidInputError
 from vfix.fixtures import Fixture, coverage, merge_points
-from vfix.fixtures.marking import MarkedPoints, simulate_marking, spread_key_positions
+from vfix.fixtures.marking import (
+    MAX_STANDOFF_M,
+    MarkedPoints,
+    simulate_marking,
+    spread_key_positions,
+)
 from vfix.fixtures.picture import plot_fixture_generation
 from vfix.geometry import Box, Ellipsoid, Sphere
 from vfix.robot import RobotModel, panda_lap_description
@@ -97,8 +102,13 @@ def test_targets_cluster_around_the_key_positions(marks, trocar):
     d = np.linalg.norm(m.targets[:, None] - m.key_positions[None], axis=2)
     assert d.min(axis=1).max() < 0.002 + 6 * 0.0005
     assert np.array_equal(np.bincount(d.argmin(axis=1), minlength=10), np.full(10, 4))
+    # On the surface, or moved off it (at most MAX_STANDOFF_M) where the shaft would pass
+    # closer to the organ than its radius, the marks' scatter and 1 mm to touch it; the
+    # top one stays where it is.
     organ = _organs(trocar)["sphere"]
-    np.testing.assert_allclose(organ.signed_distance(m.key_positions), 0.0, atol=1e-12)
+    gap = organ.signed_distance(m.key_positions)
+    assert np.all(gap >= -1e-12) and np.all(gap <= MAX_STANDOFF_M + 1e-9)
+    assert np.any(np.abs(gap) < 1e-12)
 
 
 def test_same_seed_same_marks_other_seed_other_marks(robot, trocar):

@@ -24,6 +24,10 @@ class DegenerateHullError(FixtureError, ValueError):
     """The points do not span a 3-D convex hull (too few, coplanar or collinear)."""
 
 
+class MarkingError(FixtureError, ValueError):
+    """Marking left too few marks for a hull, or marks that do not cover their organ."""
+
+
 class DuplicateFixtureError(FixtureError, ValueError):
     """A fixture with this name is already in the set."""
 
@@ -79,3 +83,9 @@ class ScenarioError(VfixError, ValueError):
 
 class SimulationError(VfixError):
     """The MuJoCo scene could not be built or stepped."""
+
+
+class InvalidStartError(SimulationError):
+    """The task would start from a state no result can be valid from: an arm capsule
+    inside a protected organ or a fixture, the shaft off the trocar, a joint beyond its
+    limits. Names the pair or joint and the numbers."""

@@ -243,16 +243,21 @@ class ConvexHull:
         return float(np.einsum("ij,ij->", np.cross(a, b), c)) / 6.0
 
     def inflated(self, factor: float, margin: float = 0.0) -> ConvexHull:
-        """Expanded copy: scale about the centroid, then push each vertex ``margin`` further.
+        r"""Expanded copy: scaled about the centroid (the paper's inflation), then every face
+        plane moved out by ``margin``.
 
-        .. math:: v' = c + \\left(s + \\frac{m}{\\lVert v - c \\rVert}\\right)(v - c)
+        .. math::
 
-        with :math:`c` the centroid, :math:`s` = ``factor`` (the paper uses 1.1-1.2) and
-        :math:`m` = ``margin`` [m]. The result strictly contains this hull when ``s > 1`` or
-        ``m > 0``. The margin is a vertex rule, not a Minkowski offset: a face moves out by
-        ``m`` times the cosine between its normal and its vertices' directions from the
-        centroid, so its clearance can be smaller than ``m``; check with
-        :meth:`signed_distance` when an exact clearance matters.
+            v' = c + s\,(v - c), \qquad
+            H' = \{x : n_f \cdot x \le o'_f + m \;\; \forall f\}
+
+        with :math:`c` the centroid, :math:`s` = ``factor`` (the paper uses 1.1-1.2),
+        :math:`o'_f` the scaled hull's plane offsets and :math:`m` = ``margin`` [m]. The
+        offset region is the intersection of the moved half-spaces
+        (``scipy.spatial.HalfspaceIntersection``): every point of the scaled hull is at
+        least ``m`` inside it, i.e. it contains the scaled hull grown by a ball of radius
+        ``m`` (at sharp corners it reaches farther: a vertex where faces meet at an angle
+        moves out by more than ``m``).
 
         Raises:
             InvalidInputError: ``factor < 1``, ``margin < 0``, either is not finite or not
@@ -265,11 +270,20 @@ class ConvexHull:
             )
         if s == 1.0 and m == 0.0:
             return self
-        d = self.vertices - self.centroid
-        v = self.centroid + d * (s + m / np.linalg.norm(d, axis=1))[:, None]
-        # Uniform scaling keeps the combinatorics; a margin moves vertices unequally, so
-        # some may stop being extreme: recompute the hull then.
-        return ConvexHull.from_mesh(v, self.triangles) if m == 0.0 else ConvexHull.from_points(v)
+        # Uniform scaling keeps the combinatorics.
+        scaled = ConvexHull.from_mesh(
+            self.centroid + s * (self.vertices - self.centroid), self.triangles
+        )
+        return scaled if m == 0.0 else scaled._offset(m)
+
+    def _offset(self, margin: float) -> ConvexHull:
+        """The intersection of this hull's face half-spaces, each moved out by ``margin``
+        [m] (see :meth:`inflated`)."""
+        # Triangles of one planar facet share a plane: one half-space per distinct plane.
+        planes = np.unique(np.round(np.column_stack([self.normals, self.offsets]), 12), axis=0)
+        halfspaces = np.column_stack([planes[:, :3], -(planes[:, 3] + margin)])
+        corners = scipy.spatial.HalfspaceIntersection(halfspaces, self.centroid).intersections
+        return ConvexHull.from_points(corners)
 
     def plane_distance(self, points: ArrayLike) -> FloatArray:
         """Largest plane distance :math:`\\max_f (n_f \\cdot x - o_f)` [m], shape (N,) or ()."""

@@ -51,6 +51,7 @@ _FIXTURE_KEYS = {
     "key_positions_m": (list, None),
     "cluster_radius_m": (NUMBER, 0.002),
     "noise_m": (NUMBER, 0.0005),
+    "min_coverage": (NUMBER, 0.9),
     "points_m": (list, None),
 }
 
@@ -97,6 +98,8 @@ def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
             kwargs[key] = t.get(key, kind, default, required=key == "name")
     if kwargs["inflation"] < 1.0:
         raise t.error("inflation", "a factor >= 1 (paper: 1.1-1.2)", kwargs["inflation"])
+    if kwargs["min_coverage"] > 1.0:
+        raise t.error("min_coverage", "a fraction in [0, 1]", kwargs["min_coverage"])
     kwargs["t_s"] = t.positive("t_s", zero_ok=True) if scheduled else None
     t.finish()
     try:

@@ -44,12 +44,14 @@ class FixtureDef:
             instrument cannot reach, e.g. near the arm's links) or ``"points"`` (``points_m``).
         organ: Organ name (marking and surface sources).
         merge_radius_m: Marked points closer than this become one key point [m].
-        inflation: Hull scale factor (paper: 1.1-1.2); ``margin_m`` extra push [m].
+        inflation: Hull scale factor (paper: 1.1-1.2); ``margin_m`` clearance outside it [m].
         n_points: Number of marks (marking) or samples (surface).
         n_key_positions: Key positions the marks cluster around (marking).
         key_positions_m: (K,3) explicit key positions [m] or None (marking).
         cluster_radius_m: Scatter of the marks about a key position [m] (marking).
         noise_m: Standard deviation of the marking error [m] (marking).
+        min_coverage: Least fraction of the organ's surface a marked fixture must cover
+            (:func:`vfix.fixtures.coverage`), else the scenario stops before the task.
         points_m: (N,3) explicit points [m] (points source).
         t_s: Task time at which it is added [s]; None: before the task starts.
     """
@@ -65,6 +67,7 @@ class FixtureDef:
     key_positions_m: np.ndarray | None = None
     cluster_radius_m: float = 0.002
     noise_m: float = 0.0005
+    min_coverage: float = 0.9
     points_m: np.ndarray | None = None
     t_s: float | None = None
 

@@ -82,6 +82,7 @@ def _fixture_keys(f: FixtureDef) -> dict[str, Any]:
         "key_positions_m": f.key_positions_m,
         "cluster_radius_m": f.cluster_radius_m,
         "noise_m": f.noise_m,
+        "min_coverage": f.min_coverage,
         "points_m": f.points_m,
     }
     return keys if f.t_s is None else {**keys, "t_s": f.t_s}

@@ -20,7 +20,7 @@ import numpy as np
 from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
 from vfix.control.registry import CONTROLLER_NAMES, make_controller
-from vfix.errors import InvalidInputError, UnknownBackendError
+from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
 from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel
 from vfix.sim.judge import CapsuleOdometer, PairJudge
@@ -33,6 +33,8 @@ if TYPE_CHECKING:
     from vfix.scenarios.schema import Scenario
 
 _STATUS_CODE = {s: i for i, s in enumerate(ControlStatus)}
+#: The task starts only with the shaft this close (laterally) to the trocar [m].
+START_RCM_TOLERANCE_M = 1e-3
 #: Fields the scene's d_th is written to, in the first one a controller's params have.
 THRESHOLD_FIELDS = ("threshold_m", "activation_distance_m")
 
@@ -122,6 +124,44 @@ class _Runner:
         self.fixture_set.add(self.fixtures[name])
         self.scene.show_fixture(name)
         self.fixture_judge.set_active(list(self.fixtures).index(name))
+
+    def check_start(self) -> None:
+        """Raise InvalidStartError unless the task can start here: every joint within its
+        limits, every arm capsule outside every protected organ and every present fixture
+        (MuJoCo's distances), the shaft within :data:`START_RCM_TOLERANCE_M` of the
+        trocar."""
+        s, scene = self.scenario, self.scene
+        scene.begin_cycle()
+        q, robot = scene.data.qpos, self.robot
+        bad = np.flatnonzero((q < robot.q_lower) | (q > robot.q_upper))
+        if bad.size:
+            j = int(bad[0])
+            raise InvalidStartError(
+                f"scenario {s.name!r}: at the task's start joint {j + 1} is at {q[j]:.4f} rad, "
+                f"outside [{robot.q_lower[j]:.4f}, {robot.q_upper[j]:.4f}] rad"
+            )
+        self.odometer.reset()
+        for judge, what in ((self.organ_judge, "protected organ"), (self.fixture_judge, "fixture")):
+            if not judge.active.any():  # nothing watched (no protected organ, no fixture)
+                continue
+            judge.reset()
+            depth = -judge.measure(0.0)
+            report = judge.report()
+            judge.reset()
+            if depth >= 0.0 and report.min_pair is not None:
+                capsule, target = report.min_pair
+                raise InvalidStartError(
+                    f"scenario {s.name!r}: at the task's start {capsule} is {depth * 1e3:.1f} mm "
+                    f"inside {what} {target!r}; move home_q, the trocar or the organ apart "
+                    "(after marking, the arm returns to home_q)"
+                )
+        rcm = scene.rcm_error()
+        if rcm > START_RCM_TOLERANCE_M:
+            raise InvalidStartError(
+                f"scenario {s.name!r}: at the task's start the shaft is {rcm * 1e3:.1f} mm off "
+                f"the trocar (at most {START_RCM_TOLERANCE_M * 1e3:.0f} mm); check home_q and "
+                "the trocar position"
+            )
 
     def run_task(self, progress: bool) -> tuple[EpisodeLog, tuple[tuple[float, str], ...], float]:
         """The task loop; returns the log, the fixture events and the loop's wall time [s]
@@ -224,6 +264,10 @@ def run_episode(
         InvalidInputError: A controller override is not an option of that controller, or
             ``seed`` is not an int >= 0.
         SimulationError: MuJoCo cannot compile the scene.
+        MarkingError: Marking left too few marks for a hull, or marks that do not cover
+            their organ (before the scene is built).
+        InvalidStartError: The task would start from an invalid state (after marking,
+            before the first task cycle).
     """
     if not hasattr(scenario, "organs"):
         from vfix.scenarios import load_scenario
@@ -249,6 +293,7 @@ def run_episode(
         if f.name not in runner.fixture_set:
             runner.add_fixture(f.name)
     marking_wall = time.perf_counter() - start
+    runner.check_start()
     log, events, wall = runner.run_task(progress)
     result = EpisodeResult(
         scenario=scenario,

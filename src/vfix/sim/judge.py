@@ -145,6 +145,7 @@ class PairJudge:
         self._contact = np.zeros(shape, dtype=bool)
         self._lb = np.empty(shape)
         self._fresh = np.zeros(shape, dtype=np.int64)  # cycle of each pair's last measurement
+        self._pair_min = np.empty(shape)
         self.reset()
 
     def reset(self) -> None:
@@ -152,6 +153,7 @@ class PairJudge:
         # -inf: never measured, so measured next cycle; +inf: inactive, never measured.
         self._d[:] = np.where(self.active, -np.inf, np.inf)
         self._contact[:] = False
+        self._pair_min[:] = np.inf
         self._cycle = self.checks = self.collisions = self.collision_cycles = 0
         self._fresh[:] = -1
         self._touching_cycle = -1
@@ -203,6 +205,7 @@ class PairJudge:
         self.checks += 1
         self._d[s, k], self._odo_at[s, k], self._lb[s, k] = dist, self.odometer.total[s], dist
         self._fresh[s, k] = self._cycle
+        self._pair_min[s, k] = min(self._pair_min[s, k], dist)
         if dist < self.min_distance_m:
             self.min_distance_m, self._min_pair = dist, (s, k)
         touching = dist <= 0.0
@@ -213,6 +216,19 @@ class PairJudge:
                 if self.first_collision_time_s is None:
                     self.first_collision_time_s = float(t)
         self._contact[s, k] = touching
+
+    def contacts_since(self, allowed: dict[tuple[str, str], float]) -> list[str]:
+        """``"<capsule> touched <target> (d mm deep)"`` for every pair that touched since
+        the last call (or :meth:`reset`), except (capsule, target) pairs of ``allowed``
+        no deeper than their value [m]; then forgets those minima. Exact: a pair in
+        contact is measured in every cycle."""
+        out = []
+        for s, k in zip(*np.nonzero(self._pair_min <= 0.0), strict=True):
+            pair, depth = (self.capsule_names[s], self.target_names[k]), -self._pair_min[s, k]
+            if depth > allowed.get(pair, -1.0):
+                out.append(f"{pair[0]} touched {pair[1]} ({depth * 1e3:.1f} mm deep)")
+        self._pair_min[:] = np.inf
+        return out
 
     def report(self) -> JudgeReport:
         """Summary of everything measured since :meth:`reset`."""

@@ -16,9 +16,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vfix.errors import DegenerateHullError, ScenarioError
-from vfix.fixtures import Fixture
-from vfix.fixtures.marking import simulate_marking
+from vfix._log import logger
+from vfix.errors import DegenerateHullError, MarkingError, ScenarioError
+from vfix.fixtures import Fixture, coverage
+from vfix.fixtures.marking import TIP_CONTACT_M, arm_contact, simulate_marking
 from vfix.robot import RobotModel, solve_tip_ik
 from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.results import MarkingSummary
@@ -46,8 +47,10 @@ def build_fixture(
 
     Raises:
         ScenarioError: The points do not span a hull.
+        MarkingError: A marked fixture kept too few marks for a hull, or covers less than
+            ``fdef.min_coverage`` of its organ.
     """
-    qs = None
+    qs, marked = None, None
     if fdef.source == "points":
         points = fdef.points_m
     else:
@@ -66,6 +69,7 @@ def build_fixture(
                 noise_m=fdef.noise_m,
                 q_start=scenario.home_q,
                 seed=seed,
+                obstacles={o.name: o.shape for o in scenario.organs},
             )
             points = marked.points
             offsets = marked.targets[:, None] - marked.key_positions[None]
@@ -80,8 +84,38 @@ def build_fixture(
             name=fdef.name,
         )
     except DegenerateHullError as e:
+        if marked is not None and marked.skipped:
+            raise MarkingError(
+                f"scenario {scenario.name!r}, organ {fdef.organ!r}: "
+                f"{marked.skipped_summary()}; the rest span no hull ({e}). {_MARKING_HINT}"
+            ) from e
         raise ScenarioError(f"scenario {scenario.name!r}: {e}") from e
+    if marked is not None:
+        _check_coverage(scenario, fdef, fixture, marked, seed)
     return fixture, qs
+
+
+_MARKING_HINT = (
+    "Choose key positions the instrument can reach through the trocar (key_positions_m or "
+    "n_key_positions), lower merge_radius_m, or use source = 'surface' for a structure "
+    "the instrument cannot reach."
+)
+
+
+def _check_coverage(scenario, fdef, fixture, marked, seed: int) -> None:
+    """Raise MarkingError when ``fixture`` covers less than ``fdef.min_coverage`` of its
+    organ's surface (:func:`vfix.fixtures.coverage`)."""
+    if fdef.min_coverage <= 0.0:
+        return
+    report = coverage(fixture, scenario.organ(fdef.organ).shape, n_samples=1000, seed=seed)
+    if report.fraction_inside < fdef.min_coverage:
+        skipped = marked.skipped_summary() or "every target was recorded"
+        raise MarkingError(
+            f"scenario {scenario.name!r}: fixture {fdef.name!r} covers "
+            f"{report.fraction_inside:.1%} of organ {fdef.organ!r} (min_coverage "
+            f"{fdef.min_coverage:.0%}; up to {report.worst_outside_m * 1e3:.1f} mm of it "
+            f"outside); {skipped}. {_MARKING_HINT}"
+        )
 
 
 def _tip_line(
@@ -101,10 +135,13 @@ def _tip_line(
 
 
 def _lift_point(robot: RobotModel, q: np.ndarray, trocar: np.ndarray, lift_m: float):
-    """The tip at ``q`` pulled ``lift_m`` [m] back toward the trocar [m]."""
+    """The tip at ``q`` pulled ``lift_m`` [m] back toward the trocar [m] (at most 70 % of
+    the way: the tip stays inside the body)."""
     robot.update(q)
     tip = robot.tip_position()
-    return tip + lift_m * (trocar - tip) / np.linalg.norm(trocar - tip)
+    return tip + min(lift_m, 0.7 * np.linalg.norm(trocar - tip)) * (trocar - tip) / np.linalg.norm(
+        trocar - tip
+    )
 
 
 def _duration(robot: RobotModel, path: np.ndarray, speed_m_s: float) -> float:
@@ -116,33 +153,85 @@ def _duration(robot: RobotModel, path: np.ndarray, speed_m_s: float) -> float:
 
 
 def marking_waypoints(
-    scenario: Scenario, robot: RobotModel, qs: np.ndarray, q_from: np.ndarray
+    scenario: Scenario,
+    robot: RobotModel,
+    qs: np.ndarray,
+    q_from: np.ndarray,
+    marked: tuple[str | None, str | None] = (None, None),
 ) -> list[tuple[np.ndarray, float]]:
     """Legs (configurations (M, nq) [rad], duration [s]) from ``q_from`` through every row
     of ``qs``: lift-off, straight transit and descent between marks of different key
-    positions, a direct joint move between marks of one key position."""
-    sim, trocar = scenario.sim, scenario.trocar_in_base
+    positions (lifted as far as it takes to keep the arm off every organ, see
+    :func:`_lifted_legs`), a direct joint move between marks of one key position where
+    that is clear too.
+
+    Args:
+        marked: The organ whose mark ``q_from`` is at, and the organ ``qs`` marks (the
+            instrument's tip may touch each on purpose); None: none.
+
+    Raises:
+        MarkingError: No lift-off keeps the arm off the organs.
+    """
+    sim = scenario.sim
+    organs = {o.name: o.shape for o in scenario.organs}
     legs: list[tuple[np.ndarray, float]] = []
-    q_prev = q_from
+    q_prev, at = q_from, marked[0]
     for q in qs:
         robot.update(q_prev)
         p_prev = robot.tip_position()
         robot.update(q)
-        if np.linalg.norm(robot.tip_position() - p_prev) > SAME_KEY_POSITION_M:
-            lift = sim.marking_lift_m
-            up = _tip_line(robot, q_prev, _lift_point(robot, q_prev, trocar, lift), trocar)
-            # The descent is planned upward from the mark so that it ends exactly at q.
-            down = _tip_line(robot, q, _lift_point(robot, q, trocar, lift), trocar)[::-1]
-            robot.update(down[0])
-            over = _tip_line(robot, up[-1], robot.tip_position(), trocar)
-            over[-1] = down[0]  # same tip position: at most a small null-space step
-            legs += [
-                (leg, _duration(robot, leg, sim.marking_speed_m_s)) for leg in (up, over, down)
-            ]
+        direct = np.array([q_prev, q])
+        near = np.linalg.norm(robot.tip_position() - p_prev) <= SAME_KEY_POSITION_M
+        if near and _first_contact(robot, direct, organs, marked[1]) is None:
+            legs.append((direct, sim.marking_transit_s))
         else:
-            legs.append((np.array([q_prev, q]), sim.marking_transit_s))
-        q_prev = q
+            legs += [
+                (leg, _duration(robot, leg, sim.marking_speed_m_s))
+                for leg in _lifted_legs(scenario, robot, q_prev, q, organs, (at, marked[1]))
+            ]
+        q_prev, at = q, marked[1]
     return legs
+
+
+#: Lift-offs tried between key positions, in multiples of ``sim.marking_lift_m``.
+_LIFT_FACTORS = (1.0, 2.0, 3.0, 5.0, 8.0)
+
+
+def _lifted_legs(scenario, robot, q_from, q_to, organs, marked) -> list[np.ndarray]:
+    """Lift-off from ``q_from`` toward the trocar, straight tip transit, descent to
+    ``q_to``: with the smallest lift-off of :data:`_LIFT_FACTORS` for which no arm
+    capsule touches an organ (:func:`~vfix.fixtures.marking.arm_contact`; the tip may
+    touch ``marked[0]`` while lifting and ``marked[1]`` while descending)."""
+    trocar, contact, lift = scenario.trocar_in_base, None, 0.0
+    for factor in _LIFT_FACTORS:
+        lift = scenario.sim.marking_lift_m * factor
+        up = _tip_line(robot, q_from, _lift_point(robot, q_from, trocar, lift), trocar)
+        # The descent is planned upward from the mark so that it ends exactly at q_to.
+        down = _tip_line(robot, q_to, _lift_point(robot, q_to, trocar, lift), trocar)[::-1]
+        robot.update(down[0])
+        over = _tip_line(robot, up[-1], robot.tip_position(), trocar)
+        over[-1] = down[0]  # same tip position: at most a small null-space step
+        for leg, exempt in ((up, marked[0]), (over, None), (down, marked[1])):
+            contact = _first_contact(robot, leg, organs, exempt)
+            if contact is not None:
+                break
+        else:
+            return [up, over, down]
+    raise MarkingError(
+        f"scenario {scenario.name!r}: no collision-free path between two marks: {contact} "
+        f"even with a {lift * 1e3:.0f} mm lift-off; move the key positions or the organs"
+    )
+
+
+def _first_contact(robot, path, organs, marked) -> str | None:
+    """The first arm contact (:func:`~vfix.fixtures.marking.arm_contact`) along ``path``
+    (M, nq) [rad], or None."""
+    for q in path:
+        robot.update(q)
+        contact = arm_contact(robot, organs, marked)
+        if contact is not None:
+            return contact
+    return None
 
 
 def run_marking_phase(
@@ -170,12 +259,14 @@ def run_marking_phase(
     odometer.reset()
     judge.reset()
     dt, cycles, rcm, q_from = s.dt_s, 0, 0.0, s.home_q
-    names = [f.name for f in s.initial_fixtures if marks.get(f.name) is not None]
-    for k, name in enumerate(names):
-        qs = marks[name]
-        plan = marking_waypoints(s, robot, qs, q_from)
+    marked = [f for f in s.initial_fixtures if marks.get(f.name) is not None]
+    names = [f.name for f in marked]
+    shaft, previous, unintended = robot.capsule_names[robot.shaft_index], None, []
+    for k, fdef in enumerate(marked):
+        name, qs = fdef.name, marks[fdef.name]
+        plan = marking_waypoints(s, robot, qs, q_from, (previous, fdef.organ))
         if k == len(names) - 1:  # back home (through a lift-off) for the task
-            plan += marking_waypoints(s, robot, s.home_q[None], qs[-1])
+            plan += marking_waypoints(s, robot, s.home_q[None], qs[-1], (fdef.organ, None))
         for path, duration in plan:
             n, last = max(1, round(duration / dt)), len(path) - 1
             for i in range(1, n + 1):
@@ -189,7 +280,12 @@ def run_marking_phase(
                 scene.servo_to(path[j] + (u - j) * (path[j + 1] - path[j]))
                 cycles += 1
         add_fixture(name)
-        q_from = qs[-1]
+        # The tip touches the organs it marks, no deeper than the instrument's end.
+        touched = judge.contacts_since({(shaft, o): TIP_CONTACT_M for o in (fdef.organ, previous)})
+        unintended += [f"{c} while marking {name}" for c in touched]
+        q_from, previous = qs[-1], fdef.organ
     scene.begin_cycle()
+    if unintended:
+        logger.warning("marking phase of %s: %s", s.name, "; ".join(unintended))
     n_marks = sum(len(marks[n]) for n in names)
-    return MarkingSummary(cycles * dt, cycles, judge.report(), rcm, n_marks)
+    return MarkingSummary(cycles * dt, cycles, judge.report(), rcm, n_marks, tuple(unintended))

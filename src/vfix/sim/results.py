@@ -64,6 +64,8 @@ class MarkingSummary:
         judge: Judge report of the phase (protected organs), or None when skipped.
         max_rcm_error_m: Worst lateral shaft-trocar distance seen by MuJoCo [m].
         marked_points: Number of marks visited.
+        unintended_contacts: What touched an organ other than the instrument on the organ
+            it marked (MuJoCo's distances), e.g. ``"link7 touched liver (2.1 mm deep)"``.
     """
 
     duration_s: float
@@ -71,6 +73,7 @@ class MarkingSummary:
     judge: JudgeReport | None
     max_rcm_error_m: float
     marked_points: int
+    unintended_contacts: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from vfix.control.registry import CONTROLLER_NAMES
-from vfix.errors import InvalidInputError, UnknownBackendError
+from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
 from vfix.scenarios import loads_scenario
 from vfix.scenarios.schema import Scenario
 from vfix.scenarios.writer import scenario_to_toml
@@ -98,6 +98,8 @@ def run_stress_episode(
         try:
             result = run_episode(scenario, name)
             record["results"][name] = episode_record(result, scenario, scene.coverage)
+        except InvalidStartError as e:  # not run: counted apart, not as a finding
+            record["results"][name] = {"invalid_start": str(e)}
         except Exception as e:  # an exception out of an episode is itself a finding
             tb = traceback.format_exception_only(type(e), e)[-1].strip()
             record["results"][name] = {"error": tb}

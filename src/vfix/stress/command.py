@@ -25,6 +25,8 @@ from vfix.stress.campaign import DEFAULT_CONTROLLERS, DEFAULT_DURATION_S
 
 _COLUMNS = (
     ("episodes", "episodes"),
+    ("invalid_starts", "invalid starts"),
+    ("errors", "errors"),
     ("judge_collisions", "collisions"),
     ("fixture_penetrations", "penetrations>0.5mm"),
     ("max_penetration_m", "max depth [mm]"),

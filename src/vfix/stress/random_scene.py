@@ -36,7 +36,7 @@ import numpy as np
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError, VfixError
 from vfix.fixtures import Fixture, FixtureSet, coverage
-from vfix.fixtures.marking import spread_key_positions
+from vfix.fixtures.marking import spread_key_positions, within_reach
 from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Shape, Sphere
 from vfix.geometry.shapes import rotation_from_quaternion as rotation
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
@@ -112,9 +112,13 @@ def bounding_radius(shape: Shape) -> float:
     return float(np.linalg.norm(shape.vertices, axis=1).max())
 
 
-def _marked_fixture(rng: np.random.Generator, name: str, organ: str, shape: Shape) -> FixtureDef:
+def _marked_fixture(
+    rng: np.random.Generator, ws: Workspace, name: str, organ: str, shape: Shape
+) -> FixtureDef:
     """Marking at the corners of a box or mesh (their hull covers it), or at 24 key
-    positions spread over a curved organ. Marks scatter and merge well below the spacing
+    positions spread over a curved organ, each moved where the instrument reaches it
+    through the trocar (:func:`~vfix.fixtures.marking.within_reach`: an underside is
+    marked beside the organ). Marks scatter and merge well below the spacing
     of the key positions: merging two of them into one key point cuts the organ off (a
     5 mm ellipsoid merged into 4 key points covered 2 % of its surface). The margin covers
     twice the marking noise (a surgeon knows their marking error); curved organs get 3 mm
@@ -126,6 +130,8 @@ def _marked_fixture(rng: np.random.Generator, name: str, organ: str, shape: Shap
         keys = shape.to_base(shape.vertices)
     else:
         keys = spread_key_positions(shape, 24, rng)
+    shaft_radius = float(ws.capsule_radii[ws.capsule_names.index("shaft")])
+    keys = within_reach(shape, keys, ws.trocar, shaft_radius + 1e-3)
     gaps = np.linalg.norm(keys[:, None] - keys[None], axis=2)
     spacing = float(gaps[gaps > 0].min())
     curved = not isinstance(shape, Box | ConvexMesh)
@@ -134,7 +140,7 @@ def _marked_fixture(rng: np.random.Generator, name: str, organ: str, shape: Shap
         inflation=rng.uniform(1.15 if curved else 1.1, 1.2),
         margin_m=2 * noise + (0.003 if curved else rng.uniform(0.0, 1e-3)),
         n_points=len(keys) * int(rng.integers(2, 5)), key_positions_m=keys,
-        cluster_radius_m=min(0.0015, 0.1 * spacing), noise_m=noise,
+        cluster_radius_m=min(0.0015, 0.1 * spacing), noise_m=noise, min_coverage=MIN_COVERAGE,
     )  # fmt: skip
 
 
@@ -189,7 +195,7 @@ def _organs(rng: np.random.Generator, ws: Workspace) -> tuple[list[OrganDef], li
             continue
         name = f"organ{len(organs)}_{kind}"
         organs.append(OrganDef(name, shape))
-        fixtures.append(_marked_fixture(rng, f"vf_{name}", name, shape))
+        fixtures.append(_marked_fixture(rng, ws, f"vf_{name}", name, shape))
         spheres.append((shape.center_in_base, radius))
     return organs, fixtures
 

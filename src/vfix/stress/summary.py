@@ -63,7 +63,10 @@ def episode_record(
 
 
 def failed(r: dict[str, Any]) -> bool:
-    """Whether one controller's episode broke a safety claim (or raised)."""
+    """Whether one controller's episode broke a safety claim (or raised); an episode
+    not run for an invalid start did not."""
+    if "invalid_start" in r:
+        return False
     return (
         "error" in r
         or r["judge_collisions"] > 0
@@ -83,7 +86,7 @@ def _infeasible(r: dict[str, Any]) -> int:
 
 def _controller_summary(records: list[dict[str, Any]], name: str) -> dict[str, Any]:
     runs = [(rec, rec["results"][name]) for rec in records if name in rec.get("results", {})]
-    ok = [(rec, r) for rec, r in runs if "error" not in r]
+    ok = [(rec, r) for rec, r in runs if "error" not in r and "invalid_start" not in r]
     rs = [r for _, r in ok]
     status, fallbacks = Counter(), Counter()
     for r in rs:
@@ -94,7 +97,8 @@ def _controller_summary(records: list[dict[str, Any]], name: str) -> dict[str, A
     violations = [r.get("rate_limit_violations") for r in rs]
     return {
         "episodes": len(ok),
-        "errors": len(runs) - len(ok),
+        "errors": sum("error" in r for _, r in runs),
+        "invalid_starts": sum("invalid_start" in r for _, r in runs),
         "judge_collisions": sum(r["judge_collisions"] for r in rs),
         "collision_episodes": len(collided),
         "collisions_with_uncovered_organs": len(uncovered),
