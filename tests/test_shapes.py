@@ -65,6 +65,14 @@ def test_signed_distance_matches_surface_sampling(shape):
         assert np.all(brute - np.abs(sd) < 4e-3)
 
 
+@pytest.mark.parametrize("shape", _shapes(), ids=lambda s: type(s).__name__)
+def test_bounding_radius_holds_the_shape_tightly(shape):
+    samples = shape.sample_surface(5000, np.random.default_rng(1))
+    reach = np.linalg.norm(samples - shape.center_in_base, axis=1)
+    assert reach.max() <= shape.bounding_radius + 1e-12
+    assert reach.max() >= 0.9 * shape.bounding_radius  # tight, not just a bound
+
+
 def test_box_equals_the_hull_of_its_corners():
     box = _shapes()[0]
     mesh = ConvexHull.from_points(box.to_base(SIGNS * box.half_extents))

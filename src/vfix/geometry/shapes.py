@@ -146,6 +146,11 @@ class Shape:
             raise InvalidInputError("rng must be a numpy Generator: np.random.default_rng(seed).")
         return self.to_base(self._sample(int(n), rng))
 
+    @property
+    def bounding_radius(self) -> float:
+        """Radius [m] of a sphere about ``center_in_base`` that holds the shape."""
+        raise NotImplementedError
+
     def _sd(self, p: FloatArray) -> FloatArray:
         raise NotImplementedError
 
@@ -163,6 +168,10 @@ class Box(Shape):
         super().__post_init__()
         h = _vector(self.half_extents, (3,), "half_extents", positive=True)
         object.__setattr__(self, "half_extents", h)
+
+    @property
+    def bounding_radius(self) -> float:
+        return float(np.linalg.norm(self.half_extents))
 
     def _sd(self, p: FloatArray) -> FloatArray:
         # Exact: length of the outside excess, or minus the depth to the nearest face.
@@ -189,6 +198,10 @@ class Sphere(Shape):
         super().__post_init__()
         object.__setattr__(self, "radius", float(_vector(self.radius, (), "radius", True)))
 
+    @property
+    def bounding_radius(self) -> float:
+        return self.radius
+
     def _sd(self, p: FloatArray) -> FloatArray:
         return np.linalg.norm(p, axis=-1) - self.radius
 
@@ -211,6 +224,10 @@ class Ellipsoid(Shape):
     def __post_init__(self) -> None:
         super().__post_init__()
         object.__setattr__(self, "radii", _vector(self.radii, (3,), "radii", positive=True))
+
+    @property
+    def bounding_radius(self) -> float:
+        return float(self.radii.max())
 
     def _sd(self, p: FloatArray) -> FloatArray:
         k0 = np.linalg.norm(p / self.radii, axis=-1)
@@ -246,6 +263,10 @@ class Capsule(Shape):
             raise InvalidInputError(f"half_length must be >= 0 [m], got {hl}.")
         object.__setattr__(self, "half_length", hl)
 
+    @property
+    def bounding_radius(self) -> float:
+        return self.radius + self.half_length
+
     def _sd(self, p: FloatArray) -> FloatArray:
         z = np.clip(p[..., 2], -self.half_length, self.half_length)
         axis = np.stack([np.zeros_like(z), np.zeros_like(z), z], axis=-1)
@@ -280,6 +301,10 @@ class ConvexMesh(Shape):
         hull = ConvexHull.from_points(v)
         object.__setattr__(self, "hull", hull)
         object.__setattr__(self, "vertices", hull.vertices)
+
+    @property
+    def bounding_radius(self) -> float:
+        return float(np.linalg.norm(self.vertices, axis=1).max())
 
     def _sd(self, p: FloatArray) -> FloatArray:
         return self.hull.signed_distance(p)

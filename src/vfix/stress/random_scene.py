@@ -99,19 +99,6 @@ def _random_shape(rng: np.random.Generator, kind: str, center: np.ndarray) -> Sh
     return ConvexMesh(vertices=directions * size * rng.uniform(0.5, 1.0, (14, 1)), **pose)
 
 
-def bounding_radius(shape: Shape) -> float:
-    """Radius of a sphere about the shape's centre that holds it [m]."""
-    if isinstance(shape, Box):
-        return float(np.linalg.norm(shape.half_extents))
-    if isinstance(shape, Sphere):
-        return shape.radius
-    if isinstance(shape, Ellipsoid):
-        return float(shape.radii.max())
-    if isinstance(shape, Capsule):
-        return shape.radius + shape.half_length
-    return float(np.linalg.norm(shape.vertices, axis=1).max())
-
-
 def _marked_fixture(
     rng: np.random.Generator, ws: Workspace, name: str, organ: str, shape: Shape
 ) -> FixtureDef:
@@ -180,13 +167,13 @@ def _organs(rng: np.random.Generator, ws: Workspace) -> tuple[list[OrganDef], li
         shape, fdef = _arm_obstacle(rng, ws)
         organs.append(OrganDef("arm_obstacle", shape))
         fixtures.append(fdef)
-        spheres.append((shape.center_in_base, bounding_radius(shape) * 1.2))
+        spheres.append((shape.center_in_base, shape.bounding_radius * 1.2))
     for _ in range(_MAX_ATTEMPTS):
         if len(organs) >= n:
             break
         kind = str(rng.choice(SHAPES))
         shape = _random_shape(rng, kind, ws.sample_organ_center(rng))
-        radius = bounding_radius(shape) * 1.25 + 0.004  # inflation, margin and noise
+        radius = shape.bounding_radius * 1.25 + 0.004  # inflation, margin and noise
         if not ws.holds_sphere(shape.center_in_base, radius):
             continue
         if ws.shaft_clearance(shape.center_in_base) < radius + START_CLEARANCE_M:
