@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vfix.cli import load_comparison, main
@@ -83,11 +85,11 @@ def test_paper_manipulations_writes_its_tables_and_figures(paper):
     fields, rows = _read(out / "results.csv")
     assert tuple(fields) == module.CSV_FIELDS
     assert {r["mode"] for r in rows} == set(module.MODES)
-    _numbers_parse(rows, {"case", "mode"})
+    _numbers_parse(rows, {"case", "fixture", "mode"})
     fields, episodes = _read(out / "episodes.csv")
     assert tuple(fields) == module.EPISODE_FIELDS
     assert len(episodes) == len(module.MODES) * len(module.QUICK["seeds"])
-    _numbers_parse(episodes, {"case", "mode"})
+    _numbers_parse(episodes, {"case", "fixture", "mode"})
 
 
 def test_paper_manipulations_replay_reproduces_the_master_force(paper):
@@ -100,6 +102,51 @@ def test_paper_manipulations_replay_reproduces_the_master_force(paper):
             assert e["guiding_peak_n"] == 0.0
         else:
             assert e["guiding_peak_n"] > 0.1  # the guiding force acts in this scene
+
+
+def test_paper_manipulations_primary_fixture_is_the_papers_four_key_positions(paper):
+    # The paper marks 4 key positions (its Fig. 3); their hull is a thin lid over the
+    # organ's top face, far from covering the organ, and results.md must say so.
+    module, [(out, result), _] = paper
+    assert module.FIXTURES[0] == "key4"
+    for e in result["episodes"]:
+        assert e["fixture"] == "key4" and e["n_key_positions"] == 4, e
+        assert e["fixture_key_points"] == 4, e
+        assert e["fixture_thickness_mm"] < 1.0 and e["coverage"] < 0.1, e
+    md = (out / "results.md").read_text(encoding="utf-8")
+    assert "4 key positions (the paper)" in md and "coverage of the organ" in md
+
+
+def test_paper_manipulations_key_positions_are_the_corners_touchable_from_the_trocar():
+    from vfix.scenarios import load_scenario
+
+    module = load_comparison("paper_manipulations")
+    scenario = load_scenario(module.SCENARIO_PATH)
+    corners, depth = sys.modules["paper_manipulations_fixtures"].touchable_corners(scenario)
+    top = corners[:, 2].max()
+    assert np.all((depth == 0.0) == np.isclose(corners[:, 2], top))  # the top face's 4
+    assert np.all(depth[~np.isclose(corners[:, 2], top)] > 0.001)  # the shaft crosses the organ
+    keys = sys.modules["paper_manipulations_fixtures"].fixture_variant(scenario, "key4")
+    assert np.allclose(np.sort(keys.fixtures[0].key_positions_m[:, 2]), top)
+    assert module.fixture_variant(scenario, "key8") is scenario
+
+
+def test_paper_manipulations_instrument_distance_is_the_controllers_and_within_the_arms(paper):
+    # Fig. 14 plots the instrument's distance (replayed from the logged joints); it must be
+    # the controller's own logged distance and never below the whole arm's (judge).
+    _, [(_, result), _] = paper
+    for e in result["episodes"]:
+        assert e["instrument_distance_check_m"] <= 1e-9, e
+        assert e["min_fixture_distance_mm"] <= e["min_instrument_distance_mm"] + 1e-3, e
+        assert e["master_force_raw_max_n"] >= e["master_force_max_n"] - 1e-9, e
+
+
+def test_paper_manipulations_results_name_what_the_paper_does_not_give(paper):
+    _, [(out, _), _] = paper
+    md = (out / "results.md").read_text(encoding="utf-8")
+    for needle in ("repulsive gain lambda", "guiding gain gamma", "merge radius", "| hand |",
+                   "guiding force's sign", "saturates at"):  # fmt: skip
+        assert needle in md, needle
 
 
 def test_paper_manipulations_is_deterministic(paper):

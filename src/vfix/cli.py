@@ -13,7 +13,13 @@ from vfix.errors import VfixError
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_OUT = Path("out")
 #: The experiment scripts of ``comparisons/``, in the order ``vfix compare all`` runs them.
-COMPARISONS = ("fixture_generation", "distance_backends", "paper_manipulations", "controllers")
+COMPARISONS = (
+    "fixture_generation",
+    "distance_backends",
+    "paper_manipulations",
+    "paper_stomach",
+    "controllers",
+)
 
 
 def _cmd_mark(args: argparse.Namespace) -> int:
