@@ -21,14 +21,8 @@ from vfix.control import (
 from vfix.control.apf_forces import MIN_DISTANCE_M
 from vfix.errors import InvalidInputError
 from vfix.fixtures import Fixture, FixtureSet
-from vfix.robot import RobotModel, panda_lap_description
 
 LAM, GAMMA, D_TH = 5e-7, 2e-3, 0.02
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel(panda_lap_description())
 
 
 def _ball(centre, radius, name, n=40, seed=0) -> Fixture:

@@ -159,7 +159,7 @@ def test_plots_and_renders_are_written(result, tmp_path):
     paths = plot_episode(result, tmp_path)
     assert [p.name for p in paths] == ["trajectory.png", "distance.png", "force.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
-    # vfix.sim defaults MUJOCO_GL to egl and the Makefile installs EGL: a render must work.
+    # vfix defaults MUJOCO_GL to egl and the Makefile installs EGL: a render must work.
     png = save_png(result.scene, tmp_path / "overview.png", width=320, height=240)
     assert png.stat().st_size > 5_000
 

@@ -20,7 +20,7 @@ import pytest
 from vfix.control import CONTROLLER_NAMES, CommandWatchdog, ControlStatus, make_controller
 from vfix.errors import FixtureFileError, InvalidInputError
 from vfix.fixtures import Fixture, FixtureSet
-from vfix.robot import RobotModel, panda_lap_description
+from vfix.robot import RobotModel
 from vfix.scenarios import loads_scenario
 from vfix.sim import EpisodeLog, run_episode
 
@@ -40,11 +40,6 @@ def box(name: str, lo, hi) -> Fixture:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     corners = [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     return Fixture.from_points(np.array(corners), merge_radius=1e-4, inflation=1.0, name=name)
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel(panda_lap_description())
 
 
 def below_tip(gap_m: float = 0.015) -> Fixture:

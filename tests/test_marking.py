@@ -25,18 +25,13 @@ from vfix.fixtures.marking import (
 )
 from vfix.fixtures.picture import plot_fixture_generation
 from vfix.geometry import Box, Ellipsoid, Sphere
-from vfix.robot import RobotModel, panda_lap_description
+from vfix.robot import RobotModel
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)  # pinocchio's hppfcl notice
     import pinocchio as pin
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel(panda_lap_description())
 
 
 @pytest.fixture(scope="module")

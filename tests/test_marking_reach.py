@@ -21,9 +21,8 @@ from vfix.errors import InvalidStartError, MarkingError
 from vfix.fixtures import coverage
 from vfix.fixtures.marking import MAX_STANDOFF_M, arm_contact
 from vfix.geometry.convex_hull import ConvexHull
-from vfix.robot import RobotModel, panda_lap_description
 from vfix.scenarios import load_scenario
-from vfix.sim import run_episode
+from vfix.sim import compute_metrics, run_episode
 from vfix.sim.episode import build_scene
 
 HEADER = """
@@ -100,11 +99,6 @@ def _scenario(tmp_path, name: str, body: str):
     return load_scenario(path)
 
 
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel(panda_lap_description())
-
-
 def _extent(points: np.ndarray) -> np.ndarray:
     return np.ptp(points, axis=0)
 
@@ -114,7 +108,10 @@ def test_walls_with_a_slot_cover_what_is_reachable_and_say_what_was_skipped(robo
     the walls as seen from the trocar."""
     scenario = dataclasses.replace(load_scenario("scenarios/narrow_gap.toml"), duration_s=0.05)
     with caplog.at_level(logging.WARNING, logger="vfix"):
-        _, fixtures, marks = build_scene(scenario, robot, scenario.seed)
+        _, built = build_scene(scenario, robot, scenario.seed)
+    fixtures = {name: b.fixture for name, b in built.items()}
+    marks = {name: b.mark_qs for name, b in built.items()}
+    assert "targets skipped" in built["vf_left"].skipped
     skipped = [r.getMessage() for r in caplog.records if "targets skipped" in r.getMessage()]
     assert any("wall_left" in m for m in skipped) and any("wall_right" in m for m in skipped)
     organs = {o.name: o.shape for o in scenario.organs}
@@ -134,6 +131,8 @@ def test_walls_with_a_slot_cover_what_is_reachable_and_say_what_was_skipped(robo
     result = run_episode(scenario, "qp")  # starts valid, and its marking touched nothing
     assert result.judge.collisions == 0
     assert result.marking.unintended_contacts == ()
+    assert set(result.marking.skipped_marks) == {"vf_left", "vf_right"}
+    assert compute_metrics(result).marking_skipped == result.marking.skipped_marks
 
 
 def test_a_deep_slot_between_walls_stops_before_the_task_and_names_the_walls(tmp_path) -> None:

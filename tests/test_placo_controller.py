@@ -11,14 +11,8 @@ from vfix.control import ControlStatus, PlacoController, PlacoParams
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError
 from vfix.fixtures import Fixture, FixtureSet
-from vfix.robot import RobotModel, panda_lap_description
 
 DT = 1e-3
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel(panda_lap_description())
 
 
 def _ball(centre, radius, name, n=40, seed=0) -> Fixture:

@@ -28,3 +28,23 @@ def test_the_readme_example_runs() -> None:
     example = re.search(r"```python\n(.*?)```", readme, re.S)
     assert example, "README.md has no python example"
     exec(compile(example.group(1), "README.md", "exec"), {})
+
+
+def test_import_vfix_is_light() -> None:
+    """Fixtures, distances and the robot model load without MuJoCo, placo or matplotlib
+    (in a fresh interpreter: this one has imported them already)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, vfix\n"
+        "vfix.Fixture, vfix.FixtureSet, vfix.DistanceEngine, vfix.RobotModel\n"
+        "print(sorted(m for m in ('mujoco', 'placo', 'matplotlib') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+    assert "run_episode" in dir(vfix) and vfix.run_episode.__module__ == "vfix.sim.episode"
+
+
+def test_every_lazy_name_is_public() -> None:
+    assert set(vfix._LAZY) <= set(vfix.__all__)

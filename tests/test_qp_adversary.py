@@ -17,18 +17,13 @@ import pytest
 from vfix.control import ControlStatus, QPFilter, QPFilterParams
 from vfix.distance import DistanceEngine
 from vfix.fixtures import Fixture, FixtureSet
-from vfix.robot import RobotModel, panda_lap_description
+from vfix.robot import RobotModel
 
 DT = 1e-3
 STEPS = 2500
 MAX_PENETRATION_M = 1e-4
 MAX_RCM_M = 1e-3
 NORMAL = (ControlStatus.OK, ControlStatus.CONSTRAINED)
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel(panda_lap_description())
 
 
 def _rotation(rng: np.random.Generator, max_angle: float) -> np.ndarray:

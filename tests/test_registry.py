@@ -19,12 +19,6 @@ from vfix.control import (
 )
 from vfix.errors import InvalidInputError, UnknownBackendError
 from vfix.fixtures import Fixture, FixtureSet
-from vfix.robot import RobotModel, panda_lap_description
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel(panda_lap_description())
 
 
 @pytest.fixture(scope="module")

@@ -8,12 +8,7 @@ import pinocchio as pin
 import pytest
 
 from vfix.errors import InvalidInputError, RobotModelError
-from vfix.robot import CapsuleSpec, RobotModel, panda_lap_description, solve_tip_ik
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel(panda_lap_description())
+from vfix.robot import CapsuleSpec, RobotModel, solve_tip_ik
 
 
 def _random_qs(robot: RobotModel, n: int, seed: int) -> np.ndarray:

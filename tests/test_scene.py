@@ -11,7 +11,7 @@ from vfix.errors import SimulationError
 from vfix.geometry.shapes import Box, Capsule, Ellipsoid, Sphere, rotation_from_quaternion
 from vfix.robot import RobotModel, panda_lap_description
 from vfix.scenarios import load_scenario, shipped_scenarios
-from vfix.sim import CapsuleOdometer, OrganSpec, PairJudge, Scene, SceneConfig, build_scene
+from vfix.sim import CapsuleOdometer, OrganDef, PairJudge, Scene, SceneConfig, build_scene
 
 SHIPPED = shipped_scenarios()
 SHAFT_RADIUS = 0.004
@@ -40,7 +40,8 @@ def test_every_scenario_is_shipped():
 def test_shipped_scene_compiles_and_steps_without_warnings(path):
     scenario = load_scenario(path)
     robot = RobotModel(scenario.robot)
-    scene, fixtures, _ = build_scene(scenario, robot, scenario.seed)
+    scene, built = build_scene(scenario, robot, scenario.seed)
+    fixtures = {name: b.fixture for name, b in built.items()}
     assert set(scene.fixture_geom_ids) == {f.name for f in scenario.fixtures}
     assert scene.rcm_error() < 1e-9  # home puts the shaft through the trocar
     rng = np.random.default_rng(0)
@@ -78,9 +79,9 @@ def test_judge_distances_match_analytic_values(description):
     # At home the shaft is the vertical segment x = 0.45, y = 0, z in [0.12, 0.52].
     quarter_turn_y = rotation_from_quaternion([np.cos(np.pi / 4), 0, np.sin(np.pi / 4), 0])
     organs = (
-        OrganSpec("ball", Sphere(radius=0.02, center_in_base=[0.45, 0.05, 0.20])),
-        OrganSpec("slab", Box(half_extents=[0.05, 0.05, 0.025], center_in_base=[0.45, 0, 0.10])),
-        OrganSpec(
+        OrganDef("ball", Sphere(radius=0.02, center_in_base=[0.45, 0.05, 0.20])),
+        OrganDef("slab", Box(half_extents=[0.05, 0.05, 0.025], center_in_base=[0.45, 0, 0.10])),
+        OrganDef(
             "tube",
             Capsule(
                 radius=0.01,
@@ -89,7 +90,7 @@ def test_judge_distances_match_analytic_values(description):
                 R_base_shape=quarter_turn_y,
             ),
         ),
-        OrganSpec("egg", Ellipsoid(radii=[0.02, 0.02, 0.02], center_in_base=[0.52, 0, 0.40])),
+        OrganDef("egg", Ellipsoid(radii=[0.02, 0.02, 0.02], center_in_base=[0.52, 0, 0.40])),
     )
     scene = _scene(description, organs)
     np.testing.assert_allclose(scene.tip_position(), [0.45, 0.0, 0.12], atol=1e-12)
@@ -105,7 +106,7 @@ def test_judge_distances_match_analytic_values(description):
 
 
 def test_pair_judge_counts_a_contact_event_and_its_time(description):
-    organs = (OrganSpec("ball", Sphere(radius=0.01, center_in_base=[0.45, 0.0, 0.09])),)
+    organs = (OrganDef("ball", Sphere(radius=0.01, center_in_base=[0.45, 0.0, 0.09])),)
     scene = _scene(description, organs, actuation="kinematic")  # exact joint integration
     robot = RobotModel(description)
     odometer = CapsuleOdometer(scene)
@@ -130,7 +131,7 @@ def test_pair_judge_counts_a_contact_event_and_its_time(description):
 def test_sparse_judge_matches_brute_force(description):
     rng = np.random.default_rng(3)
     organs = tuple(
-        OrganSpec(
+        OrganDef(
             f"box{i}",
             Box(
                 half_extents=rng.uniform(0.02, 0.035, 3),
@@ -179,7 +180,7 @@ def test_sparse_judge_matches_brute_force(description):
 def test_scene_rejects_bad_config(description):
     with pytest.raises(SimulationError, match="actuation"):
         SceneConfig(organs=(), trocar_in_base=np.zeros(3), actuation="teleport")
-    organ = OrganSpec("a", Sphere(radius=0.01))
+    organ = OrganDef("a", Sphere(radius=0.01))
     with pytest.raises(SimulationError, match="unique"):
         SceneConfig(organs=(organ, organ), trocar_in_base=np.zeros(3))
     scene = _scene(description, ())

@@ -16,6 +16,7 @@ from vfix.geometry import (
     ConvexMesh,
     Ellipsoid,
     Sphere,
+    quaternion_from_rotation,
     rotation_from_quaternion,
 )
 
@@ -177,3 +178,22 @@ def test_shapes_are_frozen_and_copy_their_inputs():
         box.half_extents[0] = 1.0
     mesh = ConvexMesh(np.vstack([SIGNS, [[0.0, 0.0, 0.0]]]))
     assert len(mesh.vertices) == 8  # interior vertex dropped
+
+
+def test_quaternion_from_rotation_inverts_rotation_from_quaternion():
+    import mujoco
+
+    rng = np.random.default_rng(5)
+    qs = rng.normal(size=(500, 4))
+    qs = np.vstack([qs, np.eye(4), -np.eye(4), [[0.0, 1, 1, 0], [1e-9, 0, 0, 1]]])
+    for q in qs:
+        q = q / np.linalg.norm(q)
+        q = -q if q[0] < 0 else q
+        R = rotation_from_quaternion(q)
+        back = quaternion_from_rotation(R)
+        assert np.allclose(rotation_from_quaternion(back), R, atol=1e-12)
+        ref = np.zeros(4)  # MuJoCo's own conversion as the independent check
+        mujoco.mju_mat2Quat(ref, R.ravel())
+        ref = -ref if ref[0] < 0 else ref
+        if abs(q[0]) > 1e-6:  # away from w = 0 the sign convention makes it unique
+            assert np.allclose(back, ref, atol=1e-9)

@@ -4,30 +4,26 @@ Data flow: marked points -> :class:`Fixture` (merged key points, inflated convex
 :class:`FixtureSet` -> :class:`DistanceEngine` (capsules of the arm vs fixtures) ->
 a controller (:class:`APFController`, :class:`QPFilter`, :class:`PlacoController`) ->
 joint velocities and a master force; :func:`run_episode` closes the loop in MuJoCo.
+
+``import vfix`` is light: each name below loads its subpackage on first use (PEP 562),
+so fixtures, distances and the robot model never pull in MuJoCo, placo or matplotlib.
 """
 
+from __future__ import annotations
+
+import importlib
+import os
+from typing import Any
+
 from vfix import errors
-from vfix.control import (
-    CONTROLLER_NAMES,
-    APFController,
-    APFParams,
-    ControlDiagnostics,
-    Controller,
-    ControlOutput,
-    ControlStatus,
-    PlacoController,
-    PlacoParams,
-    QPFilter,
-    QPFilterParams,
-    make_controller,
-)
-from vfix.distance import ClosestPairs, DistanceEngine
 from vfix.errors import (
     DegenerateHullError,
     DuplicateFixtureError,
     FixtureError,
     FixtureFileError,
     InvalidInputError,
+    InvalidStartError,
+    MarkingError,
     NoSolutionFound,
     RobotModelError,
     ScenarioError,
@@ -36,22 +32,63 @@ from vfix.errors import (
     UnknownFixtureError,
     VfixError,
 )
-from vfix.fixtures import CoverageReport, Fixture, FixtureSet, coverage, merge_points
-from vfix.fixtures.marking import MarkedPoints, simulate_marking
-from vfix.geometry import Box, Capsule, ConvexHull, ConvexMesh, Ellipsoid, Sphere
-from vfix.robot import (
-    CapsuleSpec,
-    RobotDescription,
-    RobotModel,
-    panda_lap_description,
-    solve_tip_ik,
-)
-from vfix.scenarios import load_scenario, shipped_scenarios
-from vfix.sim import compute_metrics, run_episode
 
 __version__ = "0.1.0"
 
-__all__ = [
+# Offscreen rendering on machines without a display: MuJoCo reads this when it is first
+# imported, which may be before vfix.sim is (a user's script, a test).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+#: Public name -> the module that defines it, imported when the name is first used.
+_LAZY = {
+    **dict.fromkeys(
+        (
+            "CONTROLLER_NAMES",
+            "APFController",
+            "APFParams",
+            "ControlDiagnostics",
+            "Controller",
+            "ControlOutput",
+            "ControlStatus",
+            "PlacoController",
+            "PlacoParams",
+            "QPFilter",
+            "QPFilterParams",
+            "make_controller",
+        ),
+        "vfix.control",
+    ),
+    **dict.fromkeys(("ClosestPairs", "DistanceEngine"), "vfix.distance"),
+    **dict.fromkeys(
+        ("CoverageReport", "Fixture", "FixtureSet", "coverage", "merge_points"), "vfix.fixtures"
+    ),
+    **dict.fromkeys(("MarkedPoints", "simulate_marking"), "vfix.fixtures.marking"),
+    **dict.fromkeys(
+        ("Box", "Capsule", "ConvexHull", "ConvexMesh", "Ellipsoid", "Sphere"), "vfix.geometry"
+    ),
+    **dict.fromkeys(
+        ("CapsuleSpec", "RobotDescription", "RobotModel", "panda_lap_description", "solve_tip_ik"),
+        "vfix.robot",
+    ),
+    **dict.fromkeys(("load_scenario", "shipped_scenarios"), "vfix.scenarios"),
+    **dict.fromkeys(("compute_metrics", "run_episode"), "vfix.sim"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'vfix' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
+
+__all__ = [  # constants first, then by name
     "CONTROLLER_NAMES",
     "APFController",
     "APFParams",
@@ -75,7 +112,9 @@ __all__ = [
     "FixtureFileError",
     "FixtureSet",
     "InvalidInputError",
+    "InvalidStartError",
     "MarkedPoints",
+    "MarkingError",
     "NoSolutionFound",
     "PlacoController",
     "PlacoParams",

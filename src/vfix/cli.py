@@ -87,8 +87,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
 def load_comparison(name: str):
     """The module of ``comparisons/<name>.py`` (a source checkout's experiment script).
 
-    Registered in ``sys.modules`` under ``name``: its dataclasses and the functions its
-    worker processes run are looked up there by name.
+    Registered in ``sys.modules`` under ``name``, with ``comparisons/`` on ``sys.path``:
+    its dataclasses and the functions its worker processes run are looked up by name
+    (a spawned worker imports the script again from there).
 
     Raises:
         VfixError: No such script (``vfix compare`` needs the repository's comparisons/).
@@ -103,6 +104,8 @@ def load_comparison(name: str):
         )
     if name in sys.modules and getattr(sys.modules[name], "__file__", None) == str(path):
         return sys.modules[name]
+    if str(path.parent) not in sys.path:
+        sys.path.insert(0, str(path.parent))
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module

@@ -10,6 +10,7 @@ from vfix.geometry.shapes import (
     Ellipsoid,
     Shape,
     Sphere,
+    quaternion_from_rotation,
     rotation_from_quaternion,
 )
 
@@ -21,5 +22,6 @@ __all__ = [
     "Ellipsoid",
     "Shape",
     "Sphere",
+    "quaternion_from_rotation",
     "rotation_from_quaternion",
 ]

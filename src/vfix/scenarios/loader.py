@@ -25,9 +25,9 @@ from vfix.geometry.shapes import (
     rotation_from_quaternion,
 )
 from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solve_tip_ik
+from vfix.scenarios.operator_spec import Goal, OperatorParams
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
 from vfix.scenarios.toml_table import NUMBER, TomlTable
-from vfix.sim.operator import Goal, OperatorParams
 
 #: Per shape: its size keys (TOML key -> shape constructor argument).
 SHAPE_KEYS: dict[str, dict[str, str]] = {

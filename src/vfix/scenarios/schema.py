@@ -17,7 +17,7 @@ import numpy as np
 from vfix.errors import ScenarioError
 from vfix.geometry.shapes import Shape
 from vfix.robot import RobotDescription
-from vfix.sim.operator import Goal, OperatorParams
+from vfix.scenarios.operator_spec import Goal, OperatorParams
 
 FIXTURE_SOURCES = ("marking", "surface", "points")
 ACTUATIONS = ("servo", "kinematic")

@@ -15,13 +15,20 @@ import math
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from vfix.errors import InvalidInputError
-from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Shape, Sphere
+from vfix.geometry.shapes import (
+    Box,
+    Capsule,
+    ConvexMesh,
+    Ellipsoid,
+    Shape,
+    Sphere,
+    quaternion_from_rotation,
+)
+from vfix.scenarios.operator_spec import OperatorParams
 from vfix.scenarios.schema import FixtureDef, Scenario, SimDef
-from vfix.sim.operator import OperatorParams
 
 
 def _value(x: Any) -> str:
@@ -48,8 +55,7 @@ def _table(header: str, items: dict[str, Any]) -> list[str]:
 
 
 def _shape_keys(shape: Shape) -> dict[str, Any]:
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(shape.R_base_shape).ravel())
+    quat = quaternion_from_rotation(shape.R_base_shape)
     keys: dict[str, Any] = {"center_m": shape.center_in_base, "quat_wxyz": quat}
     if isinstance(shape, Box):
         return {"shape": "box", **keys, "half_extents_m": shape.half_extents}

@@ -5,11 +5,6 @@ controller; :func:`write_metrics`, :func:`plot_episode` and :func:`save_png` tur
 result into ``metrics.json``, plots and renders.
 """
 
-import os
-
-# Offscreen rendering on machines without a display: MuJoCo reads this at import.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from vfix.sim.episode import build_scene, run_episode
 from vfix.sim.judge import CapsuleOdometer, JudgeReport, PairJudge
 from vfix.sim.marking_phase import build_fixture, run_marking_phase
@@ -18,7 +13,7 @@ from vfix.sim.operator import Goal, Operator, OperatorParams
 from vfix.sim.plots import plot_distance, plot_episode, plot_force, plot_trajectory
 from vfix.sim.render import render_image, save_png
 from vfix.sim.results import STATUS_NAMES, EpisodeLog, EpisodeResult, MarkingSummary
-from vfix.sim.scene import OrganSpec, Scene, SceneConfig
+from vfix.sim.scene import OrganDef, Scene, SceneConfig
 from vfix.sim.scene_spec import build_spec
 
 __all__ = [
@@ -32,7 +27,7 @@ __all__ = [
     "MarkingSummary",
     "Operator",
     "OperatorParams",
-    "OrganSpec",
+    "OrganDef",
     "PairJudge",
     "Scene",
     "SceneConfig",

@@ -7,9 +7,9 @@ worker). Outcomes come back in job order (``Pool.imap``), whatever the number of
 processes. An episode is deterministic for its seed, its timing metrics
 (:data:`TIMING_METRICS`) aside, up to the caveat below.
 
-The pool forks (``multiprocessing.get_context("fork")``): ``post`` functions defined in a
-script loaded by path (``vfix compare``) exist in the children only because they inherit
-the parent's modules.
+The pool spawns its workers (a forked worker inherits the parent's OpenGL context if it
+rendered before, and hung rendering): ``post`` functions must be importable by module
+name in a fresh interpreter (``vfix compare`` puts ``comparisons/`` on ``sys.path``).
 
 Every shipped controller is bit-exact for its seed, in any process (the QP filter's
 default solver is daqp). With ``solver="proxsuite"`` it is not: proxsuite 0.8.0's answer
@@ -131,7 +131,9 @@ def run_batch(
                 outcomes.append(run_job(job))
                 bar.update()
         else:
-            ctx = multiprocessing.get_context("fork")
+            # spawn, not fork: a forked worker inherits the parent's OpenGL (EGL) context
+            # if it rendered before, and hung rendering in the test suite.
+            ctx = multiprocessing.get_context("spawn")
             with ctx.Pool(min(processes, len(jobs))) as pool:
                 # chunksize 1: episodes take seconds, and a bar that moves per episode.
                 for outcome in pool.imap(run_job, jobs, chunksize=1):

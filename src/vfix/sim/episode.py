@@ -10,6 +10,7 @@ dynamics under the haptic force.
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import time
 from pathlib import Path
@@ -21,13 +22,13 @@ from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
 from vfix.control.registry import CONTROLLER_NAMES, make_controller
 from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
-from vfix.fixtures import Fixture, FixtureSet
+from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
 from vfix.sim.judge import CapsuleOdometer, PairJudge
-from vfix.sim.marking_phase import build_fixture, fixture_seed, run_marking_phase
+from vfix.sim.marking_phase import BuiltFixture, build_fixture, fixture_seed, run_marking_phase
 from vfix.sim.operator import Operator
 from vfix.sim.results import EpisodeLog, EpisodeResult
-from vfix.sim.scene import OrganSpec, Scene, SceneConfig
+from vfix.sim.scene import Scene, SceneConfig
 
 if TYPE_CHECKING:
     from vfix.scenarios.schema import Scenario
@@ -41,25 +42,22 @@ THRESHOLD_FIELDS = ("threshold_m", "activation_distance_m")
 
 def build_scene(
     scenario: Scenario, robot: RobotModel, seed: int
-) -> tuple[Scene, dict[str, Fixture], dict[str, np.ndarray | None]]:
+) -> tuple[Scene, dict[str, BuiltFixture]]:
     """Build every fixture of ``scenario`` and the scene that holds them all.
 
     Returns:
-        The compiled scene (arm at rest at ``home_q``), fixture name -> fixture (every
-        fixture, hidden until shown), fixture name -> mark configurations (N, nq) [rad]
-        in visiting order (None when not marked).
+        The compiled scene (arm at rest at ``home_q``) and fixture name -> the built
+        fixture (every fixture, hidden until shown; its marks in visiting order).
     """
-    built = [
-        build_fixture(scenario, robot, f, fixture_seed(seed, i))
+    built = {
+        f.name: build_fixture(scenario, robot, f, fixture_seed(seed, i))
         for i, f in enumerate(scenario.fixtures)
-    ]
-    fixtures = {f.name: fx for f, (fx, _) in zip(scenario.fixtures, built, strict=True)}
-    marks = {f.name: qs for f, (_, qs) in zip(scenario.fixtures, built, strict=True)}
+    }
     sim = scenario.sim
     config = SceneConfig(
-        organs=tuple(OrganSpec(o.name, o.shape, o.protected, o.rgba) for o in scenario.organs),
+        organs=scenario.organs,
         trocar_in_base=scenario.trocar_in_base,
-        fixtures=tuple(fixtures.values()),
+        fixtures=tuple(b.fixture for b in built.values()),
         actuation=sim.actuation,
         kp_nm_per_rad=sim.kp_nm_per_rad,
         kv_nms_per_rad=sim.kv_nms_per_rad,
@@ -69,7 +67,7 @@ def build_scene(
     )
     scene = Scene(scenario.robot, config)
     scene.set_q(scenario.home_q)
-    return scene, fixtures, marks
+    return scene, built
 
 
 class _Runner:
@@ -78,7 +76,10 @@ class _Runner:
     def __init__(self, scenario: Scenario, controller_name: str, seed: int) -> None:
         self.scenario, self.seed = scenario, seed
         self.robot = RobotModel(scenario.robot)
-        self.scene, self.fixtures, self.marks = build_scene(scenario, self.robot, seed)
+        self.scene, built = build_scene(scenario, self.robot, seed)
+        self.fixtures = {name: b.fixture for name, b in built.items()}
+        self.marks = {name: b.mark_qs for name, b in built.items()}
+        self.skipped = {name: b.skipped for name, b in built.items() if b.skipped}
         sim = scenario.sim
         self.scene.set_q(scenario.home_q)
         self.odometer = CapsuleOdometer(self.scene)
@@ -302,7 +303,7 @@ def run_episode(
         log=log,
         judge=runner.organ_judge.report(),
         fixture_judge=runner.fixture_judge.report(),
-        marking=marking,
+        marking=dataclasses.replace(marking, skipped_marks=runner.skipped),
         fixtures=tuple(runner.fixture_set),
         fixture_events=events,
         wall_time_s=wall,

@@ -12,6 +12,7 @@ instrument touches the organ on purpose) are reported apart from the task's.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -39,11 +40,26 @@ def fixture_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
 
 
+@dataclass(frozen=True)
+class BuiltFixture:
+    """A fixture of a scenario, built.
+
+    Attributes:
+        fixture: The fixture.
+        mark_qs: (N, nq) the mark configurations in visiting order (key position after
+            key position) [rad], or None when it was not marked.
+        skipped: What marking skipped (:meth:`MarkedPoints.skipped_summary`), or "".
+    """
+
+    fixture: Fixture
+    mark_qs: np.ndarray | None
+    skipped: str = ""
+
+
 def build_fixture(
     scenario: Scenario, robot: RobotModel, fdef: FixtureDef, seed: int
-) -> tuple[Fixture, np.ndarray | None]:
-    """The fixture of ``fdef`` and, for marked ones, the (N, nq) mark configurations [rad]
-    in visiting order (key position after key position), else None.
+) -> BuiltFixture:
+    """The fixture of ``fdef``, with its marks and what marking skipped when marked.
 
     Raises:
         ScenarioError: The points do not span a hull.
@@ -92,7 +108,7 @@ def build_fixture(
         raise ScenarioError(f"scenario {scenario.name!r}: {e}") from e
     if marked is not None:
         _check_coverage(scenario, fdef, fixture, marked, seed)
-    return fixture, qs
+    return BuiltFixture(fixture, qs, "" if marked is None else marked.skipped_summary())
 
 
 _MARKING_HINT = (

@@ -74,6 +74,7 @@ class EpisodeMetrics:
     marking_points: int
     marking_contacts: int
     marking_max_rcm_error_m: float
+    marking_skipped: dict[str, str]
 
     def to_dict(self) -> dict:
         """JSON-ready dict (non-finite floats become None)."""
@@ -219,6 +220,7 @@ def compute_metrics(result: EpisodeResult) -> EpisodeMetrics:
         marking_points=marking.marked_points,
         marking_contacts=0 if marking.judge is None else marking.judge.collisions,
         marking_max_rcm_error_m=marking.max_rcm_error_m,
+        marking_skipped=dict(marking.skipped_marks),
     )
 
 

@@ -25,95 +25,13 @@ hand back, the intent spring pulls it in again. Everything random comes from ``s
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 
 import numpy as np
 
 from vfix.errors import InvalidInputError
+from vfix.scenarios.operator_spec import Goal, OperatorParams
 
-MODES = ("position", "velocity")
-
-
-@dataclass(frozen=True)
-class Goal:
-    """Where the surgeon wants the tip, and when.
-
-    Attributes:
-        position_m: Tip goal in the base frame [m], (3,).
-        t_s: Time at which the intent set point arrives there [s] (task clock).
-    """
-
-    position_m: np.ndarray
-    t_s: float
-
-    def __post_init__(self) -> None:
-        try:
-            p = np.array(self.position_m, dtype=float)
-        except (TypeError, ValueError):
-            p = np.empty(0)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise InvalidInputError(
-                f"goal position_m must be 3 finite numbers [m], got {self.position_m!r}"
-            )
-        if not (_is_real(self.t_s) and np.isfinite(self.t_s) and self.t_s >= 0):
-            raise InvalidInputError(f"goal t_s must be >= 0 [s], got {self.t_s!r}")
-        p.setflags(write=False)
-        object.__setattr__(self, "position_m", p)
-        object.__setattr__(self, "t_s", float(self.t_s))
-
-
-@dataclass(frozen=True)
-class OperatorParams:
-    """Hand and teleoperation parameters.
-
-    Attributes:
-        mass_kg: Hand (plus master handle) mass [kg].
-        damping_ns_per_m: Hand damping [N s/m].
-        stiffness_n_per_m: Intent spring toward the set point [N/m].
-        motion_scale: Tip displacement per hand displacement (sigma).
-        tracking_gain_per_s: Position-mode gain k_t [1/s].
-        max_speed_m_s: Clamp of the commanded tip speed [m/s].
-        force_gain: Haptic force on the hand per newton the controller renders.
-        tremor_amplitude_m: Tremor amplitude on the tip reference [m] (0: none).
-        tremor_frequency_hz: Tremor frequency [Hz].
-        noise_force_n: Standard deviation of white force noise on the hand [N].
-        mode: ``"position"`` or ``"velocity"`` (see the module docstring).
-    """
-
-    mass_kg: float = 0.5
-    damping_ns_per_m: float = 8.0
-    stiffness_n_per_m: float = 60.0
-    motion_scale: float = 1.0
-    tracking_gain_per_s: float = 10.0
-    max_speed_m_s: float = 0.15
-    force_gain: float = 1.0
-    tremor_amplitude_m: float = 0.0
-    tremor_frequency_hz: float = 10.0
-    noise_force_n: float = 0.0
-    mode: str = "position"
-
-    def __post_init__(self) -> None:
-        for name in (
-            "mass_kg",
-            "stiffness_n_per_m",
-            "motion_scale",
-            "tracking_gain_per_s",
-            "max_speed_m_s",
-            "tremor_frequency_hz",
-        ):
-            value = getattr(self, name)
-            if not (_is_real(value) and np.isfinite(value) and value > 0):
-                raise InvalidInputError(f"operator {name} must be > 0, got {value!r}")
-        for name in ("damping_ns_per_m", "force_gain", "tremor_amplitude_m", "noise_force_n"):
-            value = getattr(self, name)
-            if not (_is_real(value) and np.isfinite(value) and value >= 0):
-                raise InvalidInputError(f"operator {name} must be >= 0, got {value!r}")
-        if self.mode not in MODES:
-            raise InvalidInputError(f"operator mode must be one of {MODES}, got {self.mode!r}")
-
-
-def _is_real(value: object) -> bool:
-    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+__all__ = ["Goal", "Operator", "OperatorParams"]  # the specs live with the scenario schema
 
 
 def _min_jerk(tau: float) -> float:

@@ -66,6 +66,9 @@ class MarkingSummary:
         marked_points: Number of marks visited.
         unintended_contacts: What touched an organ other than the instrument on the organ
             it marked (MuJoCo's distances), e.g. ``"link7 touched liver (2.1 mm deep)"``.
+        skipped_marks: Fixture name -> what marking skipped
+            (:meth:`~vfix.fixtures.marking.MarkedPoints.skipped_summary`), for the
+            fixtures with skipped targets.
     """
 
     duration_s: float
@@ -74,6 +77,7 @@ class MarkingSummary:
     max_rcm_error_m: float
     marked_points: int
     unintended_contacts: tuple[str, ...] = ()
+    skipped_marks: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,10 @@ import numpy as np
 
 from vfix.errors import SimulationError
 from vfix.robot import RobotDescription
-from vfix.sim.scene_spec import FIXTURE_RGBA, OrganSpec, SceneConfig, build_spec
+from vfix.scenarios.schema import OrganDef
+from vfix.sim.scene_spec import FIXTURE_RGBA, SceneConfig, build_spec
 
-__all__ = ["OrganSpec", "Scene", "SceneConfig"]
+__all__ = ["OrganDef", "Scene", "SceneConfig"]
 
 
 class Scene:

@@ -36,10 +36,11 @@ import numpy as np
 
 from vfix.errors import SimulationError
 from vfix.fixtures import Fixture
-from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Shape, Sphere
+from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Sphere
 from vfix.robot import RobotDescription
+from vfix.scenarios.schema import ACTUATIONS, OrganDef, SimDef
 
-ACTUATIONS = ("servo", "kinematic")
+_SIM = SimDef()  # the scenario schema's defaults are the scene's
 PROTECTED_RGBA = (0.35, 0.75, 0.35, 1.0)
 FREE_RGBA = (0.85, 0.2, 0.2, 1.0)
 FIXTURE_RGBA = (0.2, 0.5, 1.0, 0.3)
@@ -47,28 +48,12 @@ _BOX_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-
 
 
 @dataclass(frozen=True)
-class OrganSpec:
-    """An organ placed in the scene.
-
-    Attributes:
-        name: Unique name (the MuJoCo geom is ``organ/<name>``).
-        shape: The shape with its pose in the base frame.
-        protected: The judge counts collisions with protected organs only.
-        rgba: Colour; default green when protected, red otherwise.
-    """
-
-    name: str
-    shape: Shape
-    protected: bool = True
-    rgba: tuple[float, float, float, float] | None = None
-
-
-@dataclass(frozen=True)
 class SceneConfig:
     """Everything in the scene besides the robot.
 
     Attributes:
-        organs: Organs with their poses.
+        organs: Organs with their poses (the MuJoCo geom of each is ``organ/<name>``;
+            colour by default green when protected, red otherwise).
         trocar_in_base: RCM point [m], (3,).
         fixtures: Every fixture the episode may show (pre-allocated, hidden at start).
         actuation: ``"servo"`` or ``"kinematic"`` (see the module docstring).
@@ -81,15 +66,15 @@ class SceneConfig:
         camera_lookat_m: Point the cameras look at [m] (default: 0.15 m below the trocar).
     """
 
-    organs: tuple[OrganSpec, ...]
+    organs: tuple[OrganDef, ...]
     trocar_in_base: np.ndarray
     fixtures: tuple[Fixture, ...] = ()
-    actuation: str = "servo"
-    kp_nm_per_rad: float = 10000.0
-    kv_nms_per_rad: float = 300.0
-    armature_kgm2: float = 0.1
+    actuation: str = _SIM.actuation
+    kp_nm_per_rad: float = _SIM.kp_nm_per_rad
+    kv_nms_per_rad: float = _SIM.kv_nms_per_rad
+    armature_kgm2: float = _SIM.armature_kgm2
     timestep_s: float = 1e-3
-    body_wall: bool = True
+    body_wall: bool = _SIM.body_wall
     wall_half_size_m: float = 0.2
     wall_hole_half_m: float = 0.015
     floor_z_m: float = -0.02
@@ -141,7 +126,7 @@ def _add_mesh_geom(spec, body, name: str, vertices: np.ndarray, faces=None) -> o
     return geom
 
 
-def _add_organ(spec, organ: OrganSpec) -> None:
+def _add_organ(spec, organ: OrganDef) -> None:
     s = organ.shape
     body = spec.worldbody.add_body()
     body.name = f"organ_body/{organ.name}"

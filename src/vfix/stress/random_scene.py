@@ -224,7 +224,7 @@ def random_scene(seed: int, *, duration_s: float = 2.5) -> StressScene:
         )  # fmt: skip
         try:
             built = [
-                build_fixture(scenario, ws.robot, f, fixture_seed(seed, i))[0]
+                build_fixture(scenario, ws.robot, f, fixture_seed(seed, i)).fixture
                 for i, f in enumerate(fdefs)
             ]
         except VfixError:  # a degenerate hull from unlucky marks: draw again
