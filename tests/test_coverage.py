@@ -29,9 +29,23 @@ def test_fixture_marked_at_the_corners_covers_the_organ(caplog):
     fx = Fixture.from_points(_marks_at_corners(ORGAN), merge_radius=0.005, name="box")
     with caplog.at_level(logging.WARNING, logger="vfix"):
         report = coverage(fx, ORGAN, n_samples=1500, seed=1)
-    assert report == CoverageReport(fraction_inside=1.0, n_samples=1508, worst_outside_m=0.0)
+    # 1500 surface samples and the box's 8 corners (which make the check exact).
+    assert report == CoverageReport(fraction_inside=1.0, n_samples=1500 + 8, worst_outside_m=0.0)
     assert report.complete
     assert not caplog.records
+
+
+def test_the_corners_make_the_box_check_exact():
+    """A hull that misses one corner of the box by 1 mm is caught, however few surface
+    samples fall there: the corner itself is tested."""
+    corners = ORGAN.to_base(SIGNS * ORGAN.half_extents)
+    centre = ORGAN.center_in_base
+    short = corners.copy()
+    short[0] += 0.001 * (centre - short[0]) / np.linalg.norm(centre - short[0])
+    hull = ConvexHull.from_points(short)
+    report = coverage(hull, ORGAN, n_samples=1, seed=0)
+    assert not report.complete
+    assert report.worst_outside_m == pytest.approx(0.001, rel=0.05)
 
 
 def test_partial_coverage_reports_and_warns(caplog):

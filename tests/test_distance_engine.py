@@ -13,7 +13,7 @@ import pytest
 
 from vfix.bench import run_distance_bench
 from vfix.distance import BACKENDS, ClosestPairs, DistanceEngine, FeatureType
-from vfix.errors import InvalidInputError, UnknownBackendError, VfixError
+from vfix.errors import InvalidInputError, UnknownBackendError
 from vfix.fixtures import Fixture, FixtureSet
 from vfix.geometry.convex_hull import ConvexHull
 
@@ -243,7 +243,8 @@ def test_bad_inputs_raise_typed_errors() -> None:
         for s, r in bad:
             with pytest.raises(InvalidInputError) as err:
                 eng.query(s, r)
-            assert isinstance(err.value, VfixError | ValueError)
+            # The message says which argument was wrong.
+            assert "segments" in str(err.value) or "radii" in str(err.value), err.value
         # int, list and non-contiguous inputs are converted, not rejected
         res = eng.query(np.zeros((1, 2, 3), dtype=int).tolist(), [0])
         assert res.distance.shape == (1, 1)

@@ -204,7 +204,9 @@ def test_a_solver_that_stops_early_or_never_converges_falls_back_safely(robot, n
 
 
 @pytest.mark.parametrize("name", [n for n in SOLVERS if n.startswith("qp")])
-def test_a_qpsolvers_backend_that_fails_holds(robot, name) -> None:
+def test_a_qpsolvers_backend_without_a_solution_holds_as_not_converged(robot, name) -> None:
+    """quadprog on the pinch (an infeasible problem): qpsolvers returns no solution and
+    no reason, so the filter stops with ``HOLD_SOLVER``, not ``HOLD_INFEASIBLE``."""
     c = controller(name, robot, pinch(robot), solver="quadprog", safety_distance_m=0.03,
                    activation_distance_m=0.05)  # fmt: skip
     # qpsolvers does not say why a solve failed: reported as "did not converge".

@@ -90,20 +90,25 @@ def test_every_command_satisfies_the_constraints(robot, below_tip, solver) -> No
 
 
 def _tip_descends_into(robot, fixtures, steps, params=None):
+    """Push the tip down at 0.1 m/s for ``steps`` cycles: (final q, worst RCM error [m],
+    the smallest capsule-fixture distance of each cycle (steps,) [m])."""
     qp = QPFilter(robot, fixtures, robot.description.trocar_in_base, params=params)
     q = robot.home_q.copy()
-    worst_rcm, min_d = 0.0, np.inf
-    for _ in range(steps):
+    worst_rcm, distances = 0.0, np.empty(steps)
+    for k in range(steps):
         out = qp.step(q, np.array([0.0, 0.0, -0.1]), DT)
         q = q + out.qdot * DT
         worst_rcm = max(worst_rcm, out.diagnostics.rcm_error_m)
-        min_d = min(min_d, out.diagnostics.min_distance_m)
-    return q, worst_rcm, min_d
+        distances[k] = out.diagnostics.min_distance_m
+    return q, worst_rcm, distances
 
 
 def test_pushing_into_a_fixture_stops_at_the_safety_distance(robot, below_tip) -> None:
-    _, worst_rcm, min_d = _tip_descends_into(robot, below_tip, 1500)
-    assert min_d > 0.0  # never touches: the damper converges to d_s = 1 mm
+    _, worst_rcm, d = _tip_descends_into(robot, below_tip, 1500)
+    d_s = QPFilterParams().safety_distance_m
+    assert d.min() >= d_s - 1e-6  # never closer than d_s = 1 mm
+    assert abs(d[-1] - d_s) < 1e-4  # and it stops there, not anywhere short of it
+    assert np.ptp(d[-100:]) < 1e-5  # at rest for the last 0.1 s, still pushed
     assert worst_rcm < 1e-3
 
 
@@ -124,7 +129,7 @@ def test_started_inside_a_fixture_the_command_increases_the_distance(robot) -> N
     assert out.diagnostics.min_distance_m > d0
 
 
-def test_a_forced_infeasible_case_holds_and_names_the_rows(robot) -> None:
+def test_a_forced_infeasible_case_stops_and_names_every_row_of_its_problem(robot) -> None:
     robot.update(robot.home_q)
     tip = robot.tip_position()
     # Two slabs 2 cm apart pinch the shaft; with d_s = 3 cm both rows demand to move away.
@@ -136,7 +141,8 @@ def test_a_forced_infeasible_case_holds_and_names_the_rows(robot) -> None:
     assert out.status is ControlStatus.HOLD_INFEASIBLE
     assert np.all(out.qdot == 0.0)
     rows = out.diagnostics.conflicting_rows
-    assert any("left" in r for r in rows) and any("right" in r for r in rows)
+    assert rows == qp.row_labels + ("rcm_x", "rcm_y")  # the problem's rows, in row order
+    assert {"distance[shaft,left]", "distance[shaft,right]"} <= set(rows)
 
 
 def test_bad_input_holds_and_bad_construction_raises(robot, below_tip) -> None:
@@ -165,7 +171,8 @@ def test_bad_input_holds_and_bad_construction_raises(robot, below_tip) -> None:
 
 def test_band_mode_keeps_the_rcm_inside_its_band(robot, below_tip) -> None:
     params = QPFilterParams(rcm_mode="band", rcm_band_m=0.5e-3)
-    _, worst_rcm, min_d = _tip_descends_into(robot, below_tip, 800, params=params)
+    _, worst_rcm, d = _tip_descends_into(robot, below_tip, 800, params=params)
+    min_d = d.min()
     assert worst_rcm <= np.sqrt(2) * 0.5e-3 + 1e-6  # the band bounds each lateral axis
     assert min_d > 0.0
 

@@ -2,9 +2,10 @@
 
 Call :meth:`RobotModel.update` once per control cycle; every query after it reads the
 cached kinematics of that configuration, evaluated by :mod:`vfix.robot.chain_kinematics`
-from Pinocchio's model (equal to Pinocchio's own to rounding, tested). All Jacobians are
-LOCAL_WORLD_ALIGNED: they map joint velocities [rad/s] to velocities of points expressed
-in the base frame [m/s].
+from Pinocchio's model (equal to Pinocchio's own to rounding, tested). The point and tip
+Jacobians are LOCAL_WORLD_ALIGNED: they map joint velocities [rad/s] to velocities of
+points expressed in the base frame [m/s]; :attr:`RobotModel.J_world` holds the joint
+Jacobians in Pinocchio's WORLD convention (spatial velocity at the base origin).
 """
 
 from __future__ import annotations
