@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+import pytest
+
 from vfix.cli import main
 from vfix.control import CONTROLLER_NAMES
 from vfix.scenarios import shipped_scenarios
@@ -71,3 +74,13 @@ def test_bad_scenario_file_is_a_clear_cli_error(tmp_path, capsys) -> None:
     assert main(["run", str(scenario), "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert "organs[0]" in err and "Traceback" not in err
+
+
+def test_bench_episode_reports_every_shipped_scenario(tmp_path) -> None:
+    out = tmp_path / "episode.json"
+    assert main(["bench", "episode", "--quick", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert set(result["scenarios"]) == {p.stem for p in shipped_scenarios()}
+    factors = [v["realtime_factor"] for v in result["scenarios"].values()]
+    assert result["realtime_factor_median"] == pytest.approx(float(np.median(factors)), abs=0.01)
+    assert all(f > 0 for f in factors)
