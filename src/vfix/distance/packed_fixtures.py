@@ -77,7 +77,7 @@ class PackedFixtures:
     def from_hulls(
         cls, hulls: Iterable[Any], names: Iterable[str], version: int = 0
     ) -> PackedFixtures:
-        """Pack ``ConvexHull`` objects (see docs/CONTRACTS.md) with the given names."""
+        """Pack ``ConvexHull`` objects (see docs/ARCHITECTURE.md) with the given names."""
         hulls, names = tuple(hulls), tuple(names)
         if len(hulls) != len(names):
             raise InvalidInputError(f"{len(hulls)} hulls but {len(names)} names.")

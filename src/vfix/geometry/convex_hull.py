@@ -102,7 +102,7 @@ def _orient_outward(v: FloatArray, tri: IntArray) -> IntArray:
 
 @dataclass(frozen=True, eq=False, repr=False)
 class ConvexHull:
-    """A closed convex triangle mesh with planes and adjacency (see docs/CONTRACTS.md).
+    """A closed convex triangle mesh with planes and adjacency (see docs/ARCHITECTURE.md).
 
     The region is :math:`\\{x : n_f \\cdot x \\le o_f \\; \\forall f\\}`. Build it with
     :meth:`from_points` (qhull) or :meth:`from_mesh` (given triangles, validated).
