@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from vfix._paths import shipped
 from vfix.errors import RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
 
-REPO_ROBOTS_DIR = Path(__file__).resolve().parents[3] / "robots"
+REPO_ROBOTS_DIR = shipped("robots")
 
 
 @dataclass(frozen=True)

@@ -4,11 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vfix.scenarios.loader import load_scenario, loads_scenario
+from vfix.scenarios.loader import SCENARIO_DIR, load_scenario, loads_scenario
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
-
-#: The repository folder holding the shipped scenario files.
-SCENARIO_DIR = Path(__file__).resolve().parents[3] / "scenarios"
 
 
 def shipped_scenarios() -> list[Path]:

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from vfix._paths import shipped
 from vfix.control.registry import CONTROLLER_NAMES, check_overrides
 from vfix.errors import InvalidInputError, RobotModelError, ScenarioError
 from vfix.geometry.shapes import (
@@ -28,6 +29,9 @@ from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solv
 from vfix.scenarios.operator_spec import Goal, OperatorParams
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
 from vfix.scenarios.toml_table import NUMBER, TomlTable
+
+#: The folder of the shipped scenario files (the checkout's, or the installed wheel's).
+SCENARIO_DIR = shipped("scenarios")
 
 #: Per shape: its size keys (TOML key -> shape constructor argument).
 SHAPE_KEYS: dict[str, dict[str, str]] = {
@@ -186,13 +190,15 @@ def _controller(t: TomlTable) -> tuple[float, dict[str, dict[str, Any]]]:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario file.
+    """Load and validate a scenario file, or a shipped scenario by name (``"paper_box"``).
 
     Raises:
         ScenarioError: Unreadable file, invalid TOML, unknown/missing key, bad value.
     """
     try:
         path = Path(path)
+        if not path.exists() and not path.suffix and (SCENARIO_DIR / f"{path}.toml").is_file():
+            path = SCENARIO_DIR / f"{path}.toml"
         text = path.read_text()
     except (OSError, TypeError, ValueError) as e:  # missing, a directory, not UTF-8, NUL
         raise ScenarioError(f"cannot read scenario {path}: {e}") from e
