@@ -63,20 +63,6 @@ class ControllerError(VfixError):
     """A controller could not be built or could not produce a command."""
 
 
-class NoSolutionFound(ControllerError):  # noqa: N818  (name follows pink/mink)
-    """The QP had no solution; carries the problem for inspection.
-
-    Attributes:
-        problem: The ``qpsolvers.Problem`` that failed, or ``None``.
-        status: The solver's status string.
-    """
-
-    def __init__(self, message: str, problem: object = None, status: str = "") -> None:
-        super().__init__(message)
-        self.problem = problem
-        self.status = status
-
-
 class ScenarioError(VfixError, ValueError):
     """A scenario file is malformed: names the key and what was expected."""
 
