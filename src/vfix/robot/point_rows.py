@@ -56,6 +56,17 @@ def capsule_axes(H, slot, p_from, p_to, out):  # pragma: no cover
     return out
 
 
+@njit(cache=True, inline="always")
+def _point_column(J_world, j, px, py, pz):  # pragma: no cover
+    r"""Column ``j`` of a point's Jacobian, :math:`v_j + \omega_j \times p` [m/s per rad/s]."""
+    w0, w1, w2 = J_world[3, j], J_world[4, j], J_world[5, j]
+    return (
+        J_world[0, j] + w1 * pz - w2 * py,
+        J_world[1, j] + w2 * px - w0 * pz,
+        J_world[2, j] + w0 * py - w1 * px,
+    )
+
+
 @njit(cache=True)
 def tip_rows(H_tip, J_world, support, linear, roll):  # pragma: no cover
     r"""The tip's linear Jacobian ``linear`` (3, n) [m/s per rad/s], :math:`J_v + J_\omega
@@ -64,11 +75,27 @@ def tip_rows(H_tip, J_world, support, linear, roll):  # pragma: no cover
     placement ``H_tip`` (4,4)."""
     px, py, pz = H_tip[0, 3], H_tip[1, 3], H_tip[2, 3]
     for j in range(J_world.shape[1]):
-        w0, w1, w2 = J_world[3, j], J_world[4, j], J_world[5, j]
-        linear[0, j] = (J_world[0, j] + w1 * pz - w2 * py) * support[j]
-        linear[1, j] = (J_world[1, j] + w2 * px - w0 * pz) * support[j]
-        linear[2, j] = (J_world[2, j] + w0 * py - w1 * px) * support[j]
-        roll[j] = H_tip[0, 2] * w0 + H_tip[1, 2] * w1 + H_tip[2, 2] * w2
+        vx, vy, vz = _point_column(J_world, j, px, py, pz)
+        linear[0, j], linear[1, j], linear[2, j] = vx * support[j], vy * support[j], vz * support[j]
+        roll[j] = (
+            H_tip[0, 2] * J_world[3, j] + H_tip[1, 2] * J_world[4, j] + H_tip[2, 2] * J_world[5, j]
+        )
+
+
+@njit(cache=True)
+def point_velocity(J_world, support, p, qdot):  # pragma: no cover
+    r"""Velocity [m/s] of the point ``p`` (3,) fixed to the link with joint mask
+    ``support`` (n,) under ``qdot`` (n,): :math:`\sum_j s_j (v_j + \omega_j \times p)\,
+    \dot q_j`."""
+    out = np.zeros(3)
+    for j in range(qdot.size):
+        if support[j] == 0.0:
+            continue
+        vx, vy, vz = _point_column(J_world, j, p[0], p[1], p[2])
+        out[0] += vx * qdot[j]
+        out[1] += vy * qdot[j]
+        out[2] += vz * qdot[j]
+    return out
 
 
 _IDENTITY = np.eye(3)

@@ -91,7 +91,7 @@ from numba import njit
 from vfix.control.constraints.base import ConstraintFamily, Cycle
 from vfix.control.constraints.braking import braked_upper, braking_speed
 from vfix.control.constraints.reach import null_space_reach, rcm_null_projector
-from vfix.robot.point_rows import normal_velocity_rows
+from vfix.robot.point_rows import normal_velocity_rows, point_velocity
 
 KIND_CLOSEST = 0  # the pair's closest points this cycle
 KIND_PLANE = 1  # a supporting plane kept after the closest feature switched
@@ -114,21 +114,6 @@ HARD_SHARE = 0.5
 #: A sliding-speed row slows the slide at this share of the row's budget at most (it is
 #: comfort, not safety: it must not compete with the distance rows for the rate limit).
 SLIDE_SHARE = 0.0
-
-
-@njit(cache=True)
-def _point_velocity(J_world, support, p, qdot):  # pragma: no cover  (compiled)
-    r"""Velocity [m/s] of the point ``p`` fixed to the link with joint mask ``support``
-    under ``qdot``: :math:`\sum_j s_j (v_j + \omega_j \times p)\, \dot q_j`."""
-    out = np.zeros(3)
-    for j in range(qdot.size):
-        if support[j] == 0.0:
-            continue
-        w0, w1, w2, qd = J_world[3, j], J_world[4, j], J_world[5, j], qdot[j]
-        out[0] += (J_world[0, j] + w1 * p[2] - w2 * p[1]) * qd
-        out[1] += (J_world[1, j] + w2 * p[0] - w0 * p[2]) * qd
-        out[2] += (J_world[2, j] + w0 * p[1] - w1 * p[0]) * qd
-    return out
 
 
 @njit(cache=True)
@@ -232,7 +217,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                 n_cand += 1
             if active and (ftype[s, m] == _EDGE or ftype[s, m] == _VERTEX) and d > 0.0:
                 # The witness point's velocity under the last command, less its approach.
-                t = _point_velocity(J_world, support[owner_of[s]], p_seg[s, m], qdot_prev)
+                t = point_velocity(J_world, support[owner_of[s]], p_seg[s, m], qdot_prev)
                 vn = t[0] * normal[s, m, 0] + t[1] * normal[s, m, 1] + t[2] * normal[s, m, 2]
                 for a in range(3):
                     t[a] -= vn * normal[s, m, a]
