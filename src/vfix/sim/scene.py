@@ -54,6 +54,8 @@ class Scene:
         self._trocar = self.trocar_in_base.tolist()
         self.nq = m.nq
         self.q_ref = np.zeros(m.nq)
+        self._qdot_cmd = np.zeros(m.nq)  # last command [rad/s], for the inertia feed-forward
+        self._accel_cmd = np.zeros(m.nq)
         self.kinematic = config.actuation == "kinematic"
 
     def set_q(self, q: np.ndarray) -> None:
@@ -61,6 +63,8 @@ class Scene:
         self.data.qpos[:] = q
         self.data.qvel[:] = 0.0
         self.q_ref[:] = q
+        self._qdot_cmd[:] = 0.0
+        self.data.qfrc_applied[:] = 0.0
         self.data.ctrl[:] = np.concatenate([q, np.zeros(self.nq)])
         mujoco.mj_forward(self.model, self.data)
 
@@ -76,13 +80,22 @@ class Scene:
         """Command joint velocities ``qdot`` [rad/s] and advance ``dt`` [s] (``mj_step2``).
 
         In servo mode ``dt`` must be the model's timestep; the servo reference integrates
-        ``q_ref += qdot dt`` and the velocity servo gets ``qdot`` as feed-forward.
+        ``q_ref += qdot dt``, the velocity servo gets ``qdot`` as feed-forward, and the
+        inertia feed-forward :math:`M(q)(\dot q_k - \dot q_{k-1})/dt` (joint torques, from
+        this cycle's mass matrix, armature included) supplies the commanded acceleration,
+        as a drive's torque feed-forward does. Without it the PD lags a constant
+        acceleration :math:`a` by :math:`M a / k_p`: at the rate limit that was ~1 mm at
+        the trocar, seen by the judge as RCM error the filter never commanded.
         """
         if self.kinematic:
             self.data.qpos[:] += qdot * dt
             self.data.qvel[:] = qdot
             self.data.time += dt
             return
+        np.subtract(qdot, self._qdot_cmd, out=self._accel_cmd)
+        self._accel_cmd /= dt
+        mujoco.mj_mulM(self.model, self.data, self.data.qfrc_applied, self._accel_cmd)
+        self._qdot_cmd[:] = qdot
         self.q_ref += qdot * dt
         self.data.ctrl[: self.nq] = self.q_ref
         self.data.ctrl[self.nq :] = qdot

@@ -8,8 +8,10 @@ Choices, and why:
 - **Actuation** ``"servo"``: per joint a position servo (``kp``) on an integrated reference
   ``q_ref`` plus a velocity servo (``kv``) on the commanded ``qdot``: the torque is
   :math:`k_p (q_{ref} - q) + k_v (\\dot q_{cmd} - \\dot q)`, a PD with velocity feed-forward,
-  so a ramp is tracked without steady lag. Joints get an armature (rotor inertia) and every
-  body gravity compensation, so the servos only fight inertia. ``"kinematic"``:
+  so a ramp is tracked without steady lag. Joints get an armature (rotor inertia), every
+  body gravity compensation, and :meth:`~vfix.sim.scene.Scene.end_cycle` adds the inertia
+  feed-forward :math:`M(q)\ddot q_{cmd}`, so the PD only corrects what the model
+  misses (velocity-dependent forces, integration). ``"kinematic"``:
   ``qpos += qdot dt`` exactly (no dynamics), for testing a controller without tracking error.
 - **No contact dynamics**: every geom has ``contype = conaffinity = 0`` and contacts are
   disabled. Organs are soft tissue to be *measured*, not obstacles that push the arm away;
