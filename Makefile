@@ -15,7 +15,7 @@ $(BIN)/python:
 
 # Reinstall when the dependency set changes.
 $(STAMP): pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev,cluster]"
 	touch $(STAMP)
 
 # Offscreen rendering needs an EGL/Mesa library from Debian.

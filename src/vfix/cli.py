@@ -46,7 +46,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from vfix.bench.episode_bench import run_episode_bench as run
     else:
         from vfix.bench.controller_bench import run_controller_bench as run
-    result = run(args.json, quick=args.quick)
+    options = {"profile": True} if args.profile else {}
+    if args.profile and args.what != "controller":
+        raise VfixError("--profile is an option of `vfix bench controller` only")
+    result = run(args.json, quick=args.quick, **options)
     if args.json is None:
         print(json.dumps(result, indent=2))
     return 0
@@ -119,8 +122,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     import inspect
     import time
 
+    from vfix.sim.batch import batches_on
+    from vfix.task_pool import TaskPool
+
     names = COMPARISONS if args.name == "all" else (args.name,)
     total = time.perf_counter()
+    pool = None if args.ray is None else TaskPool(args.workers, ray=args.ray)
     for name in names:
         module = load_comparison(name)
         out = None if args.out is None else (args.out / name if args.name == "all" else args.out)
@@ -131,9 +138,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             else:
                 print(f"vfix compare: {name} has no seeds option; --seeds ignored there")
         start = time.perf_counter()
-        result = module.main(out, **kwargs)
+        with batches_on(pool):
+            result = module.main(out, **kwargs)
         where = Path(next(iter(result["paths"].values()))).parent
         print(f"{name}: {time.perf_counter() - start:.1f} s, wrote {where}", flush=True)
+    if pool is not None:
+        pool.close()
     if len(names) > 1:
         print(f"all: {time.perf_counter() - total:.1f} s")
     return 0
@@ -179,9 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("what", choices=["distance", "controller", "episode"])
     p.add_argument("--json", default=None, help="write the results to this JSON file")
     p.add_argument("--quick", action="store_true", help="a short smoke run")
+    p.add_argument("--profile", action="store_true", help="controller: the QP step part by part")
     p.set_defaults(func=_cmd_bench)
 
     from vfix.stress.command import add_stress_parser  # the stress campaign's own module
+    from vfix.task_pool import add_ray_option
 
     add_stress_parser(sub)
 
@@ -197,6 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--seeds", type=int, default=None,
         help="number of seeds for the episode experiments (default 10)",
     )  # fmt: skip
+    p.add_argument("--workers", type=int, default=2, help="CPUs of a local Ray (with --ray)")
+    add_ray_option(p)
     p.set_defaults(func=_cmd_compare)
     return parser
 

@@ -75,3 +75,7 @@ class InvalidStartError(SimulationError):
     """The task would start from a state no result can be valid from: an arm capsule
     inside a protected organ or a fixture, the shaft off the trocar, a joint beyond its
     limits. Names the pair or joint and the numbers."""
+
+
+class WorkerLostError(VfixError):
+    """A task's worker process died more often than the pool retries it."""

@@ -214,12 +214,16 @@ def _time_mink(robot, fixtures, n_steps, n_warm, judge, solver: str) -> dict:
     return _summary(times, judge)
 
 
-def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
+def run_controller_bench(
+    json_path: str | None, *, quick: bool = False, profile: bool = False
+) -> dict:
     """Time every controller and mink on the bench scene; print a table.
 
     Args:
         json_path: Where to write the results as JSON, or None.
         quick: 800 timed steps instead of 4000 (the first fixture contact included).
+        profile: Also time the QP step's parts one by one (``profile`` key,
+            :mod:`vfix.bench.step_profile`) and print them.
 
     Returns:
         Medians and 99th percentiles [µs] per controller, e.g. ``qp_step_median_us``,
@@ -270,6 +274,12 @@ def run_controller_bench(json_path: str | None, *, quick: bool = False) -> dict:
     result.update(qp_qpsolvers_solver=fastest, qp_solver_probe_median_us=probes)
     result.update(mink_solver=mink_solver, n_steps=n_steps, dt_s=DT_S, details=details)
     _print_table(details, n_steps)
+    if profile:
+        from vfix.bench.step_profile import format_profile, profile_qp_step
+
+        result["profile"] = profile_qp_step(robot, fixtures, n_steps, n_warm)
+        print("\nqp step, part by part (medians over the same loop):")
+        print(format_profile(result["profile"]))
     if json_path is not None:
         with open(json_path, "w") as f:
             json.dump(result, f, indent=2, default=float)
@@ -296,7 +306,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="800 steps instead of 4000")
     parser.add_argument("--json", default=None, help="write the results to this file")
-    run_controller_bench((args := parser.parse_args(argv)).json, quick=args.quick)
+    parser.add_argument("--profile", action="store_true", help="the QP step part by part")
+    args = parser.parse_args(argv)
+    run_controller_bench(args.json, quick=args.quick, profile=args.profile)
 
 
 if __name__ == "__main__":

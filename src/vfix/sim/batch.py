@@ -1,27 +1,26 @@
-"""Many episodes on a process pool, in a fixed order: what the comparison scripts run.
+"""Many episodes in a fixed order, on a :class:`~vfix.task_pool.TaskPool`: what the
+comparison scripts run.
 
 A job is one (scenario, controller, seed); the worker runs the episode, computes its
 metrics and, if the job asks, a picklable extract of the full result (``post``: the
 :class:`~vfix.sim.results.EpisodeResult` holds the MuJoCo scene, which cannot leave the
-worker). Outcomes come back in job order (``Pool.imap``), whatever the number of
-processes. An episode is deterministic for its seed, its timing metrics
-(:data:`TIMING_METRICS`) aside, up to the caveat below.
-
-The pool spawns its workers (a forked worker inherits the parent's OpenGL context if it
-rendered before, and hung rendering): ``post`` functions must be importable by module
-name in a fresh interpreter (``vfix compare`` puts ``comparisons/`` on ``sys.path``).
+worker). Outcomes come back in job order, whatever the pool. ``post`` functions must be
+importable by module name in a fresh interpreter (``vfix compare`` puts ``comparisons/``
+on ``sys.path``). ``vfix compare --ray`` runs every batch of the experiment on Ray
+(:func:`batches_on`).
 
 Every shipped controller is bit-exact for its seed, in any process (the QP filter's
-default solver is daqp). With ``solver="proxsuite"`` it is not: proxsuite 0.8.0's answer
-changes in the last bit with the memory placement of its buffers (4 digests from 4
-processes on ``paper_box``), so such an episode can differ with the worker's history.
+default solver is daqp), so outcomes do not depend on the pool, timing metrics
+(:data:`TIMING_METRICS`) aside. With ``solver="proxsuite"`` they can: proxsuite 0.8.0's
+answer changes in the last bit with the memory placement of its buffers (4 digests from
+4 processes on ``paper_box``).
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,6 +31,7 @@ from vfix.errors import InvalidInputError
 from vfix.sim.episode import run_episode
 from vfix.sim.metrics import compute_metrics
 from vfix.sim.results import EpisodeResult
+from vfix.task_pool import TaskPool
 
 if TYPE_CHECKING:
     from vfix.scenarios.schema import Scenario
@@ -102,6 +102,21 @@ def run_job(job: EpisodeJob) -> EpisodeOutcome:
     )
 
 
+_session_pool: TaskPool | None = None
+
+
+@contextmanager
+def batches_on(pool: TaskPool | None) -> Iterator[None]:
+    """Within the block, :func:`run_batch` runs on ``pool`` whatever its ``processes``
+    (None: as asked)."""
+    global _session_pool
+    previous, _session_pool = _session_pool, pool
+    try:
+        yield
+    finally:
+        _session_pool = previous
+
+
 def run_batch(
     jobs: Sequence[EpisodeJob],
     *,
@@ -109,7 +124,8 @@ def run_batch(
     desc: str = "episodes",
     progress: bool = True,
 ) -> list[EpisodeOutcome]:
-    """Run ``jobs`` on ``processes`` worker processes; outcomes in job order.
+    """Run ``jobs`` on ``processes`` local worker processes (or the pool of
+    :func:`batches_on`); outcomes in job order.
 
     Args:
         jobs: The episodes, in the order the outcomes are wanted.
@@ -122,23 +138,11 @@ def run_batch(
     """
     if not (isinstance(processes, int) and processes >= 1):
         raise InvalidInputError(f"processes must be an integer >= 1, got {processes!r}")
+    pool = _session_pool or TaskPool(processes)
     jobs = list(jobs)
-    bar = tqdm(total=len(jobs), desc=desc, unit="episode", disable=not progress)
     outcomes: list[EpisodeOutcome] = []
-    try:
-        if processes == 1 or len(jobs) <= 1:
-            for job in jobs:
-                outcomes.append(run_job(job))
-                bar.update()
-        else:
-            # spawn, not fork: a forked worker inherits the parent's OpenGL (EGL) context
-            # if it rendered before, and hung rendering in the test suite.
-            ctx = multiprocessing.get_context("spawn")
-            with ctx.Pool(min(processes, len(jobs))) as pool:
-                # chunksize 1: episodes take seconds, and a bar that moves per episode.
-                for outcome in pool.imap(run_job, jobs, chunksize=1):
-                    outcomes.append(outcome)
-                    bar.update()
-    finally:
-        bar.close()
+    with tqdm(total=len(jobs), desc=desc, unit="episode", disable=not progress) as bar:
+        for outcome in pool.imap(run_job, jobs):
+            outcomes.append(outcome)
+            bar.update()
     return outcomes

@@ -81,7 +81,7 @@ class Scene:
 
         In servo mode ``dt`` must be the model's timestep; the servo reference integrates
         ``q_ref += qdot dt``, the velocity servo gets ``qdot`` as feed-forward, and the
-        inertia feed-forward :math:`M(q)(\dot q_k - \dot q_{k-1})/dt` (joint torques, from
+        inertia feed-forward :math:`M(q)(\\dot q_k - \\dot q_{k-1})/dt` (joint torques, from
         this cycle's mass matrix, armature included) supplies the commanded acceleration,
         as a drive's torque feed-forward does. Without it the PD lags a constant
         acceleration :math:`a` by :math:`M a / k_p`: at the rate limit that was ~1 mm at

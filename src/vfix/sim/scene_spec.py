@@ -10,7 +10,7 @@ Choices, and why:
   :math:`k_p (q_{ref} - q) + k_v (\\dot q_{cmd} - \\dot q)`, a PD with velocity feed-forward,
   so a ramp is tracked without steady lag. Joints get an armature (rotor inertia), every
   body gravity compensation, and :meth:`~vfix.sim.scene.Scene.end_cycle` adds the inertia
-  feed-forward :math:`M(q)\ddot q_{cmd}`, so the PD only corrects what the model
+  feed-forward :math:`M(q)\\ddot q_{cmd}`, so the PD only corrects what the model
   misses (velocity-dependent forces, integration). ``"kinematic"``:
   ``qpos += qdot dt`` exactly (no dynamics), for testing a controller without tracking error.
 - **No contact dynamics**: every geom has ``contype = conaffinity = 0`` and contacts are

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import os
 import time
 import traceback
@@ -36,11 +35,11 @@ from vfix.scenarios.schema import Scenario
 from vfix.scenarios.writer import scenario_to_toml
 from vfix.stress.random_scene import StressScene, random_scene
 from vfix.stress.summary import STEP_BUDGET_US, episode_record, summarize
+from vfix.task_pool import TaskPool
 
 #: Controllers run by default: the whole-arm QP filter and the paper's two APF variants.
 DEFAULT_CONTROLLERS = ("qp", "apf", "apf-guided")
 DEFAULT_DURATION_S = 2.5
-_SINGLE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 Overrides = dict[str, dict[str, Any]]
 
 
@@ -141,6 +140,7 @@ def run_campaign(
     progress: bool = True,
     on_record: Callable[[dict[str, Any]], None] | None = None,
     overrides: Overrides | None = None,
+    ray: str | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) a campaign and write its summary to ``json_path``.
 
@@ -149,12 +149,14 @@ def run_campaign(
         seed: Campaign seed, >= 0.
         json_path: Summary file; the episodes go to ``json_path + ".jsonl"``.
         controllers: Names from :data:`vfix.control.CONTROLLER_NAMES`.
-        workers: Processes, >= 1 (1: in this process).
+        workers: Processes, >= 1 (1: in this process), or the CPUs of a local Ray.
         duration_s: Task duration of each episode [s].
         progress: Show a tqdm bar.
         on_record: Called with each new record after it is saved (e.g. to stop early).
         overrides: Controller name -> params overrides for every episode (see
             :func:`stress_scenario`).
+        ray: None (local processes), ``"local"`` (Ray started here) or the address of a
+            Ray cluster (:mod:`vfix.task_pool`). The records do not depend on it.
 
     Returns:
         The summary (also written to ``json_path``).
@@ -177,6 +179,7 @@ def run_campaign(
     if not (isinstance(duration_s, int | float) and 0.1 <= duration_s <= 60.0):
         raise InvalidInputError(f"duration_s must be within [0.1, 60] s, got {duration_s!r}")
     _check_overrides(overrides)
+    pool = TaskPool(workers, ray=ray)
     json_path = Path(json_path)
     jsonl = json_path.with_name(json_path.name + ".jsonl")
     config: dict[str, Any] = {
@@ -201,10 +204,10 @@ def run_campaign(
         from tqdm import tqdm
 
         bar = tqdm(total=episodes, initial=episodes - len(pending), unit="episode", desc="stress")
-    records = _records(pending, workers)
+    records = pool.imap_unordered(run_stress_episode, pending)
     try:
         with out:
-            for record in records:
+            for _, record in records:
                 record["campaign"] = config
                 out.write(json.dumps(record) + "\n")
                 out.flush()  # saved before anything else can interrupt
@@ -215,6 +218,7 @@ def run_campaign(
                     on_record(record)
     finally:  # on an interruption too: stop the workers now, not when garbage-collected
         records.close()
+        pool.close()
         if bar is not None:
             bar.close()
     summary = summarize(
@@ -226,6 +230,9 @@ def run_campaign(
         "episode_wall_time_s_total": round(sum(_walls(done[i]) for i in range(episodes)), 1),
         "episodes_this_run": len(pending),
         "workers": workers,
+        "backend": pool.backend if ray is None else f"ray ({ray})",
+        # an episode whose worker died is run again from its seed: same record
+        "episodes_retried": sorted({pending[i][0] for i in pool.retried}),
         "step_budget_us": STEP_BUDGET_US,
     }
     _write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
@@ -249,20 +256,6 @@ def _check_overrides(overrides: Overrides | None) -> None:
 
 def _walls(record: dict[str, Any]) -> float:
     return sum(r.get("wall_time_s", 0.0) for r in record["results"].values())
-
-
-def _records(pending: list, workers: int):
-    if workers == 1 or len(pending) <= 1:
-        yield from map(run_stress_episode, pending)
-        return
-    # spawn: fresh interpreters, nothing inherited from a parent that may hold threads.
-    # One thread per worker: BLAS threads that spin between calls took the other worker's
-    # core (measured: 194 -> 86 steps over 1 ms in 100 episodes, 49 -> 34 s).
-    for name in _SINGLE_THREAD:
-        os.environ.setdefault(name, "1")
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(min(workers, len(pending))) as pool:
-        yield from pool.imap_unordered(run_stress_episode, pending, chunksize=1)
 
 
 def _write_atomic(path: Path, text: str) -> None:

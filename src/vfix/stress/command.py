@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from vfix.stress.campaign import DEFAULT_CONTROLLERS, DEFAULT_DURATION_S
+from vfix.task_pool import add_ray_option
 
 _COLUMNS = (
     ("episodes", "episodes"),
@@ -113,6 +114,7 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
         help=f"comma-separated names (default {','.join(DEFAULT_CONTROLLERS)})",
     )
     p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes")
+    add_ray_option(p)
     p.add_argument("--duration", type=_duration, default=DEFAULT_DURATION_S, help="task time [s]")
     p.add_argument(
         "--set",
@@ -166,7 +168,7 @@ def run_stress_command(args: argparse.Namespace) -> int:
     try:
         summary = run_campaign(
             args.episodes, args.seed, args.json, controllers=args.controllers,
-            workers=args.workers, duration_s=args.duration, overrides=overrides,
+            workers=args.workers, duration_s=args.duration, overrides=overrides, ray=args.ray,
         )  # fmt: skip
     except KeyboardInterrupt:
         print(
