@@ -279,3 +279,26 @@ def test_the_reach_is_achievable_inside_the_rcm_null_space() -> None:
         base = rcm_corrected(J, b, prev, np.zeros(7))
         np.testing.assert_allclose(J @ base, b, atol=1e-12)
         np.testing.assert_allclose(N @ (base - prev), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("cutoff_hz", [0.0, 6.0, 20.0])
+def test_the_tip_filter_is_the_first_order_low_pass_it_claims(
+    robot: RobotModel, cutoff_hz: float
+) -> None:
+    """No fixture, far from every limit: after a step of the operator's velocity, each
+    cycle's tip velocity is (dt v* + tau v_prev) / (dt + tau), tau = 1 / (2 pi f_c)."""
+    params = QPFilterParams(tip_filter_hz=cutoff_hz)
+    qp = QPFilter(robot, FixtureSet(), robot.description.trocar_in_base, params=params)
+    tau = params.tip_filter_time_s
+    v_star = np.array([0.001, -0.0005, 0.00075])  # small: the rate limit never binds
+    q, v_tip = robot.home_q.copy(), np.zeros(3)
+    for _ in range(60):
+        out = qp.step(q, v_star, DT)
+        assert out.status is ControlStatus.OK
+        robot.update(q)
+        v_new = robot.tip_linear_jacobian @ out.qdot
+        expected = (DT * v_star + tau * v_tip) / (DT + tau)
+        # the posture pull and the damping move the tip a little too (weights 1e-4, 1e-5)
+        assert np.linalg.norm(v_new - expected) < 0.01 * np.linalg.norm(v_star)
+        q, v_tip = q + out.qdot * DT, v_new
+    assert np.linalg.norm(v_tip - v_star) < (0.02 if tau < 0.02 else 0.2) * np.linalg.norm(v_star)

@@ -1,6 +1,7 @@
 """Where the shipped data lives: inside the installed package (a wheel carries
 ``robots/`` and ``scenarios/`` as ``vfix/_data/``, see ``setup.py``), or in the source
-checkout next to ``src/``."""
+checkout next to ``src/``.
+"""
 
 from __future__ import annotations
 

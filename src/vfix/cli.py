@@ -150,6 +150,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``vfix`` argument parser: one sub-command each (demo, run, check, list, mark,
+    bench, stress, compare), each bound to its handler as ``func``.
+    """
     parser = argparse.ArgumentParser(prog="vfix", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -216,6 +219,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``vfix`` command line on ``argv`` (default: ``sys.argv[1:]``).
+
+    Returns:
+        The sub-command's exit code (0 on success), or 2 after printing a
+        :class:`~vfix.errors.VfixError` to stderr.
+    """
     args = build_parser().parse_args(argv)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,

@@ -74,7 +74,8 @@ class SimulationError(VfixError):
 class InvalidStartError(SimulationError):
     """The task would start from a state no result can be valid from: an arm capsule
     inside a protected organ or a fixture, the shaft off the trocar, a joint beyond its
-    limits. Names the pair or joint and the numbers."""
+    limits. Names the pair or joint and the numbers.
+    """
 
 
 class WorkerLostError(VfixError):

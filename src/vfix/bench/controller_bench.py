@@ -1,10 +1,10 @@
-"""Per-cycle cost of every controller on one scene, with mink as an external peer.
+r"""Per-cycle cost of every controller on one scene, with mink as an external peer.
 
 The scene: the shipped Panda with its laparoscopic instrument at ``home_q`` (trocar at
 ``description.trocar_in_base``, tip 0.18 m below it), 5 convex fixtures of 100 faces
 (:func:`bench_fixtures`), 4 around the instrument's workspace below the trocar and one
 beside the forearm. Every controller runs its own closed loop
-(:math:`q \\leftarrow q + \\dot q\\,dt`, dt = 1 ms) along the same smooth tip path that
+(:math:`q \leftarrow q + \dot q\,dt`, dt = 1 ms) along the same smooth tip path that
 runs into the fixtures, and each ``step`` is timed with ``perf_counter_ns`` with the
 garbage collector disabled, after a warm-up pass (JIT compilation, solver set-up); a
 third, untimed pass judges every step (minimum distance of every capsule by brute
@@ -69,7 +69,8 @@ def bench_fixtures(n_points: int = 52) -> FixtureSet:
 
 def tip_path(t: float, p0: np.ndarray, period_s: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
     """Tip goal [m] and its velocity [m/s] at time ``t`` [s]: a figure-eight dipping
-    down, starting at ``p0`` toward +x (into ``organ_a``)."""
+    down, starting at ``p0`` toward +x (into ``organ_a``).
+    """
     w = 2 * np.pi / period_s
     a = np.array([0.04, 0.035, 0.03])
     p = p0 + a * np.array([np.sin(w * t), np.sin(2 * w * t) / 2, -(1 - np.cos(w * t)) / 2])
@@ -79,7 +80,8 @@ def tip_path(t: float, p0: np.ndarray, period_s: float = 4.0) -> tuple[np.ndarra
 
 class _Judge:
     """Independent of every controller: exhaustive distances of all capsules (the
-    ``"brute"`` backend) and the RCM error from vfix's kinematics, after each step."""
+    ``"brute"`` backend) and the RCM error from vfix's kinematics, after each step.
+    """
 
     def __init__(self, robot: RobotModel, fixtures: FixtureSet) -> None:
         self.robot, self.engine = robot, DistanceEngine(fixtures, backend="brute")
@@ -105,7 +107,8 @@ def _loop(
 ) -> np.ndarray:
     """Closed loop along :func:`tip_path` from ``home_q``; per-step times [ns] of
     ``step`` only, gc off. With a ``judge`` the pass is for judging, not for timing: its
-    queries between the steps would evict the controller's data from the caches."""
+    queries between the steps would evict the controller's data from the caches.
+    """
     q, times = robot.home_q.copy(), np.zeros(n_steps, dtype=np.int64)
     robot.update(q)
     p0 = robot.tip_position()
@@ -303,6 +306,9 @@ def _print_table(details: dict[str, dict], n_steps: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """Command line of the controller benchmark (``--quick``, ``--json FILE``,
+    ``--profile``): runs :func:`run_controller_bench`.
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="800 steps instead of 4000")
     parser.add_argument("--json", default=None, help="write the results to this file")

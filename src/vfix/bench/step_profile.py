@@ -35,7 +35,8 @@ PARTS = ("kinematics", "distances", "assembly", "solve", "check", "step")
 def profile_qp_step(robot: RobotModel, fixtures, n_steps: int, n_warm: int) -> dict:
     """Median and p99 [µs] of every part of :data:`PARTS` over ``n_steps`` cycles of the
     bench loop (after ``n_warm`` untimed ones), with the derived ``rest_of_assembly`` and
-    ``base_class``."""
+    ``base_class``.
+    """
     from vfix.bench.controller_bench import DT_S, tip_path
 
     qp = make_controller("qp", robot, fixtures, robot.description.trocar_in_base)

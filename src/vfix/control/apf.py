@@ -145,7 +145,8 @@ class APFController(Controller):
 
     def forces(self, v_tip_in_base: np.ndarray) -> tuple[np.ndarray, tuple[APFForces, ...], float]:
         """Master force [N] (3,), per-fixture forces and the minimum distance [m] at the
-        configuration of the last ``robot.update``, for a tool-end velocity [m/s]."""
+        configuration of the last ``robot.update``, for a tool-end velocity [m/s].
+        """
         p = self.params
         if len(self.fixtures) == 0:
             return np.zeros(3), (), math.inf
@@ -199,7 +200,7 @@ class APFController(Controller):
             active_constraints=len(used),
             min_distance_m=min_d,
             rcm_error_m=track.rcm_error_m,
-            solve_time_us=(time.perf_counter_ns() - t0) / 1e3,
+            step_time_us=(time.perf_counter_ns() - t0) / 1e3,
             message="" if track.scale >= 1.0 else f"scaled to joint limits (x{track.scale:.3f})",
         )
         return ControlOutput(track.qdot, f_tip, status, diagnostics)

@@ -257,7 +257,8 @@ def _apf_forces(
     min_arm_m: float,
 ) -> APFForces:
     """:func:`apf_forces` on validated float arrays: the control loop's path (the
-    controller validates its parameters once, at construction)."""
+    controller validates its parameters once, at construction).
+    """
     k = _lever_ratio(p_tip, p_fulcrum, p1, min_arm_m)
     d = max(distance_m, min_distance_m)
     s = max(1.0 / d - 1.0 / threshold_m, 0.0)  # 0 at and beyond d_th (and for NaN)

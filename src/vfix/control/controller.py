@@ -109,7 +109,7 @@ class ControlDiagnostics:
         active_constraints: Number of fixture-distance rows in the problem.
         min_distance_m: Smallest capsule-fixture distance this cycle [m] (inf if none).
         rcm_error_m: Lateral distance of the shaft from the trocar [m].
-        solve_time_us: Wall time of the step [µs].
+        step_time_us: Wall time of the step [µs].
         conflicting_rows: Labels of rows that made the problem infeasible.
         message: Human-readable reason for a fallback, else "".
         overrun: The step took longer than the controller's ``budget_s``.
@@ -118,7 +118,7 @@ class ControlDiagnostics:
     active_constraints: int = 0
     min_distance_m: float = float("inf")
     rcm_error_m: float = 0.0
-    solve_time_us: float = 0.0
+    step_time_us: float = 0.0
     conflicting_rows: tuple[str, ...] = ()
     message: str = ""
     overrun: bool = False
@@ -148,7 +148,8 @@ _REAL = (int, float, np.integer, np.floating)  # a str or None period is no numb
 @njit(cache=True)
 def _input_check(q, v_des, dt, roll_rate, lower, upper):  # pragma: no cover  (compiled)
     """``_NOT_FINITE`` for NaN/inf anywhere or ``dt <= 0``, ``_OUT_OF_RANGE`` for a joint
-    outside ``[lower, upper]``, else ``_VALID``: one call instead of ~6 numpy calls."""
+    outside ``[lower, upper]``, else ``_VALID``: one call instead of ~6 numpy calls.
+    """
     if not (np.isfinite(dt) and dt > 0.0 and np.isfinite(roll_rate)):
         return _NOT_FINITE
     for a in range(v_des.size):
@@ -175,7 +176,7 @@ def _all_finite(a, b):  # pragma: no cover  (compiled)
 
 
 class Controller(ABC):
-    """Base class: validation and the never-raise guarantee around :meth:`_step`.
+    r"""Base class: validation and the never-raise guarantee around :meth:`_step`.
 
     Args:
         robot: The arm's kinematic model.
@@ -190,7 +191,7 @@ class Controller(ABC):
         overruns: Number of steps that exceeded ``budget_s`` since construction.
         stop_decel_rad_s2: Deceleration of a controlled stop [rad/s^2].
         rate_limit_rad_s2: The controller's own bound on
-            :math:`|\\dot q_k - \\dot q_{k-1}| / dt` [rad/s^2], or None if it has none.
+            :math:`|\dot q_k - \dot q_{k-1}| / dt` [rad/s^2], or None if it has none.
         qdot_prev: The last command :meth:`step` returned [rad/s], (nq,).
     """
 
@@ -362,7 +363,8 @@ class Controller(ABC):
         """A controlled stop (status ``HOLD``): the last command decelerated by one cycle
         of ``dt`` [s] (None: the last valid period). For a supervisor such as
         :class:`~vfix.control.watchdog.CommandWatchdog`; the command is remembered as
-        :attr:`qdot_prev`."""
+        :attr:`qdot_prev`.
+        """
         if dt is not None and _is_number(dt) and dt > 0:
             self._dt = float(dt)
         out = self._hold(ControlStatus.HOLD, message, time.perf_counter_ns())
@@ -377,7 +379,8 @@ class Controller(ABC):
 
     def _hold_and_reset(self, q: np.ndarray, message: str, t0: int) -> ControlOutput:
         """Stop, and restart from the stop's command (the state that failed may be
-        corrupt)."""
+        corrupt).
+        """
         out = self._hold(ControlStatus.HOLD, message, t0)
         try:
             self.reset(q, out.qdot)
@@ -395,7 +398,7 @@ class Controller(ABC):
         if not np.all(np.isfinite(qdot)):  # a corrupt previous command: nothing to follow
             qdot[:] = 0.0
         diagnostics = ControlDiagnostics(
-            solve_time_us=(time.perf_counter_ns() - t0) / 1e3,
+            step_time_us=(time.perf_counter_ns() - t0) / 1e3,
             conflicting_rows=conflicting,
             message=message,
         )

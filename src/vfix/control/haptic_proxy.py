@@ -20,11 +20,11 @@ import numpy as np
 
 
 class HapticProxy:
-    """The proxy spring (module docstring).
+    r"""The proxy spring (module docstring).
 
     Args:
         stiffness_n_per_m: :math:`K` [N/m].
-        leak_time_s: :math:`\\tau` [s].
+        leak_time_s: :math:`\tau` [s].
         max_offset_m: :math:`e_{max}` [m].
     """
 

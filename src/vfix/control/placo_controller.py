@@ -256,16 +256,17 @@ class PlacoController(Controller):
             active_constraints=n_active,
             min_distance_m=min_d,
             rcm_error_m=float(math.hypot(r2[0], r2[1])),
-            solve_time_us=(time.perf_counter_ns() - t0) / 1e3,
+            step_time_us=(time.perf_counter_ns() - t0) / 1e3,
             conflicting_rows=("rcm_x", "rcm_y") if status is ControlStatus.RCM_RELAXED else (),
         )
         return ControlOutput(qdot, np.zeros(3), status, diagnostics)
 
     def _widen_limits(self, q: np.ndarray) -> None:
-        """placo's joint limits are hard: a measured joint slightly beyond one (the base
+        """Placo's joint limits are hard: a measured joint slightly beyond one (the base
         class accepts ``joint_limit_tolerance_rad``) made every problem infeasible and
         the arm held for good. Widen that limit to the measured value, so the solver may
-        stay or move back, never farther out; restore it once inside."""
+        stay or move back, never farther out; restore it once inside.
+        """
         lo, hi = self._limits[:, 0], self._limits[:, 1]
         outside = bool(np.any(q < lo) or np.any(q > hi))
         if not (outside or self._widened):
@@ -275,8 +276,9 @@ class PlacoController(Controller):
         self._widened = outside
 
     def _rcm_rows(self, q: np.ndarray) -> np.ndarray:
-        """Set the band :math:`-b \\le r + J_r \\Delta q \\le b` as A (q + Δq) <= rhs;
-        return the lateral RCM error :math:`r_{0:2}` [m]."""
+        r"""Set the band :math:`-b \le r + J_r \Delta q \le b` as A (q + Δq) <= rhs;
+        return the lateral RCM error :math:`r_{0:2}` [m].
+        """
         pr = self.placo_robot
         T = pr.get_T_world_frame(self._shaft_frame)
         J = pr.frame_jacobian(self._shaft_frame, "local_world_aligned")[:, _FBASE_V:]

@@ -46,7 +46,7 @@ class SolveOutcome(enum.Enum):
 
 @dataclass
 class StackedQP:
-    r"""The filter's problem in one layout (views into buffers the filter owns):
+    r"""The filter's problem in one layout (views into buffers the filter owns).
 
     .. math::
 
@@ -75,6 +75,7 @@ class StackedQP:
 
     @property
     def n(self) -> int:
+        """Number of variables (joints)."""
         return self.g.size
 
     def parts(self):
@@ -101,7 +102,8 @@ class StackedQP:
 
 class QPBackend(ABC):
     """A solver for :class:`StackedQP` problems of ``n`` variables, ``n_eq`` equality rows
-    and at most ``max_rows`` inequality rows."""
+    and at most ``max_rows`` inequality rows.
+    """
 
     name: str = ""
 
@@ -116,7 +118,8 @@ class QPBackend(ABC):
 class DaqpBackend(QPBackend):
     """daqp's dual active-set solver, called directly (no allocation of the problem).
     Soft rows are daqp's soft constraints: a slack on each, of weight
-    ``1 / DAQP_RHO_SOFT``."""
+    ``1 / DAQP_RHO_SOFT``.
+    """
 
     name = "daqp"
 
@@ -125,6 +128,9 @@ class DaqpBackend(QPBackend):
         self._layout: tuple[int, int, int] | None = None
 
     def solve(self, qp: StackedQP) -> tuple[np.ndarray | None, SolveOutcome]:
+        """Solve with daqp in place (sense flags rewritten only when the row layout
+        changes); daqp's flag -1 is INFEASIBLE, any other failure NOT_CONVERGED.
+        """
         n, m = qp.n, qp.n_eq + qp.n_in
         sense = self._sense[: n + m]
         if self._layout != (qp.n_eq, qp.n_hard, m):  # rewritten only when rows change
@@ -146,7 +152,8 @@ class DaqpBackend(QPBackend):
 class ProxsuiteBackend(QPBackend):
     """proxsuite's dense solver: one persistent, warm-started object per row capacity
     (its cost grows with the row count, which is fixed per object), iterations bounded.
-    Within those bounds it often reports an infeasible problem as not converged."""
+    Within those bounds it often reports an infeasible problem as not converged.
+    """
 
     name = "proxsuite"
     _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -160,6 +167,7 @@ class ProxsuiteBackend(QPBackend):
         self._warm: set[tuple[int, int]] = set()
 
     def reset(self) -> None:
+        """Forget the warm starts: the next solve of each solver object starts with init."""
         self._warm.clear()
 
     def _new(self, n_in: int, n_eq: int):
@@ -176,6 +184,9 @@ class ProxsuiteBackend(QPBackend):
         return qp
 
     def solve(self, qp: StackedQP) -> tuple[np.ndarray | None, SolveOutcome]:
+        """Solve with the warm-started object of the smallest capacity that holds the
+        rows (unused rows padded free), retrying cold once if it does not solve.
+        """
         n, e, k = qp.n, qp.n_eq, qp.n_in
         cap = next((c for c in self._capacities if c >= k), None)
         if cap is None or qp.M.shape[0] < e + cap:
@@ -213,12 +224,14 @@ class ProxsuiteBackend(QPBackend):
 
 class QpsolversBackend(QPBackend):
     """Any solver qpsolvers has installed, through ``qpsolvers.solve_problem``. qpsolvers
-    does not say why a solve failed: every failure is NOT_CONVERGED."""
+    does not say why a solve failed: every failure is NOT_CONVERGED.
+    """
 
     def __init__(self, name: str) -> None:
         self.name = name
 
     def solve(self, qp: StackedQP) -> tuple[np.ndarray | None, SolveOutcome]:
+        """Solve a copy of the problem (:meth:`StackedQP.to_problem`) with qpsolvers."""
         solution = qpsolvers.solve_problem(qp.to_problem(), solver=self.name)
         if not solution.found or solution.x is None:
             return None, SolveOutcome.NOT_CONVERGED

@@ -6,7 +6,8 @@ Each cycle solves, over joint velocities :math:`\dot q \in \mathbb{R}^n`,
 
 .. math::
 
-    \min_{\dot q}\; w_t \|J_{tip}\dot q - v^*\|^2 + w_\rho (z^T J_\omega \dot q - \rho^*)^2
+    \min_{\dot q}\; w_t \|J_{tip}\dot q - v^*\|^2 + w_f \|J_{tip}(\dot q - \dot q_{prev})\|^2
+    + w_\rho (z^T J_\omega \dot q - \rho^*)^2
     + w_r \|J_r \dot q + K r\|^2 + \lambda \|\dot q\|^2
     + w_p \|\dot q - k_p (q_{home} - q)\|^2
 
@@ -163,7 +164,8 @@ class QPFilter(Controller):
     def _warm_up(self, distance_backend: str) -> None:
         """Compile the damper kernel for the exact array types the engine returns, on a
         probe fixture, so no compilation happens in a control cycle (not even the first
-        one after a fixture is added mid-run)."""
+        one after a fixture is added mid-run).
+        """
         tetrahedron = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float) * 0.01
         probe = FixtureSet(
             [Fixture.from_points(tetrahedron, merge_radius=1e-6, inflation=1.0, name="probe")]
@@ -206,7 +208,7 @@ class QPFilter(Controller):
         cycle.q, cycle.dt = q, dt
         assemble_cost(
             (robot.tip_linear_jacobian, robot.tip_roll_row, cycle.J_r2),
-            (v_des, roll_rate, cycle.r2, q, self._home),
+            (v_des, roll_rate, cycle.r2, q, self._home, self.qdot_prev, dt),
             self._weights, qp.H, qp.g,
         )  # fmt: skip
         n, row = q.size, 0
@@ -275,12 +277,16 @@ class QPFilter(Controller):
             return self._hold(stop, f"{message}: controlled stop", t0, conflicting)
         force = np.zeros(3)
         if self.haptic is not None:
-            force = self.haptic.force(self.robot.tip_linear_jacobian @ x, v_des, dt)
+            # What the constraints removed, not what the tip filter smoothed: the spring
+            # pulls toward the filter's own unconstrained answer.
+            J, tau = self.robot.tip_linear_jacobian, self.params.tip_filter_time_s
+            v_ref = (dt * v_des + tau * (J @ self.qdot_prev)) / (dt + tau)
+            force = self.haptic.force(J @ x, v_ref, dt)
         diagnostics = ControlDiagnostics(
             active_constraints=n_rows,
             min_distance_m=self.damper.min_distance_m,
             rcm_error_m=float(np.hypot(*self._cycle.r2)),
-            solve_time_us=(time.perf_counter_ns() - t0) / 1e3,
+            step_time_us=(time.perf_counter_ns() - t0) / 1e3,
             conflicting_rows=conflicting,
             message=message,
         )
@@ -295,7 +301,8 @@ class QPFilter(Controller):
         :math:`w \|J_r \dot q + K r\|^2` instead of an equality. Accepted only if the
         predicted lateral error :math:`|r + dt J_r \dot q|` stays within
         ``rcm_fallback_max_m``; the RCM is never simply dropped (the shaft would lever
-        the abdominal wall)."""
+        the abdominal wall).
+        """
         p, c, n, e = self.params, self._cycle, qp.n, qp.n_eq
         rows = slice(n + e, n + e + qp.n_in)
         relaxed = StackedQP(

@@ -14,37 +14,51 @@ from numba import njit
 #: The QPFilterParams fields of :func:`assemble_cost`'s ``weights``, in order.
 COST_WEIGHTS = (
     "tracking_weight", "roll_weight", "rcm_weight", "rcm_gain_per_s", "damping",
-    "posture_weight", "posture_gain_per_s",
+    "posture_weight", "posture_gain_per_s", "tip_filter_time_s",
 )  # fmt: skip
 
 
 @njit(cache=True)
 def assemble_cost(jacobians, targets, weights, H, g):  # pragma: no cover  (compiled)
-    r"""Hessian and gradient of the filter's cost (the module docstring of qp_filter):
+    r"""Hessian and gradient of the filter's cost (the module docstring of qp_filter).
 
     .. math::
 
-        H = w_t J_v^T J_v + w_\rho \, \ell \ell^T + w_r J_r^T J_r + (\lambda + w_p) I, \\
-        g = -w_t J_v^T v^* - w_\rho \rho^* \ell + w_r K J_r^T r - w_p k_p (q_{home} - q)
+        H = (w_t + w_f) J_v^T J_v + w_\rho \, \ell \ell^T + w_r J_r^T J_r
+            + (\lambda + w_p) I, \\
+        g = -w_t J_v^T v^* - w_f J_v^T J_v \dot q_{prev} - w_\rho \rho^* \ell
+            + w_r K J_r^T r - w_p k_p (q_{home} - q)
 
-    with :math:`\ell = z^T J_\omega` the roll row and :math:`J_r` the lateral RCM rows.
+    with :math:`\ell = z^T J_\omega` the roll row, :math:`J_r` the lateral RCM rows and
+    :math:`w_f = w_t \tau / \Delta t` the tip filter's weight: the two tip terms
+    :math:`w_t \|J_v \dot q - v^*\|^2 + w_f \|J_v (\dot q - \dot q_{prev})\|^2` are
+    minimised by :math:`J_v \dot q = (\Delta t\, v^* + \tau J_v \dot q_{prev}) /
+    (\Delta t + \tau)`, the discrete first-order low-pass of time constant :math:`\tau`.
 
     Args:
         jacobians: (J_v (3,n), roll row (n,), J_r (2,n)).
-        targets: (v* (3,) [m/s], rho* [rad/s], r (2,) [m], q (n,), q_home (n,) [rad]).
-        weights: (w_t, w_rho, w_r, K, lambda, w_p, k_p) (:data:`COST_WEIGHTS` order).
-        H, g: (n,n) and (n,) outputs.
+        targets: (v* (3,) [m/s], rho* [rad/s], r (2,) [m], q (n,), q_home (n,) [rad],
+            qdot_prev (n,) [rad/s], dt [s]).
+        weights: (w_t, w_rho, w_r, K, lambda, w_p, k_p, tau [s]) (:data:`COST_WEIGHTS`
+            order).
+        H: (n,n) Hessian, written (both triangles).
+        g: (n,) gradient, written.
     """
     J_tip_v, roll_row, J_rcm2 = jacobians
-    v_des, roll_rate, r2, q, q_home = targets
+    v_des, roll_rate, r2, q, q_home, qdot_prev, dt = targets
     w_track, w_roll, w_rcm, k_rcm = weights[0], weights[1], weights[2], weights[3]
     damping, w_post, k_post = weights[4], weights[5], weights[6]
+    w_filter = w_track * weights[7] / dt
     n = q.size
+    v_prev = np.zeros(3)  # the tip's velocity under the previous command
+    for a in range(3):
+        for j in range(n):
+            v_prev[a] += J_tip_v[a, j] * qdot_prev[j]
     for i in range(n):
         for j in range(i, n):
             h = w_roll * roll_row[i] * roll_row[j]
             for a in range(3):
-                h += w_track * J_tip_v[a, i] * J_tip_v[a, j]
+                h += (w_track + w_filter) * J_tip_v[a, i] * J_tip_v[a, j]
             for a in range(2):
                 h += w_rcm * J_rcm2[a, i] * J_rcm2[a, j]
             H[i, j] = h
@@ -52,7 +66,7 @@ def assemble_cost(jacobians, targets, weights, H, g):  # pragma: no cover  (comp
         H[i, i] += damping + w_post
         gi = -w_roll * roll_rate * roll_row[i] - w_post * k_post * (q_home[i] - q[i])
         for a in range(3):
-            gi -= w_track * J_tip_v[a, i] * v_des[a]
+            gi -= J_tip_v[a, i] * (w_track * v_des[a] + w_filter * v_prev[a])
         for a in range(2):
             gi += w_rcm * k_rcm * J_rcm2[a, i] * r2[a]
         g[i] = gi
@@ -60,8 +74,9 @@ def assemble_cost(jacobians, targets, weights, H, g):  # pragma: no cover  (comp
 
 @njit(cache=True)
 def max_violation(x, M, lo, hi, n_rows):  # pragma: no cover  (compiled)
-    """Largest violation of the stacked constraints :math:`lo \\le [I; M] x \\le hi`
-    over the box and the first ``n_rows`` rows of M (inf if x is not finite)."""
+    r"""Largest violation of the stacked constraints :math:`lo \le [I; M] x \le hi`
+    over the box and the first ``n_rows`` rows of M (inf if x is not finite).
+    """
     n = x.size
     worst = 0.0
     for j in range(n):
@@ -79,7 +94,8 @@ def max_violation(x, M, lo, hi, n_rows):  # pragma: no cover  (compiled)
 @njit(cache=True)
 def clip_to_box(x, lo, hi):  # pragma: no cover  (compiled)
     """Clip ``x`` into the box ``lo[:n] <= x <= hi[:n]`` in place (a solver's tolerance
-    must not leak past the rate limit)."""
+    must not leak past the rate limit).
+    """
     for j in range(x.size):
         x[j] = min(max(x[j], lo[j]), hi[j])
     return x
@@ -90,7 +106,7 @@ def warm_up() -> None:
     n = 2
     e = np.zeros(n)
     assemble_cost(
-        (np.zeros((3, n)), e, np.zeros((2, n))), (np.zeros(3), 0.0, np.zeros(2), e, e),
+        (np.zeros((3, n)), e, np.zeros((2, n))), (np.zeros(3), 0.0, np.zeros(2), e, e, e, 1e-3),
         np.ones(len(COST_WEIGHTS)), np.zeros((n, n)), np.zeros(n),
     )  # fmt: skip
     max_violation(e, np.zeros((1, n)), np.zeros(n + 1), np.zeros(n + 1), 1)

@@ -31,6 +31,11 @@ class QPFilterParams:
         rcm_fallback_max_m: Largest predicted lateral RCM error the soft-RCM fallback
             may accept [m]; beyond it the filter holds.
         tracking_weight: Weight of the tip-velocity tracking term.
+        tip_filter_hz: Cut-off [Hz] of the first-order low-pass on the tip's commanded
+            velocity (0: none). Physiological tremor is 8-12 Hz and surgical teleoperators
+            low-pass the master's motion below it; here the same term also smooths what
+            the constraints do to the tip where rows enter, leave or switch feature
+            (see :attr:`tip_filter_time_s`).
         roll_weight: Weight of the roll-rate term about the shaft.
         rcm_weight: Weight of a soft RCM term that also centres the shaft in band mode.
         damping: Tikhonov regularisation :math:`\lambda \|\dot q\|^2`.
@@ -67,6 +72,7 @@ class QPFilterParams:
     rcm_band_m: float = 0.5e-3
     rcm_fallback_max_m: float = 1e-3
     tracking_weight: float = 1.0
+    tip_filter_hz: float = 6.0
     roll_weight: float = 1e-3
     rcm_weight: float = 0.0
     damping: float = 1e-5
@@ -109,6 +115,7 @@ class QPFilterParams:
             "posture_gain_per_s",
             "joint_limit_margin_rad",
             "haptic_stiffness_n_per_m",
+            "tip_filter_hz",
         )
         for name in positive + non_negative:
             value = getattr(self, name)
@@ -146,3 +153,8 @@ class QPFilterParams:
                 "QPFilterParams: damping + posture_weight must be > 0 "
                 "(the QP needs a positive definite cost)"
             )
+
+    @property
+    def tip_filter_time_s(self) -> float:
+        r""":math:`\tau = 1 / (2\pi f_c)` of ``tip_filter_hz`` [s] (0 without the filter)."""
+        return 1.0 / (2.0 * np.pi * self.tip_filter_hz) if self.tip_filter_hz > 0 else 0.0

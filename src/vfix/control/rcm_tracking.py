@@ -38,13 +38,13 @@ from vfix.robot import RobotModel
 
 @dataclass(frozen=True)
 class RCMTrackingParams:
-    """Gains of :func:`rcm_tracking_qdot`.
+    r"""Gains of :func:`rcm_tracking_qdot`.
 
     Attributes:
         rcm_gain_per_s: :math:`K`, correction rate of the lateral RCM error [1/s], > 0.
         rcm_weight: :math:`w_r`, weight of the RCM rows (> 0).
-        roll_weight: :math:`w_\\rho`, weight of the roll row (>= 0; 0 drops the row).
-        damping: :math:`\\mu`, DLS damping (>= 0) [(m/s)^2 scale].
+        roll_weight: :math:`w_\rho`, weight of the roll row (>= 0; 0 drops the row).
+        damping: :math:`\mu`, DLS damping (>= 0) [(m/s)^2 scale].
         joint_limit_margin_rad: :math:`m`, stop this far from a position limit [rad].
         joint_limit_gain_per_s: :math:`g`, position-limit damper gain [1/s], > 0.
     """
@@ -110,7 +110,8 @@ class RCMTracker:
         roll_rate: float = 0.0,
     ) -> RCMTrackingResult:
         """Joint velocities on the kinematics of the last ``robot.update(q)``; see
-        :func:`rcm_tracking_qdot`."""
+        :func:`rcm_tracking_qdot`.
+        """
         p, robot = self.params, self.robot
         r, J_r = robot.rcm(trocar_in_base)
         qdot = np.empty(robot.nq)
@@ -138,7 +139,8 @@ class RCMTracker:
 @njit(cache=True)
 def _dls_kernel(J_tip, J_r, r, z, v, roll, w_r, K, w_roll, mu, q, hi0, lo0, g, vmax, out):
     """Stack the rows, solve the damped least squares, scale into the limits; writes
-    ``out`` and returns the scale (see the module docstring for the math)."""
+    ``out`` and returns the scale (see the module docstring for the math).
+    """
     nq = J_tip.shape[1]
     n = 6 if w_roll > 0.0 else 5
     J, e = np.empty((n, nq)), np.empty(n)

@@ -1,4 +1,4 @@
-"""Stale operator commands: hold the arm when the master stops talking.
+r"""Stale operator commands: hold the arm when the master stops talking.
 
 On a real console the master device and the control loop run apart: the master writes
 its latest command (tip velocity, roll rate) whenever it has one, the 1 kHz loop reads
@@ -8,7 +8,7 @@ not be replayed forever. :class:`CommandWatchdog` wraps any
 
 * :meth:`CommandWatchdog.command` stores a command with its time stamp;
 * :meth:`CommandWatchdog.step` runs the controller on the latest command while its age
-  :math:`a = t_{now} - t_{cmd}` satisfies :math:`0 \\le a \\le` ``timeout_s``; otherwise
+  :math:`a = t_{now} - t_{cmd}` satisfies :math:`0 \le a \le` ``timeout_s``; otherwise
   (no command yet, too old, stamped in the future, or a NaN time) it returns the
   controller's controlled stop (:meth:`~vfix.control.Controller.hold`: the last command
   decelerated to rest, zero force) with status ``HOLD`` and a message giving the age.

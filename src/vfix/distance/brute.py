@@ -74,6 +74,12 @@ def full_search(a, b, m, X, G, cull, best):
     a segment strictly inside.
 
     Args:
+        a: Segment start, 3-tuple [m].
+        b: Segment end, 3-tuple [m].
+        m: Fixture index (0..M-1).
+        X: (rows, 4) packed coordinates and face planes [m] (``packed_fixtures.py``).
+        G: (rows, 6) packed topology (``packed_fixtures.py``).
+        cull: Skip faces that provably cannot win (the two tests above).
         best: Bound on the squared distance [m^2] to beat (``inf`` for none).
 
     Returns:
@@ -158,9 +164,21 @@ def solve_pair(i, m, a, b, r, X, G, out, cull, best, s0, x0, f0, feat0):
     """Full search of pair (i, m), penetration included; writes ``out``.
 
     Args:
+        i: Segment (capsule) index, the first output index.
+        m: Fixture index, the second output index.
+        a: Segment start, 3-tuple [m].
+        b: Segment end, 3-tuple [m].
+        r: Capsule radius [m].
+        X: (rows, 4) packed coordinates and face planes [m] (``packed_fixtures.py``).
+        G: (rows, 6) packed topology (``packed_fixtures.py``).
+        out: ``(fout, ftype, iout)`` output buffers (module docstring), written at
+            ``[i, m]``.
         cull: Skip faces that provably cannot win (see :func:`full_search`).
-        best, s0, x0, f0, feat0: A known candidate (squared distance [m^2], segment
-            parameter, witness, face ID, local feature) to beat; ``best = inf`` for none.
+        best: Squared axis distance [m^2] of a known candidate to beat (``inf`` for none).
+        s0: The candidate's segment parameter in [0, 1].
+        x0: The candidate's witness point on the fixture, 3-tuple [m].
+        f0: The candidate's face ID (-1 for none).
+        feat0: The candidate's local feature code on that face.
 
     Returns:
         ``(type, ID)`` of the closest feature (``PENETRATING, -1`` on contact).
@@ -193,9 +211,14 @@ def brute_kernel(X, G, fout, ftype, iout, seg, radii):
     """All (S, M) pairs by the paper's full traversal; writes the outputs.
 
     Args:
-        X, G: :class:`~vfix.distance.packed_fixtures.PackedFixtures` arrays.
-        fout, ftype, iout: Output buffers (see the module docstring).
-        seg: (S, 2, 3) segment endpoints [m]. radii: (S,) capsule radii [m].
+        X: (rows, 4) coordinates and face planes [m] of the
+            :class:`~vfix.distance.packed_fixtures.PackedFixtures`.
+        G: (rows, 6) topology of the same pack.
+        fout: (S, M, 10) distance [m], point on segment, point on fixture, normal; written.
+        ftype: (S, M) int8 feature type (FACE, EDGE, VERTEX, PENETRATING); written.
+        iout: (S, M, 3) int64; column 0 (local feature index) written.
+        seg: (S, 2, 3) segment endpoints [m].
+        radii: (S,) capsule radii [m].
 
     Returns:
         0, or -1 (nothing computed) if an input is NaN/inf or a radius negative.

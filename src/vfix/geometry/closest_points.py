@@ -52,7 +52,7 @@ def _cross(u, v):
 
 @njit(cache=True)
 def _lerp(a, t, d):
-    """a + t d."""
+    """A + t d."""
     return (a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2])
 
 
@@ -72,7 +72,9 @@ def point_segment(p, a, b):
               {\lVert b - a \rVert^2}, 0, 1\right)
 
     Args:
-        p, a, b: Points [m] as 3-tuples; ``a == b`` (zero length) is allowed.
+        p: The query point [m], 3-tuple.
+        a: Segment start [m], 3-tuple.
+        b: Segment end [m], 3-tuple; ``a == b`` (zero length) is allowed.
 
     Returns:
         ``(d2, t)``: squared distance [m^2] and the segment parameter of the witness.
@@ -225,8 +227,11 @@ def segment_triangle(p0, p1, a, b, c, n):
     covered by its edges. Ties keep the first candidate, so the face is preferred.
 
     Args:
-        p0, p1: Segment endpoints [m] (may coincide).
-        a, b, c: Triangle vertices [m].
+        p0: Segment start [m], 3-tuple.
+        p1: Segment end [m], 3-tuple (may coincide with ``p0``).
+        a: First triangle vertex [m], 3-tuple.
+        b: Second triangle vertex [m], 3-tuple.
+        c: Third triangle vertex [m], 3-tuple.
         n: Unit normal of the triangle's plane (either side; only its line matters).
 
     Returns:

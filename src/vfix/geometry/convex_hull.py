@@ -102,16 +102,16 @@ def _orient_outward(v: FloatArray, tri: IntArray) -> IntArray:
 
 @dataclass(frozen=True, eq=False, repr=False)
 class ConvexHull:
-    """A closed convex triangle mesh with planes and adjacency (see docs/ARCHITECTURE.md).
+    r"""A closed convex triangle mesh with planes and adjacency (see docs/ARCHITECTURE.md).
 
-    The region is :math:`\\{x : n_f \\cdot x \\le o_f \\; \\forall f\\}`. Build it with
+    The region is :math:`\{x : n_f \cdot x \le o_f \; \forall f\}`. Build it with
     :meth:`from_points` (qhull) or :meth:`from_mesh` (given triangles, validated).
 
     Attributes:
         vertices: (V, 3) hull vertices [m]; interior and coplanar input points are dropped.
         triangles: (F, 3) vertex indices, counter-clockwise seen from outside.
         normals: (F, 3) unit outward normals.
-        offsets: (F,) plane offsets [m], :math:`o_f = \\max_v n_f \\cdot v`.
+        offsets: (F,) plane offsets [m], :math:`o_f = \max_v n_f \cdot v`.
         edges: (E, 2) vertex indices with ``i < j``.
         edge_faces: (E, 2) faces of each edge; column 0 walks it ``i -> j``, column 1 ``j -> i``.
         face_edges: (F, 3) edge indices of (a, b), (b, c), (c, a) of each triangle.
@@ -278,7 +278,8 @@ class ConvexHull:
 
     def _offset(self, margin: float) -> ConvexHull:
         """The intersection of this hull's face half-spaces, each moved out by ``margin``
-        [m] (see :meth:`inflated`)."""
+        [m] (see :meth:`inflated`).
+        """
         # Triangles of one planar facet share a plane: one half-space per distinct plane.
         planes = np.unique(np.round(np.column_stack([self.normals, self.offsets]), 12), axis=0)
         halfspaces = np.column_stack([planes[:, :3], -(planes[:, 3] + margin)])
@@ -286,7 +287,7 @@ class ConvexHull:
         return ConvexHull.from_points(corners)
 
     def plane_distance(self, points: ArrayLike) -> FloatArray:
-        """Largest plane distance :math:`\\max_f (n_f \\cdot x - o_f)` [m], shape (N,) or ()."""
+        r"""Largest plane distance :math:`\max_f (n_f \cdot x - o_f)` [m], shape (N,) or ()."""
         p = _check_points(points, "points", InvalidInputError)
         return (p @ self.normals.T - self.offsets).max(axis=-1)
 
@@ -302,9 +303,9 @@ class ConvexHull:
         return self.plane_distance(points) <= t
 
     def signed_distance(self, points: ArrayLike) -> FloatArray:
-        """Signed Euclidean distance [m] to the hull surface, shape (N,) or ().
+        r"""Signed Euclidean distance [m] to the hull surface, shape (N,) or ().
 
-        Inside, :math:`-\\min_f (o_f - n_f \\cdot x)` (exact for a convex polytope). Outside,
+        Inside, :math:`-\min_f (o_f - n_f \cdot x)` (exact for a convex polytope). Outside,
         the exact distance to the closest point over all triangles (vectorised numpy, meant
         for set-up and tests, not for the control loop).
         """

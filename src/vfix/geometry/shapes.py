@@ -1,11 +1,11 @@
-"""Organ shapes: boxes, spheres, ellipsoids, capsules and convex meshes with a pose.
+r"""Organ shapes: boxes, spheres, ellipsoids, capsules and convex meshes with a pose.
 
 These model the organs a fixture must cover (the paper's green boxes): the simulation
 places them as MuJoCo geoms and :func:`vfix.fixtures.coverage` checks that a fixture
 contains their surface. Each shape is a small frozen dataclass with its size in its own
 frame ``shape`` and its pose in the robot base frame:
 
-.. math:: p_{base} = R_{base,shape} \\, p_{shape} + c_{base}
+.. math:: p_{base} = R_{base,shape} \, p_{shape} + c_{base}
 
 The pose is a rotation matrix ``R_base_shape`` (3, 3) and ``center_in_base`` (3,) [m]; use
 :func:`rotation_from_quaternion` for a (w, x, y, z) quaternion such as MuJoCo's ``xquat``.
@@ -73,7 +73,8 @@ def rotation_from_quaternion(q_wxyz: ArrayLike) -> FloatArray:
 
 def quaternion_from_rotation(R: ArrayLike) -> FloatArray:
     """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3) (Shepperd's
-    method: the largest of the four diagonal combinations keeps it well conditioned)."""
+    method: the largest of the four diagonal combinations keeps it well conditioned).
+    """
     m = np.asarray(R, dtype=float)
     trace = np.trace(m)
     candidates = (trace, m[0, 0], m[1, 1], m[2, 2])
@@ -183,7 +184,7 @@ class Shape:
 
 @dataclass(frozen=True, eq=False)
 class Box(Shape):
-    """Axis-aligned box in its frame, :math:`|x_i| \\le h_i`. ``half_extents`` (3,) [m]."""
+    r"""Axis-aligned box in its frame, :math:`|x_i| \le h_i`. ``half_extents`` (3,) [m]."""
 
     half_extents: FloatArray
 
@@ -194,6 +195,7 @@ class Box(Shape):
 
     @property
     def bounding_radius(self) -> float:
+        r"""Half the diagonal, :math:`\lVert h \rVert` [m]."""
         return float(np.linalg.norm(self.half_extents))
 
     def _sd(self, p: FloatArray) -> FloatArray:
@@ -223,6 +225,7 @@ class Sphere(Shape):
 
     @property
     def bounding_radius(self) -> float:
+        """The radius [m]."""
         return self.radius
 
     def _sd(self, p: FloatArray) -> FloatArray:
@@ -234,7 +237,7 @@ class Sphere(Shape):
 
 @dataclass(frozen=True, eq=False)
 class Ellipsoid(Shape):
-    """Ellipsoid :math:`\\sum_i (x_i / r_i)^2 \\le 1`, ``radii`` (3,) [m].
+    r"""Ellipsoid :math:`\sum_i (x_i / r_i)^2 \le 1`, ``radii`` (3,) [m].
 
     :meth:`signed_distance` is an approximation: with :math:`k_0 = |x / r|` and
     :math:`k_1 = |x / r^2|` it returns :math:`k_0 (k_0 - 1) / k_1`, whose sign is exact,
@@ -250,6 +253,7 @@ class Ellipsoid(Shape):
 
     @property
     def bounding_radius(self) -> float:
+        """The largest semi-axis [m]."""
         return float(self.radii.max())
 
     def _sd(self, p: FloatArray) -> FloatArray:
@@ -288,6 +292,7 @@ class Capsule(Shape):
 
     @property
     def bounding_radius(self) -> float:
+        """Radius plus half-length [m]."""
         return self.radius + self.half_length
 
     def _sd(self, p: FloatArray) -> FloatArray:
@@ -327,6 +332,7 @@ class ConvexMesh(Shape):
 
     @property
     def bounding_radius(self) -> float:
+        """Distance of the farthest hull vertex from the frame origin [m]."""
         return float(np.linalg.norm(self.vertices, axis=1).max())
 
     def _sd(self, p: FloatArray) -> FloatArray:

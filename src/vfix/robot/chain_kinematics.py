@@ -36,7 +36,8 @@ _PRISMATIC = {"JointModelPX": 0, "JointModelPY": 1, "JointModelPZ": 2}
 @njit(cache=True)
 def _compose(A, B, out):  # pragma: no cover  (compiled)
     """``out = A @ B`` for placements (4,4) with the last row (0, 0, 0, 1); ``@`` would
-    call BLAS and allocate, at ~1 µs a product here."""
+    call BLAS and allocate, at ~1 µs a product here.
+    """
     for r in range(3):
         for c in range(4):
             out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
@@ -51,9 +52,15 @@ def chain_update(q, chain, frames, oMi, H, J_world):  # pragma: no cover  (compi
     joint Jacobians ``J_world`` (6, n) at ``q`` [rad or m].
 
     Args:
+        q: (nq,) configuration [rad or m], indexed by each joint's velocity index.
         chain: (parent (N+1,) int64, placement (N+1,4,4), prismatic (N+1,) bool, axis
             (N+1,3), velocity index (N+1,) int64); entry 0 is the universe.
         frames: (parent joint (F,) int64, placement in that joint (F,4,4)).
+        oMi: (N+1,4,4) joint placements in the base frame, written for joints 1..N
+            (entry 0, the universe, must hold the identity).
+        H: (F,4,4) frame placements in the base frame, written.
+        J_world: (6, n) WORLD joint Jacobians, rows (v [m/s], omega [rad/s]) per unit
+            joint velocity, written.
     """
     parent, placement, prismatic, axis, idx_v = chain
     frame_joint, frame_placement = frames
@@ -93,7 +100,8 @@ def chain_update(q, chain, frames, oMi, H, J_world):  # pragma: no cover  (compi
 
 class ChainKinematics:
     """The constants of a Pinocchio model's chain and frames, and buffers for
-    :func:`chain_update`; build with :meth:`from_model`."""
+    :func:`chain_update`; build with :meth:`from_model`.
+    """
 
     def __init__(self, chain: tuple, frames: tuple) -> None:
         self.chain, self.frames = chain, frames

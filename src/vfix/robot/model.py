@@ -169,7 +169,8 @@ class RobotModel:
 
     def point_velocity_jacobian(self, p_in_base: np.ndarray) -> np.ndarray:
         r"""(3, nq) Jacobian of a point moving with the last link (the instrument) [m/s]:
-        :math:`J_p = J_v + J_\omega \times p` (WORLD-convention joint Jacobians)."""
+        :math:`J_p = J_v + J_\omega \times p` (WORLD-convention joint Jacobians).
+        """
         points = np.broadcast_to(p_in_base, (3, 3))
         return normal_velocity_rows(
             self._J_world,
@@ -182,19 +183,22 @@ class RobotModel:
 
     def tip_jacobian(self) -> np.ndarray:
         """(6, nq) Jacobian of the tip: rows 0:3 linear [m/s], 3:6 angular [rad/s], both
-        in the base frame (LOCAL_WORLD_ALIGNED)."""
+        in the base frame (LOCAL_WORLD_ALIGNED).
+        """
         return np.vstack([self._J_tip_v, self._J_world[3:]])
 
     @property
     def tip_linear_jacobian(self) -> np.ndarray:
         """(3, nq) linear rows of :meth:`tip_jacobian` [m/s per rad/s], of the last update
-        (read-only use: overwritten by the next update)."""
+        (read-only use: overwritten by the next update).
+        """
         return self._J_tip_v
 
     @property
     def tip_roll_row(self) -> np.ndarray:
         r"""(nq,) the tip's rotation rate about the shaft axis per joint velocity [rad/s per
-        rad/s], :math:`z^T J_\omega`, of the last update (read-only use)."""
+        rad/s], :math:`z^T J_\omega`, of the last update (read-only use).
+        """
         return self._roll_row
 
     def distance_rows(
@@ -202,7 +206,8 @@ class RobotModel:
     ) -> np.ndarray:
         """Rows :math:`n^T J_p` (K, nq): the rate at which each witness point ``p_in_base``
         (K,3) [m], fixed to capsule ``capsule_index`` (K,), moves along the unit
-        ``normal`` (K,3) [m/s per rad/s]; see :mod:`vfix.robot.point_rows`."""
+        ``normal`` (K,3) [m/s per rad/s]; see :mod:`vfix.robot.point_rows`.
+        """
         capsule_index = np.asarray(capsule_index, dtype=np.int64)
         out = np.empty((capsule_index.size, self.nq))
         return normal_velocity_rows(
@@ -224,7 +229,8 @@ class RobotModel:
     ) -> tuple[np.ndarray, np.ndarray]:
         """RCM error r (3,) [m] and its Jacobian (3, nq) for the trocar point; see
         :mod:`vfix.robot.rcm`. Fresh arrays, or written into ``out`` (float64,
-        C-contiguous)."""
+        C-contiguous).
+        """
         H = self._H[self._shaft_slot]
         r, J_r = (np.empty(3), np.empty((3, self.nq))) if out is None else out
         rcm_kernel(
@@ -234,7 +240,8 @@ class RobotModel:
 
     def shaft_inside_segment(self, trocar_in_base: np.ndarray) -> np.ndarray:
         """The shaft axis from its point nearest the trocar to the tip [m], (2,3): the
-        paper's instrument segment QP (Q the fulcrum, P the tip)."""
+        paper's instrument segment QP (Q the fulcrum, P the tip).
+        """
         seg = self._segments[self.shaft_index]
         axis = seg[1] - seg[0]
         u = float((trocar_in_base - seg[0]) @ axis) / float(axis @ axis)

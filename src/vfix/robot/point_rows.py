@@ -43,7 +43,8 @@ def normal_velocity_rows(J_world, support, owner, points, normals, out):  # prag
 @njit(cache=True)
 def capsule_axes(H, slot, p_from, p_to, out):  # pragma: no cover
     """Capsule axis end points in the base frame: ``out[k] = H[slot[k]] @ [p_from[k],
-    p_to[k]]`` with ``H`` (F,4,4) frame placements and ``p_*`` (S,3) in the frames [m]."""
+    p_to[k]]`` with ``H`` (F,4,4) frame placements and ``p_*`` (S,3) in the frames [m].
+    """
     for k in range(slot.size):
         T = H[slot[k]]
         for a in range(3):
@@ -72,7 +73,8 @@ def tip_rows(H_tip, J_world, support, linear, roll):  # pragma: no cover
     r"""The tip's linear Jacobian ``linear`` (3, n) [m/s per rad/s], :math:`J_v + J_\omega
     \times p` masked by ``support`` (n,), and its roll row ``roll`` (n,), :math:`z^T
     J_\omega` (the rate about the shaft axis, column 2 of the tip rotation), from the tip
-    placement ``H_tip`` (4,4)."""
+    placement ``H_tip`` (4,4).
+    """
     px, py, pz = H_tip[0, 3], H_tip[1, 3], H_tip[2, 3]
     for j in range(J_world.shape[1]):
         vx, vy, vz = _point_column(J_world, j, px, py, pz)
@@ -86,7 +88,8 @@ def tip_rows(H_tip, J_world, support, linear, roll):  # pragma: no cover
 def point_velocity(J_world, support, p, qdot):  # pragma: no cover
     r"""Velocity [m/s] of the point ``p`` (3,) fixed to the link with joint mask
     ``support`` (n,) under ``qdot`` (n,): :math:`\sum_j s_j (v_j + \omega_j \times p)\,
-    \dot q_j`."""
+    \dot q_j`.
+    """
     out = np.zeros(3)
     for j in range(qdot.size):
         if support[j] == 0.0:

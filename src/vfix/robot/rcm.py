@@ -27,7 +27,8 @@ from numba import njit
 def rcm_kernel(R, p, J_world, support, trocar, r_out, J_out):  # pragma: no cover
     """RCM error ``r_out`` (3,) [m] and Jacobian ``J_out`` (3, n) from WORLD-convention
     joint Jacobians ``J_world`` (6, n); ``support`` (n,) masks joints that do not move
-    the shaft."""
+    the shaft.
+    """
     d0, d1, d2 = trocar[0] - p[0], trocar[1] - p[1], trocar[2] - p[2]
     for a in range(3):
         r_out[a] = R[0, a] * d0 + R[1, a] * d1 + R[2, a] * d2

@@ -207,7 +207,8 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def loads_scenario(text: str, *, source: str | Path = "<string>") -> Scenario:
     """:func:`load_scenario` of TOML text; ``source`` names it in errors, is the base of a
-    relative ``robot.description`` and its stem the default ``name``."""
+    relative ``robot.description`` and its stem the default ``name``.
+    """
     path = Path(source)
     if not isinstance(text, str):
         raise ScenarioError(f"{path}: scenario text must be a str, got {type(text).__name__}")

@@ -1,5 +1,6 @@
 """What a scenario says about its simulated surgeon: the hand's parameters and its goals
-(the hand itself, the dynamics, is :class:`vfix.sim.operator.Operator`)."""
+(the hand itself, the dynamics, is :class:`vfix.sim.operator.Operator`).
+"""
 
 from __future__ import annotations
 

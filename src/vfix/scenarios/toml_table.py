@@ -21,13 +21,24 @@ class TomlTable:
         self.data, self.where, self.file, self.used = data, where, file, set()
 
     def key_path(self, key: str) -> str:
+        """Dotted path of ``key`` from the file's top, e.g. ``controller.gain``."""
         return f"{self.where}.{key}" if self.where else key
 
     def error(self, key: str, expected: str, value: Any = None) -> ScenarioError:
+        """A ScenarioError (returned, not raised) naming the file, the key path, what was
+        expected and, unless ``value`` is None, what was found.
+        """
         got = "" if value is None else f", got {value!r}"
         return ScenarioError(f"{self.file}: {self.key_path(key)}: expected {expected}{got}")
 
     def get(self, key: str, kind: Any, default: Any = None, *, required: bool = False) -> Any:
+        """The value of ``key``, of type ``kind`` (a type or a tuple of types; booleans only
+        for ``bool``; :data:`NUMBER` gives a float), or ``default`` if absent. Marks the
+        key read.
+
+        Raises:
+            ScenarioError: The key is absent and ``required``, or its value has another type.
+        """
         self.used.add(key)
         if key not in self.data:
             if required:
@@ -42,12 +53,24 @@ class TomlTable:
         return float(value) if kind is NUMBER else value
 
     def positive(self, key: str, default: float | None = None, *, zero_ok: bool = False) -> float:
+        """A finite number > 0 (>= 0 with ``zero_ok``) as a float; required if ``default``
+        is None.
+
+        Raises:
+            ScenarioError: Missing, not a number, not finite or out of range.
+        """
         value = self.get(key, NUMBER, default, required=default is None)
         if not (np.isfinite(value) and (value >= 0 if zero_ok else value > 0)):
             raise self.error(key, "a number >= 0" if zero_ok else "a number > 0", value)
         return value
 
     def array(self, key: str, shape: tuple[int | None, ...], default: Any = None) -> Any:
+        """A non-empty float array of finite numbers with ``shape`` (None: any length along
+        that axis), or ``default`` if absent; required if ``default`` is None.
+
+        Raises:
+            ScenarioError: Missing, not an array, or of another shape, or not finite.
+        """
         value = self.get(key, list, default, required=default is None)
         if value is default:
             return default
@@ -64,10 +87,16 @@ class TomlTable:
         return a
 
     def table(self, key: str) -> TomlTable:
+        """The sub-table ``key`` (an empty one if absent), marked read."""
         self.used.add(key)
         return TomlTable(self.data.get(key, {}), self.key_path(key), self.file)
 
     def tables(self, key: str) -> list[TomlTable]:
+        """The array of tables ``key`` (``[[key]]``; empty if absent), marked read.
+
+        Raises:
+            ScenarioError: ``key`` is not an array (or an item not a table).
+        """
         self.used.add(key)
         items = self.data.get(key, [])
         if not isinstance(items, list):

@@ -108,7 +108,8 @@ _session_pool: TaskPool | None = None
 @contextmanager
 def batches_on(pool: TaskPool | None) -> Iterator[None]:
     """Within the block, :func:`run_batch` runs on ``pool`` whatever its ``processes``
-    (None: as asked)."""
+    (None: as asked).
+    """
     global _session_pool
     previous, _session_pool = _session_pool, pool
     try:

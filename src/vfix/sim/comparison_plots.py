@@ -11,7 +11,8 @@ from vfix.sim.results import EpisodeResult
 
 def plot_overlay(results: dict[str, EpisodeResult], out_dir: str | Path) -> list[Path]:
     """Tip trajectories (Fig. 12), master force magnitude (Fig. 13) and minimum distance
-    to the fixtures (Fig. 14) of every controller, one figure each."""
+    to the fixtures (Fig. 14) of every controller, one figure each.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

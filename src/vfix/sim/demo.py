@@ -1,5 +1,6 @@
 """``vfix demo``: the paper's box scene with APF (repulsive), APF + guiding and the
-whole-arm QP filter, side by side: a printed table, plots and renders."""
+whole-arm QP filter, side by side: a printed table, plots and renders.
+"""
 
 from __future__ import annotations
 

@@ -107,7 +107,8 @@ class _Runner:
 
     def make_controller(self) -> Controller:
         """Build the controller on the live fixture set (after marking: the distance
-        engine is built from the fixtures present)."""
+        engine is built from the fixtures present).
+        """
         s, overrides = self.scenario, self.scenario.overrides_for(self.controller_name)
         for _ in range(2):  # built again if the scene's d_th has to go into its params
             c = make_controller(
@@ -130,7 +131,8 @@ class _Runner:
         """Raise InvalidStartError unless the task can start here: every joint within its
         limits, every arm capsule outside every protected organ and every present fixture
         (MuJoCo's distances), the shaft within :data:`START_RCM_TOLERANCE_M` of the
-        trocar."""
+        trocar.
+        """
         s, scene = self.scenario, self.scene
         scene.begin_cycle()
         q, robot = scene.data.qpos, self.robot
@@ -166,7 +168,8 @@ class _Runner:
 
     def run_task(self, progress: bool) -> tuple[EpisodeLog, tuple[tuple[float, str], ...], float]:
         """The task loop; returns the log, the fixture events and the loop's wall time [s]
-        (the controller's messages are counted in ``self.messages``)."""
+        (the controller's messages are counted in ``self.messages``).
+        """
         s, scene, controller = self.scenario, self.scene, self.make_controller()
         n = round(s.duration_s / s.dt_s)
         log = {k: np.zeros((n, 3)) for k in ("tip", "tip_reference", "v_des", "force")}

@@ -221,7 +221,8 @@ class PairJudge:
         """``"<capsule> touched <target> (d mm deep)"`` for every pair that touched since
         the last call (or :meth:`reset`), except (capsule, target) pairs of ``allowed``
         no deeper than their value [m]; then forgets those minima. Exact: a pair in
-        contact is measured in every cycle."""
+        contact is measured in every cycle.
+        """
         out = []
         for s, k in zip(*np.nonzero(self._pair_min <= 0.0), strict=True):
             pair, depth = (self.capsule_names[s], self.target_names[k]), -self._pair_min[s, k]

@@ -120,7 +120,8 @@ _MARKING_HINT = (
 
 def _check_coverage(scenario, fdef, fixture, marked, seed: int) -> None:
     """Raise MarkingError when ``fixture`` covers less than ``fdef.min_coverage`` of its
-    organ's surface (:func:`vfix.fixtures.coverage`)."""
+    organ's surface (:func:`vfix.fixtures.coverage`).
+    """
     if fdef.min_coverage <= 0.0:
         return
     report = coverage(fixture, scenario.organ(fdef.organ).shape, n_samples=1000, seed=seed)
@@ -139,7 +140,8 @@ def _tip_line(
 ) -> np.ndarray:
     """Configurations (M, nq) [rad] moving the tip along the straight line from its
     position at ``q_from`` to ``p_to`` [m], one IK solution (shaft through the trocar)
-    every ``PATH_STEP_M``; joint interpolation between them keeps the RCM error tiny."""
+    every ``PATH_STEP_M``; joint interpolation between them keeps the RCM error tiny.
+    """
     robot.update(q_from)
     p_from = robot.tip_position()
     n = max(1, int(np.ceil(np.linalg.norm(p_to - p_from) / PATH_STEP_M)))
@@ -152,7 +154,8 @@ def _tip_line(
 
 def _lift_point(robot: RobotModel, q: np.ndarray, trocar: np.ndarray, lift_m: float):
     """The tip at ``q`` pulled ``lift_m`` [m] back toward the trocar [m] (at most 70 % of
-    the way: the tip stays inside the body)."""
+    the way: the tip stays inside the body).
+    """
     robot.update(q)
     tip = robot.tip_position()
     return tip + min(lift_m, 0.7 * np.linalg.norm(trocar - tip)) * (trocar - tip) / np.linalg.norm(
@@ -182,6 +185,12 @@ def marking_waypoints(
     that is clear too.
 
     Args:
+        scenario: The scenario (organs, trocar, ``sim.marking_*`` speed, transit time and
+            lift-off).
+        robot: Kinematic model for the tip positions and the contact test (its state is
+            changed).
+        qs: (M, nq) mark configurations to visit, in order [rad].
+        q_from: (nq,) configuration the legs start from [rad].
         marked: The organ whose mark ``q_from`` is at, and the organ ``qs`` marks (the
             instrument's tip may touch each on purpose); None: none.
 
@@ -217,7 +226,8 @@ def _lifted_legs(scenario, robot, q_from, q_to, organs, marked) -> list[np.ndarr
     """Lift-off from ``q_from`` toward the trocar, straight tip transit, descent to
     ``q_to``: with the smallest lift-off of :data:`_LIFT_FACTORS` for which no arm
     capsule touches an organ (:func:`~vfix.fixtures.marking.arm_contact`; the tip may
-    touch ``marked[0]`` while lifting and ``marked[1]`` while descending)."""
+    touch ``marked[0]`` while lifting and ``marked[1]`` while descending).
+    """
     trocar, contact, lift = scenario.trocar_in_base, None, 0.0
     for factor in _LIFT_FACTORS:
         lift = scenario.sim.marking_lift_m * factor
@@ -241,7 +251,8 @@ def _lifted_legs(scenario, robot, q_from, q_to, organs, marked) -> list[np.ndarr
 
 def _first_contact(robot, path, organs, marked) -> str | None:
     """The first arm contact (:func:`~vfix.fixtures.marking.arm_contact`) along ``path``
-    (M, nq) [rad], or None."""
+    (M, nq) [rad], or None.
+    """
     for q in path:
         robot.update(q)
         contact = arm_contact(robot, organs, marked)
@@ -265,7 +276,9 @@ def run_marking_phase(
         scenario: The scenario (``sim.marking_*`` timing, ``home_q``).
         robot: Kinematic model (for the lift-off IK; its state is changed).
         scene: The scene, at rest at ``home_q``.
-        odometer, judge: The judge for protected organs (reset here).
+        odometer: The scene's capsule odometer (reset here, updated every cycle).
+        judge: The judge for protected organs (reset here, measured every cycle); its
+            report and the unintended contacts go into the summary.
         marks: Fixture name -> mark configurations in visiting order.
         add_fixture: Called with a fixture's name when its last mark is taken.
     """

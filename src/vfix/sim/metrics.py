@@ -129,14 +129,16 @@ def count_oscillations(distance_m: np.ndarray, band_m: float, hysteresis_m: floa
 
 def jerk_rms(tip_m: np.ndarray, dt_s: float) -> float:
     """RMS norm of the tip's jerk [m/s^3] from the trajectory resampled every
-    :data:`JERK_SAMPLE_S`."""
+    :data:`JERK_SAMPLE_S`.
+    """
     jerk = _resampled_difference(tip_m, dt_s, 3)
     return float(np.sqrt(np.mean(np.sum(jerk**2, axis=1)))) if len(jerk) else 0.0
 
 
 def _resampled_difference(p: np.ndarray, dt_s: float, order: int) -> np.ndarray:
     """The ``order``-th difference of ``p`` (N,3) resampled every :data:`JERK_SAMPLE_S`,
-    divided by the sample period to that power."""
+    divided by the sample period to that power.
+    """
     stride = max(1, round(JERK_SAMPLE_S / dt_s))
     q = p[::stride]
     if len(q) <= order:
@@ -146,7 +148,8 @@ def _resampled_difference(p: np.ndarray, dt_s: float, order: int) -> np.ndarray:
 
 def tip_accel_max(tip_m: np.ndarray, dt_s: float) -> float:
     """Largest norm of the tip's acceleration [m/s^2], from the trajectory resampled
-    every :data:`JERK_SAMPLE_S` (as :func:`jerk_rms`)."""
+    every :data:`JERK_SAMPLE_S` (as :func:`jerk_rms`).
+    """
     a = _resampled_difference(tip_m, dt_s, 2)
     return float(np.sqrt(np.sum(a**2, axis=1)).max(initial=0.0))
 

@@ -50,7 +50,8 @@ TOLERANCES: dict[str, tuple[float, float]] = {
 
 def boundary_gap_m(result: EpisodeResult, safety_distance_m: float) -> float | None:
     """Distance from the final tip to the closest point it may reach when the last goal
-    lies inside a fixture [m]; None when the goal is outside every fixture."""
+    lies inside a fixture [m]; None when the goal is outside every fixture.
+    """
     goal = result.scenario.operator.goals[-1].position_m
     inside = [f for f in result.fixtures if f.signed_distance(goal[None])[0] < 0.0]
     if not inside:
@@ -122,7 +123,8 @@ def check_scenarios(
     """Run every scenario with ``controller``; print a verdict per scenario and a diff of
     every failure. Returns 0 when all pass, 1 otherwise (``update`` rewrites the golden
     file and still enforces the safety checks). ``overrides`` (keyword -> value) change
-    the controller's parameters, e.g. to show that a broken constraint is caught."""
+    the controller's parameters, e.g. to show that a broken constraint is caught.
+    """
     golden_path = Path(golden_path)
     golden = {}
     if golden_path.is_file():

@@ -27,7 +27,8 @@ def render_image(
     Args:
         scene: The scene (its ``data`` must hold up-to-date kinematics).
         camera: Name of a camera of the scene: ``"overview"`` (arm and site) or ``"site"``.
-        width: Image width [px], at most 1280; ``height`` at most 960.
+        width: Image width [px], at most 1280.
+        height: Image height [px], at most 960.
 
     Returns:
         (height, width, 3) uint8 RGB image.

@@ -70,18 +70,19 @@ class Scene:
 
     def begin_cycle(self) -> None:
         """Compute the kinematics of the current state (MuJoCo's ``mj_step1``): after it,
-        ``data.qpos``, ``xpos`` and ``geom_xpos`` all describe the same instant."""
+        ``data.qpos``, ``xpos`` and ``geom_xpos`` all describe the same instant.
+        """
         if self.kinematic:
             mujoco.mj_kinematics(self.model, self.data)
         else:
             mujoco.mj_step1(self.model, self.data)
 
     def end_cycle(self, qdot: np.ndarray, dt: float) -> None:
-        """Command joint velocities ``qdot`` [rad/s] and advance ``dt`` [s] (``mj_step2``).
+        r"""Command joint velocities ``qdot`` [rad/s] and advance ``dt`` [s] (``mj_step2``).
 
         In servo mode ``dt`` must be the model's timestep; the servo reference integrates
         ``q_ref += qdot dt``, the velocity servo gets ``qdot`` as feed-forward, and the
-        inertia feed-forward :math:`M(q)(\\dot q_k - \\dot q_{k-1})/dt` (joint torques, from
+        inertia feed-forward :math:`M(q)(\dot q_k - \dot q_{k-1})/dt` (joint torques, from
         this cycle's mass matrix, armature included) supplies the commanded acceleration,
         as a drive's torque feed-forward does. Without it the PD lags a constant
         acceleration :math:`a` by :math:`M a / k_p`: at the rate limit that was ~1 mm at

@@ -1,4 +1,4 @@
-"""The MuJoCo scene's specification: what goes in it, and its assembly with ``MjSpec``.
+r"""The MuJoCo scene's specification: what goes in it, and its assembly with ``MjSpec``.
 
 Built with ``mujoco.MjSpec`` from a :class:`~vfix.robot.RobotDescription`, so the capsules
 MuJoCo measures are the ones declared in ``robot.toml`` (never copied by hand).
@@ -7,10 +7,10 @@ Choices, and why:
 
 - **Actuation** ``"servo"``: per joint a position servo (``kp``) on an integrated reference
   ``q_ref`` plus a velocity servo (``kv``) on the commanded ``qdot``: the torque is
-  :math:`k_p (q_{ref} - q) + k_v (\\dot q_{cmd} - \\dot q)`, a PD with velocity feed-forward,
+  :math:`k_p (q_{ref} - q) + k_v (\dot q_{cmd} - \dot q)`, a PD with velocity feed-forward,
   so a ramp is tracked without steady lag. Joints get an armature (rotor inertia), every
   body gravity compensation, and :meth:`~vfix.sim.scene.Scene.end_cycle` adds the inertia
-  feed-forward :math:`M(q)\\ddot q_{cmd}`, so the PD only corrects what the model
+  feed-forward :math:`M(q)\ddot q_{cmd}`, so the PD only corrects what the model
   misses (velocity-dependent forces, integration). ``"kinematic"``:
   ``qpos += qdot dt`` exactly (no dynamics), for testing a controller without tracking error.
 - **No contact dynamics**: every geom has ``contype = conaffinity = 0`` and contacts are
@@ -226,7 +226,8 @@ def _add_environment(spec, config: SceneConfig) -> None:
 
 def build_spec(description: RobotDescription, config: SceneConfig) -> mujoco.MjSpec:
     """The uncompiled scene: the URDF (``fusestatic="false"`` keeps the tool frames as
-    bodies), its capsules and servos, the environment, the organs and the fixtures."""
+    bodies), its capsules and servos, the environment, the organs and the fixtures.
+    """
     spec = mujoco.MjSpec.from_file(str(description.urdf_path))
     spec.option.timestep = config.timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

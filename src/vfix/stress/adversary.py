@@ -137,7 +137,8 @@ def _gap(rng, ws, f, g, p, t0, t1) -> _Goals:
 
 def _swing(rng, ws, obstacle: Fixture, t0, t1) -> _Goals:
     """The tip goal, of 8 around the cone, whose IK pose brings the arm closest to the
-    obstacle; gone to fast, back, and again."""
+    obstacle; gone to fast, back, and again.
+    """
     engine = DistanceEngine(FixtureSet([obstacle]), backend="brute")
     best, best_d = ws.tip0, math.inf
     for phi in np.arange(8) * math.pi / 4 + rng.uniform(0, math.pi / 4):

@@ -75,7 +75,8 @@ def run_stress_episode(
 ) -> dict[str, Any]:
     """One episode (index, seed, controllers, duration [s], overrides) with every
     controller: its JSON record. Never raises: a failure of the generator or of an
-    episode is recorded as ``error``."""
+    episode is recorded as ``error``.
+    """
     from vfix.sim import run_episode  # here: a worker imports MuJoCo only when it works
 
     index, seed, controllers, duration_s, overrides = task

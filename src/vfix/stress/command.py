@@ -75,7 +75,8 @@ def _controllers(text: str) -> tuple[str, ...]:
 
 def _override(text: str) -> tuple[str, str, object]:
     """``NAME.FIELD=VALUE`` -> (controller, field, value); VALUE is read as a TOML value
-    (``20``, ``true``, ``"daqp"``), else taken as a string."""
+    (``20``, ``true``, ``"daqp"``), else taken as a string.
+    """
     import tomllib
 
     from vfix.control.registry import CONTROLLER_NAMES

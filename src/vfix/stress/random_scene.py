@@ -109,7 +109,8 @@ def _marked_fixture(
     of the key positions: merging two of them into one key point cuts the organ off (a
     5 mm ellipsoid merged into 4 key points covered 2 % of its surface). The margin covers
     twice the marking noise (a surgeon knows their marking error); curved organs get 3 mm
-    more (their hull's flat faces cut the surface between key positions)."""
+    more (their hull's flat faces cut the surface between key positions).
+    """
     noise = rng.uniform(0.0, 1e-3)
     if isinstance(shape, Box):
         keys = shape.to_base(_BOX_CORNERS * shape.half_extents)
@@ -158,7 +159,8 @@ def _arm_obstacle(rng: np.random.Generator, ws: Workspace) -> tuple[Shape, Fixtu
 
 def _organs(rng: np.random.Generator, ws: Workspace) -> tuple[list[OrganDef], list[FixtureDef]]:
     """Draw 1-5 organs (each with its fixture) that do not overlap each other or the
-    instrument's start pose (checked on bounding spheres)."""
+    instrument's start pose (checked on bounding spheres).
+    """
     n = int(rng.integers(1, 6))
     organs: list[OrganDef] = []
     fixtures: list[FixtureDef] = []

@@ -64,7 +64,8 @@ def episode_record(
 
 def failed(r: dict[str, Any]) -> bool:
     """Whether one controller's episode broke a safety claim (or raised); an episode
-    not run for an invalid start did not."""
+    not run for an invalid start did not.
+    """
     if "invalid_start" in r:
         return False
     return (

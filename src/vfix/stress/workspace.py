@@ -59,10 +59,12 @@ class Workspace:
 
     @property
     def default_operator(self) -> OperatorParams:
+        """The default hand and teleoperation parameters, ``OperatorParams()``."""
         return OperatorParams()
 
     @property
     def rest_goal(self) -> Goal:
+        """Hold the tip where it starts: goal ``tip0`` at t = 0 s."""
         return Goal(self.tip0, 0.0)
 
     def _polar(self, p: np.ndarray) -> tuple[float, float]:
@@ -106,7 +108,8 @@ class Workspace:
 
     def reach(self, p: np.ndarray) -> np.ndarray:
         """The nearest goal to ``p`` [m] that IK reaches with the shaft through the trocar:
-        clipped into the cone, then pulled toward its axis until IK converges."""
+        clipped into the cone, then pulled toward its axis until IK converges.
+        """
         cone = REACH_CONE_RAD
         for _ in range(4):
             goal = self.clip(p, cone)

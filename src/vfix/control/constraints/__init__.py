@@ -1,13 +1,15 @@
-"""The QP filter's constraint families, one class each, stacked by
-:class:`~vfix.control.qp_filter.QPFilter`:
+r"""The QP filter's constraint families, one class each, stacked by
+:class:`~vfix.control.qp_filter.QPFilter`.
+
+The families and their rows:
 
 ================================  ==========================================================
 family                            rows
 ================================  ==========================================================
 :class:`FixtureDamper`            brake-aware velocity dampers, every capsule x fixture pair,
                                   with the anti-chatter supporting-plane memory
-:class:`RCMEquality`              the shaft through the trocar, :math:`J_r \\dot q = -K r`
-:class:`RCMBand`                  the same as a band :math:`|r + \\tau J_r \\dot q| \\le b`
+:class:`RCMEquality`              the shaft through the trocar, :math:`J_r \dot q = -K r`
+:class:`RCMBand`                  the same as a band :math:`|r + \tau J_r \dot q| \le b`
 :class:`JointBox`                 velocity limits, brake-aware position limits and the rate
                                   limit, as box bounds (never dropped)
 ================================  ==========================================================

@@ -1,8 +1,8 @@
-"""What every constraint family of the QP filter offers, and the cycle they are built for.
+r"""What every constraint family of the QP filter offers, and the cycle they are built for.
 
 The filter's problem is stacked in one layout (see :mod:`vfix.control.qp_filter`):
-box bounds :math:`lb \\le \\dot q \\le ub`, equality rows :math:`A\\dot q = b`, and
-two-sided inequality rows :math:`l \\le C\\dot q \\le u`. A family owns a fixed slice of
+box bounds :math:`lb \le \dot q \le ub`, equality rows :math:`A\dot q = b`, and
+two-sided inequality rows :math:`l \le C\dot q \le u`. A family owns a fixed slice of
 one of them, writes its rows there each cycle and names them. Writing is pure: a family
 with memory (the fixture damper's supporting planes) writes its next state aside and
 takes it only in :meth:`ConstraintFamily.advance`, called once the cycle's command is
@@ -48,14 +48,16 @@ class Cycle:
 
 class ConstraintFamily(ABC):
     """One family of rows. ``capacity`` rows are reserved for it in its part of the
-    problem; :meth:`write` fills the first ones and returns how many."""
+    problem; :meth:`write` fills the first ones and returns how many.
+    """
 
     capacity: int = 0
 
     @abstractmethod
     def write(self, cycle: Cycle, rows: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> int:
         """Write this cycle's rows into ``rows`` (capacity, nq) and their bounds (capacity,),
-        without changing the family's state. Returns the number of rows written."""
+        without changing the family's state. Returns the number of rows written.
+        """
 
     @abstractmethod
     def labels(self, count: int) -> tuple[str, ...]:

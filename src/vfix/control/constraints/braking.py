@@ -53,7 +53,8 @@ from numba import njit
 @njit(cache=True)
 def braking_speed(gap: float, decel: float, dt: float) -> float:  # pragma: no cover
     r"""Largest rate toward a bound ``gap`` away [m or rad] that still stops in time at
-    ``decel`` [m/s^2 or rad/s^2] with period ``dt`` [s]: :math:`\bar v(g)` above."""
+    ``decel`` [m/s^2 or rad/s^2] with period ``dt`` [s]: :math:`\bar v(g)` above.
+    """
     if gap <= 0.0:
         return 0.0
     a_dt = decel * dt
@@ -64,7 +65,8 @@ def braking_speed(gap: float, decel: float, dt: float) -> float:  # pragma: no c
 def braked_upper(u_nominal, u_last, rate_prev, decel, reach, dt):  # pragma: no cover
     r"""The braking profile's bound (module docstring): ``u_last`` is the row's bound last
     cycle (inf if it had none), ``decel`` :math:`\alpha`, ``reach``
-    :math:`\beta a \|r\|_1` [m/s^2]."""
+    :math:`\beta a \|r\|_1` [m/s^2].
+    """
     return max(u_nominal, min(u_last, rate_prev) - decel * dt, rate_prev - reach * dt)
 
 
@@ -74,7 +76,8 @@ def stop_command(
 ) -> np.ndarray:  # pragma: no cover
     r"""The controlled stop's next command: :math:`s\,\dot q_{prev}` with
     :math:`s = \max(0, 1 - a\Delta t / \|\dot q_{prev}\|_\infty)` (``max_step`` is
-    :math:`a\Delta t` [rad/s]); zero once the largest joint rate is within one step."""
+    :math:`a\Delta t` [rad/s]); zero once the largest joint rate is within one step.
+    """
     peak = 0.0
     for j in range(qdot_prev.size):
         peak = max(peak, abs(qdot_prev[j]))

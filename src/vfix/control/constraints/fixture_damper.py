@@ -296,12 +296,16 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
 
 class PairMemory:
     """Per-pair memory of the damper, double-buffered: ``write`` fills ``next``,
-    ``advance`` swaps it in (sized on first use and whenever the fixture count changes)."""
+    ``advance`` swaps it in (sized on first use and whenever the fixture count changes).
+    """
 
     def __init__(self) -> None:
         self.shape: tuple[int, int] | None = None
 
     def fit(self, S: int, M: int) -> None:
+        """Size both buffers for S capsules x M fixtures; fresh (empty) memory if the shape
+        changed, untouched otherwise.
+        """
         if self.shape != (S, M):
             self.shape = (S, M)
             self.current, self.next = self._fresh(S, M), self._fresh(S, M)
@@ -317,13 +321,14 @@ class PairMemory:
         )
 
     def advance(self) -> None:
+        """Swap ``next`` in as ``current`` (the cycle's command was sent)."""
         if self.shape is not None:
             self.current, self.next = self.next, self.current
 
 
 class FixtureDamper(ConstraintFamily):
-    """Brake-aware velocity dampers between the arm's capsules and every fixture (module
-    docstring). Rows go into the inequality part: :math:`-\\infty \\le c \\le u`.
+    r"""Brake-aware velocity dampers between the arm's capsules and every fixture (module
+    docstring). Rows go into the inequality part: :math:`-\infty \le c \le u`.
 
     Args:
         fixtures: The live fixture set.
@@ -331,9 +336,9 @@ class FixtureDamper(ConstraintFamily):
         capsule_indices: Robot capsule index of each constrained capsule (S,).
         capsule_names: Every robot capsule's name (for labels).
         radii: Radii of the constrained capsules [m], (S,).
-        activation_distance_m, safety_distance_m, damper_speed_mps: :math:`d_i, d_s, \\xi`.
-        max_decel_mps2: :math:`\\alpha_{max}` [m/s^2].
-        decel_per_m: :math:`\\beta a` [1/s^2].
+        activation_distance_m, safety_distance_m, damper_speed_mps: :math:`d_i, d_s, \xi`.
+        max_decel_mps2: :math:`\alpha_{max}` [m/s^2].
+        decel_per_m: :math:`\beta a` [1/s^2].
         memory_cycles: Cycles a supporting plane is kept after a feature switch.
         max_rows: Row capacity.
     """
@@ -367,7 +372,8 @@ class FixtureDamper(ConstraintFamily):
     def _bind(self, res, robot) -> None:
         """The kernel's argument tuples over the engine's result buffers and the robot's,
         taken once per result object (the engine reuses its buffers until the fixture
-        set changes): building them each cycle cost ~4 µs."""
+        set changes): building them each cycle cost ~4 µs.
+        """
         self._bound = res
         self._memory.fit(*res.distance.shape)
         self._fixture_names = res.fixture_names
@@ -378,6 +384,10 @@ class FixtureDamper(ConstraintFamily):
         self._kinematics = (robot.J_world, robot.capsule_support, self._caps, self._rcm_null)
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
+        """Query the distances, write the damper rows (safety rows first, then comfort
+        rows) and the pairs' next memory, and set ``min_distance_m`` and ``safety_rows``;
+        returns the number of rows (0 without fixtures).
+        """
         self.min_distance_m, self.safety_rows = np.inf, 0
         if len(self.fixtures) == 0:
             return 0
@@ -402,13 +412,16 @@ class FixtureDamper(ConstraintFamily):
         return k
 
     def labels(self, count: int) -> tuple[str, ...]:
+        """``kind[capsule,fixture]`` of each row, kind one of distance, plane, slide, braking."""
         return tuple(
             f"{_KIND_NAMES[kind]}[{self._names[self._caps[s]]},{self._fixture_names[m]}]"
             for s, m, kind in zip(self._s[:count], self._m[:count], self._kind[:count], strict=True)
         )
 
     def advance(self) -> None:
+        """Take the pairs' memory (features, planes, bounds) the last write computed."""
         self._memory.advance()
 
     def reset(self) -> None:
+        """Forget the pairs' memory and the bound engine result."""
         self._memory, self._bound = PairMemory(), None

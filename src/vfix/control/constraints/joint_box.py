@@ -43,6 +43,8 @@ def joint_box_bounds(q, limits, qdot_prev, gains, dt, lb, ub):  # pragma: no cov
         qdot_prev: (nq,) previous command [rad/s].
         gains: (margin [rad], position damper gain [1/s], rate limit [rad/s^2]).
         dt: Period [s].
+        lb: (nq,) lower bounds, written [rad/s].
+        ub: (nq,) upper bounds, written [rad/s].
     """
     margin, k, accel = gains[0], gains[1], gains[2]
     step = accel * dt
@@ -60,12 +62,12 @@ def joint_box_bounds(q, limits, qdot_prev, gains, dt, lb, ub):  # pragma: no cov
 
 
 class JointBox:
-    """The joint box of the QP filter (see the module docstring). Writes ``lb``/``ub``.
+    r"""The joint box of the QP filter (see the module docstring). Writes ``lb``/``ub``.
 
     Args:
         q_lower, q_upper: Position limits [rad], (nq,).
         v_max: Velocity limits [rad/s], (nq,).
-        margin_rad: :math:`\\mu`, where the position damper stops [rad].
+        margin_rad: :math:`\mu`, where the position damper stops [rad].
         gain_per_s: :math:`k` [1/s].
         max_accel_rad_s2: :math:`a`, the rate limit [rad/s^2].
     """

@@ -24,7 +24,7 @@ _BAND_LABELS = ("rcm_band_x", "rcm_band_y")
 
 
 class RCMEquality(ConstraintFamily):
-    """:math:`J_{r,0:2}\\dot q = -K r_{0:2}` (two rows of :math:`A\\dot q = b`).
+    r""":math:`J_{r,0:2}\dot q = -K r_{0:2}` (two rows of :math:`A\dot q = b`).
 
     Args:
         gain_per_s: :math:`K` [1/s].
@@ -36,10 +36,12 @@ class RCMEquality(ConstraintFamily):
         self.gain_per_s = float(gain_per_s)
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
+        """Write the two lateral RCM equality rows (lower = upper = -K r); returns 2."""
         _equality_rows(cycle.J_r2, cycle.r2, self.gain_per_s, rows, lower, upper)
         return 2
 
     def labels(self, count: int) -> tuple[str, ...]:
+        """``rcm_x``, ``rcm_y`` (the first ``count``)."""
         return _LABELS[:count]
 
 
@@ -66,13 +68,13 @@ def _band_rows(
 
 
 class RCMBand(ConstraintFamily):
-    """:math:`-b - r \\le \\tau J_r \\dot q \\le b - r` per lateral axis (two inequality rows).
+    r""":math:`-b - r \le \tau J_r \dot q \le b - r` per lateral axis (two inequality rows).
 
     Args:
-        gain_per_s: :math:`K = 1/\\tau` [1/s].
+        gain_per_s: :math:`K = 1/\tau` [1/s].
         band_m: :math:`b`, half-width per axis [m].
         decel_per_m: Deceleration budget of a row per metre of its Jacobian's norm
-            [1/s^2] (the filter's :math:`\\beta a`).
+            [1/s^2] (the filter's :math:`\beta a`).
     """
 
     capacity = 2
@@ -82,6 +84,9 @@ class RCMBand(ConstraintFamily):
         self.decel_per_m = float(decel_per_m)
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
+        """Write the two lateral band rows, bounds reachable from the previous command;
+        returns 2.
+        """
         _band_rows(
             cycle.J_r2, cycle.r2, self.band_m, self.gain_per_s, cycle.qdot_prev,
             self.decel_per_m, cycle.dt, rows, lower, upper,
@@ -89,6 +94,7 @@ class RCMBand(ConstraintFamily):
         return 2
 
     def labels(self, count: int) -> tuple[str, ...]:
+        """``rcm_band_x``, ``rcm_band_y`` (the first ``count``)."""
         return _BAND_LABELS[:count]
 
 

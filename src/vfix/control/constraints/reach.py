@@ -20,7 +20,8 @@ from numba import njit
 @njit(cache=True)
 def rcm_null_projector(J_r2, out):  # pragma: no cover  (compiled)
     """:math:`N = I - J^T (J J^T)^{-1} J` for the (2, n) lateral RCM rows (identity where
-    they are singular), into ``out`` (n, n)."""
+    they are singular), into ``out`` (n, n).
+    """
     n = J_r2.shape[1]
     a, b, c = J_r2[0] @ J_r2[0], J_r2[0] @ J_r2[1], J_r2[1] @ J_r2[1]
     det = a * c - b * b
@@ -40,10 +41,11 @@ def rcm_null_projector(J_r2, out):  # pragma: no cover  (compiled)
 
 @njit(cache=True)
 def null_space_reach(row, N, beta_a):  # pragma: no cover  (compiled)
-    """How fast [m/s^2] a change of the command inside the RCM's null space, at most
-    ``beta_a`` per joint, can lower the rate ``row @ qdot``: along :math:`\\Delta \\dot q
-    \\propto -N r^T` scaled to :math:`\\beta a` on its largest joint, the rate falls at
-    :math:`\\beta a \\|r N\\|_2^2 / \\|r N\\|_\\infty`."""
+    r"""How fast [m/s^2] a change of the command inside the RCM's null space, at most
+    ``beta_a`` per joint, can lower the rate ``row @ qdot``: along :math:`\Delta \dot q
+    \propto -N r^T` scaled to :math:`\beta a` on its largest joint, the rate falls at
+    :math:`\beta a \|r N\|_2^2 / \|r N\|_\infty`.
+    """
     n = row.size
     sq, peak = 0.0, 0.0
     for j in range(n):
@@ -59,7 +61,8 @@ def null_space_reach(row, N, beta_a):  # pragma: no cover  (compiled)
 def rcm_corrected(J_r2, target, qdot_prev, out):  # pragma: no cover  (compiled)
     r""":math:`\dot q_{prev} + J^T (J J^T)^{-1} (b - J \dot q_{prev})`: the least change of
     the last command that meets the RCM rows :math:`J\dot q = b` (the command itself
-    where they are singular), into ``out``."""
+    where they are singular), into ``out``.
+    """
     a, b, c = J_r2[0] @ J_r2[0], J_r2[0] @ J_r2[1], J_r2[1] @ J_r2[1]
     det = a * c - b * b
     out[:] = qdot_prev
