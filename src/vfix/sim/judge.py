@@ -23,10 +23,12 @@ pair every cycle would give (at cycle resolution), usually for a few calls per c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from vfix.errors import InvalidInputError
 from vfix.sim.scene import Scene
@@ -36,43 +38,74 @@ from vfix.sim.scene import Scene
 DISTMAX_M = 1.0
 
 
+@njit(cache=True)
+def _odometer_step(xpos, xmat, ids, half_length, ends, total):  # pragma: no cover
+    """Add each capsule's larger end-point displacement since ``ends`` to ``total`` [m] and
+    store the new end points (one compiled call instead of ~10 numpy calls of ~1 µs).
+    """
+    for s in range(ids.size):
+        g = ids[s]
+        largest = 0.0
+        for e in range(2):
+            sign = 1.0 if e == 0 else -1.0
+            d2 = 0.0
+            for a in range(3):
+                p = xpos[g, a] + sign * (xmat[g, 3 * a + 2] * half_length[s])
+                step = p - ends[s, e, a]
+                d2 += step * step
+                ends[s, e, a] = p
+            largest = max(largest, d2)
+        total[s] += math.sqrt(largest)
+
+
+@njit(cache=True)
+def _due_pairs(odo_at, total, d, active, full, threshold, lb, pairs):  # pragma: no cover
+    """Write every pair's lower bound ``lb = d - (total - odo_at)`` [m] and list in
+    ``pairs`` the pairs to measure now: every active pair when ``full``, else those whose
+    bound is below ``threshold`` [m]; returns their number.
+    """
+    count = 0
+    for s in range(lb.shape[0]):
+        for k in range(lb.shape[1]):
+            lb[s, k] = (odo_at[s, k] - total[s]) + d[s, k]
+            if active[k] if full else lb[s, k] < threshold:
+                pairs[count, 0], pairs[count, 1] = s, k
+                count += 1
+    return count
+
+
+@njit(cache=True)
+def _unproven_minimum(lb, fresh, cycle):  # pragma: no cover
+    """Flat index of the smallest bound if its pair was not measured this ``cycle`` (and
+    it is finite), else -1: the smallest bound is then exact.
+    """
+    flat = np.argmin(lb)
+    s, k = divmod(flat, lb.shape[1])
+    if fresh[s, k] == cycle or not np.isfinite(lb[s, k]):
+        return -1
+    return flat
+
+
 class CapsuleOdometer:
     """Upper bound [m] of the distance each robot capsule has moved (see module docstring)."""
 
     def __init__(self, scene: Scene) -> None:
         self.scene = scene
-        ids = np.asarray(scene.capsule_geom_ids)
-        # MuJoCo numbers geoms body by body, so the capsules are usually contiguous: a slice
-        # reads views instead of fancy-indexed copies (this runs every cycle).
-        contiguous = ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size))
-        self.ids = slice(int(ids[0]), int(ids[0]) + ids.size) if contiguous else ids
-        self.half_length = scene.model.geom_size[ids, 1][:, None].copy()
-        n = ids.size
-        self.total = np.zeros(n)
-        self._ends, self._new = np.zeros((n, 2, 3)), np.zeros((n, 2, 3))
-        self._axis, self._step = np.zeros((n, 3)), np.zeros((n, 2, 3))
+        self.ids = np.ascontiguousarray(scene.capsule_geom_ids, dtype=np.int64)
+        self.half_length = scene.model.geom_size[self.ids, 1].copy()
+        self.total = np.zeros(self.ids.size)
+        self._ends = np.zeros((self.ids.size, 2, 3))
         self.reset()
-
-    def _read(self, out: np.ndarray) -> None:
-        d = self.scene.data
-        np.multiply(d.geom_xmat[self.ids][:, 2::3], self.half_length, out=self._axis)
-        centre = d.geom_xpos[self.ids]
-        np.add(centre, self._axis, out=out[:, 0])
-        np.subtract(centre, self._axis, out=out[:, 1])
 
     def reset(self) -> None:
         """Start counting from the current kinematics."""
-        self._read(self._ends)
+        self.update()
         self.total[:] = 0.0
 
     def update(self) -> None:
         """Add this cycle's motion; call once after every kinematics update."""
-        self._read(self._new)
-        step = self._step
-        np.subtract(self._new, self._ends, out=step)
-        step *= step
-        self.total += np.sqrt(step.sum(axis=2).max(axis=1))
-        self._ends, self._new = self._new, self._ends
+        d = self.scene.data
+        _odometer_step(d.geom_xpos, d.geom_xmat, self.ids, self.half_length, self._ends, self.total)
 
 
 @dataclass(frozen=True)
@@ -146,6 +179,7 @@ class PairJudge:
         self._lb = np.empty(shape)
         self._fresh = np.zeros(shape, dtype=np.int64)  # cycle of each pair's last measurement
         self._pair_min = np.empty(shape)
+        self._pairs = np.zeros((shape[0] * shape[1], 2), dtype=np.int64)
         self.reset()
 
     def reset(self) -> None:
@@ -174,29 +208,24 @@ class PairJudge:
             The smallest distance of any watched pair [m], exact (``inf`` when no target
             is active).
         """
-        lb = self._lb
-        np.subtract(self._odo_at, self.odometer.total[:, None], out=lb)
-        lb += self._d
-        if self._cycle % self.full_every == 0:
-            rows, cols = np.nonzero(np.broadcast_to(self.active, lb.shape))
-        else:
-            # A pair in contact has lb <= 0 and is always re-measured, so contact flags of
-            # pairs skipped here are necessarily False already.
-            rows, cols = np.nonzero(lb < max(self.band_m, self.min_distance_m))
+        lb, pairs = self._lb, self._pairs
+        # A pair in contact has lb <= 0 and is always re-measured, so contact flags of
+        # pairs skipped here are necessarily False already.
+        full = self._cycle % self.full_every == 0
+        count = _due_pairs(
+            self._odo_at, self.odometer.total, self._d, self.active, full,
+            max(self.band_m, self.min_distance_m), lb, pairs,
+        )  # fmt: skip
         self._cycle += 1
-        cycle, fresh = self._cycle, self._fresh
-        for s, k in zip(rows.tolist(), cols.tolist(), strict=True):
-            self._measure_pair(s, k, t)
+        cycle = self._cycle
+        for i in range(count):
+            self._measure_pair(int(pairs[i, 0]), int(pairs[i, 1]), t)
         # The smallest bound is exact once its pair has been measured this cycle: a measured
         # distance is the true one and every other pair's bound is already no smaller.
-        while True:
-            flat = int(lb.argmin())
-            s, k = divmod(flat, lb.shape[1])
-            if fresh[s, k] == cycle or not np.isfinite(lb[s, k]):
-                break
-            self._measure_pair(s, k, t)
+        while (flat := _unproven_minimum(lb, self._fresh, cycle)) >= 0:
+            self._measure_pair(*divmod(flat, lb.shape[1]), t)
         self.collision_cycles += bool(self._touching_cycle == cycle)
-        return float(lb[s, k])
+        return float(lb.min())
 
     def _measure_pair(self, s: int, k: int, t: float) -> None:
         dist = mujoco.mj_geomDistance(

@@ -27,11 +27,29 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from numba import njit
 
 from vfix.errors import InvalidInputError
 from vfix.scenarios.operator_spec import Goal, OperatorParams
 
 __all__ = ["Goal", "Operator", "OperatorParams"]  # the specs live with the scenario schema
+
+
+_NO_NOISE = np.zeros(3)
+
+
+@njit(cache=True)
+def _hand_step(set_point, x, v, force_n, noise, gains, dt):  # pragma: no cover  (compiled)
+    r"""One semi-implicit Euler step of the hand (module docstring), ``x`` and ``v`` in
+    place; ``gains`` = (k, b, g_f, m). Stable for :math:`k\,dt^2 / m \ll 1`.
+    """
+    k, b, g, m = gains[0], gains[1], gains[2], gains[3]
+    for a in range(3):
+        f = k * (set_point[a] - x[a]) - b * v[a]
+        f += g * force_n[a]
+        f += noise[a]
+        v[a] += f * (dt / m)
+        x[a] += v[a] * dt
 
 
 def _min_jerk(tau: float) -> float:
@@ -84,6 +102,9 @@ class Operator:
         self._tremor_dir = direction / np.linalg.norm(direction) * params.tremor_amplitude_m
         self._tremor_phase = float(rng.uniform(0.0, 2 * np.pi))
         self._rng = rng
+        self._gains = np.array(
+            [params.stiffness_n_per_m, params.damping_ns_per_m, params.force_gain, params.mass_kg]
+        )
         self.x = np.zeros(3)  # hand position [m] (hand coordinates, base-frame axes)
         self.v = np.zeros(3)  # hand velocity [m/s]
         self._segment = 0
@@ -125,9 +146,7 @@ class Operator:
     def step(self, t: float, force_n: np.ndarray, dt: float) -> None:
         """Advance the hand by ``dt`` [s] under the haptic force ``force_n`` [N] (3,)."""
         p = self.params
-        f = p.stiffness_n_per_m * (self.set_point(t) - self.x) - p.damping_ns_per_m * self.v
-        f += p.force_gain * force_n
-        if p.noise_force_n > 0.0:
-            f += self._rng.normal(scale=p.noise_force_n, size=3)
-        self.v += f * (dt / p.mass_kg)  # semi-implicit Euler: stable for k dt^2 / m << 1
-        self.x += self.v * dt
+        noise = (
+            self._rng.normal(scale=p.noise_force_n, size=3) if p.noise_force_n > 0.0 else _NO_NOISE
+        )
+        _hand_step(self.set_point(t), self.x, self.v, force_n, noise, self._gains, dt)
