@@ -1,4 +1,4 @@
-"""Checks shared by the controllers' params dataclasses (one message format)."""
+"""Checks shared by the controllers and their params dataclasses (one message format)."""
 
 from __future__ import annotations
 
@@ -19,3 +19,16 @@ def check_flag(value: object, what: str) -> None:
     """``value`` must be a bool (a string such as "no" would be truthy)."""
     if not isinstance(value, bool):
         raise InvalidInputError(f"{what} must be True or False, got {value!r}")
+
+
+def capsule_indices(all_names: tuple[str, ...], wanted: tuple[str, ...] | None) -> list[int]:
+    """Indices into ``all_names`` of the ``wanted`` capsules (None: every capsule).
+
+    Raises:
+        InvalidInputError: A wanted name is not a capsule of the robot.
+    """
+    wanted = all_names if wanted is None else wanted
+    unknown = [c for c in wanted if c not in all_names]
+    if unknown:
+        raise InvalidInputError(f"unknown capsules {unknown}; the robot has {list(all_names)}")
+    return [all_names.index(c) for c in wanted]

@@ -52,7 +52,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from vfix.control._validate import check_capsules, check_flag
+from vfix.control._validate import capsule_indices, check_capsules, check_flag
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.errors import ControllerError, InvalidInputError
 from vfix.fixtures import FixtureSet
@@ -134,11 +134,7 @@ class PlacoController(Controller):
     ) -> None:
         super().__init__(robot, fixtures, trocar_in_base)
         self.params = p = params or PlacoParams()
-        names = robot.capsule_names
-        wanted = names if p.capsules is None else p.capsules
-        unknown = [c for c in wanted if c not in names]
-        if unknown:
-            raise InvalidInputError(f"unknown capsules {unknown}; the robot has {list(names)}")
+        caps = capsule_indices(robot.capsule_names, p.capsules)
         desc = robot.description
         try:
             self.placo_robot = placo.RobotWrapper(
@@ -150,7 +146,7 @@ class PlacoController(Controller):
         if pr.model.nq != robot.nq + _FBASE_Q:
             raise ControllerError(f"placo sees {pr.model.nq - _FBASE_Q} joints, vfix {robot.nq}")
         self._tip_frame, self._shaft_frame = desc.tip_frame, desc.shaft_base_frame
-        self._capsule_ids = self._add_capsules([desc.capsules[names.index(c)] for c in wanted])
+        self._capsule_ids = self._add_capsules([desc.capsules[i] for i in caps])
         self._fixture_ids: list[int] = []
         self._fixture_version = -1
 

@@ -51,6 +51,7 @@ import time
 import numpy as np
 
 from vfix.control import constraints, qp_kernels
+from vfix.control._validate import capsule_indices
 from vfix.control.constraints import Cycle, FixtureDamper, JointBox, RCMBand, RCMEquality
 from vfix.control.constraints.reach import rcm_corrected
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
@@ -99,11 +100,7 @@ class QPFilter(Controller):
         super().__init__(robot, fixtures, trocar_in_base)
         self.params = p = params or QPFilterParams()
         names = robot.capsule_names
-        wanted = names if p.capsules is None else p.capsules
-        unknown = [c for c in wanted if c not in names]
-        if unknown:
-            raise InvalidInputError(f"unknown capsules {unknown}; the robot has {list(names)}")
-        caps = np.array([names.index(c) for c in wanted], dtype=np.int64)
+        caps = np.array(capsule_indices(names, p.capsules), dtype=np.int64)
         n, a = robot.nq, p.max_joint_accel_rad_s2
         self.rate_limit_rad_s2 = self.stop_decel_rad_s2 = a
         decel_per_m = p.brake_share * a

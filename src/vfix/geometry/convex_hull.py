@@ -75,6 +75,19 @@ def real_number(value: object, what: str) -> float:
         raise InvalidInputError(f"{what} must be a real number, got {value!r}.") from e
 
 
+def finite_tolerance(tol: object) -> float:
+    """``tol`` [m] as a finite float.
+
+    Raises:
+        InvalidInputError: Not a finite real number (NaN would silently report every point
+            outside).
+    """
+    t = real_number(tol, "tol")
+    if not np.isfinite(t):
+        raise InvalidInputError(f"tol must be finite [m], got {tol!r}.")
+    return t
+
+
 def _orient_outward(v: FloatArray, tri: IntArray) -> IntArray:
     """Reorder each triangle counter-clockwise seen from outside (checked against centroid)."""
     a, b, c = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
@@ -297,10 +310,7 @@ class ConvexHull:
         Raises:
             InvalidInputError: Bad points, or ``tol`` is not a finite number.
         """
-        t = real_number(tol, "tol")
-        if not np.isfinite(t):  # NaN would silently report every point outside
-            raise InvalidInputError(f"tol must be finite [m], got {tol!r}.")
-        return self.plane_distance(points) <= t
+        return self.plane_distance(points) <= finite_tolerance(tol)
 
     def signed_distance(self, points: ArrayLike) -> FloatArray:
         r"""Signed Euclidean distance [m] to the hull surface, shape (N,) or ().

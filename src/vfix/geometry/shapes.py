@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vfix.errors import InvalidInputError
-from vfix.geometry.convex_hull import ConvexHull, real_number
+from vfix.geometry.convex_hull import ConvexHull, finite_tolerance
 
 FloatArray = NDArray[np.float64]
 
@@ -148,10 +148,7 @@ class Shape:
         Raises:
             InvalidInputError: Bad points, or ``tol`` is not a finite number.
         """
-        t = real_number(tol, "tol")
-        if not np.isfinite(t):  # NaN would silently report every point outside
-            raise InvalidInputError(f"tol must be finite [m], got {tol!r}.")
-        return self.signed_distance(points_in_base) <= t
+        return self.signed_distance(points_in_base) <= finite_tolerance(tol)
 
     def sample_surface(self, n: int, rng: np.random.Generator) -> FloatArray:
         """``n`` surface points (n, 3) in the base frame [m], roughly uniform in area.
