@@ -155,6 +155,7 @@ class CoalBackend:
             for v in np.asarray(hull.vertices, dtype=np.float64):
                 pts.append(v.copy())
             self._convexes.append(coal.Convex.convexHull(pts, True, "Qt"))
+        self._placements = [self._pin.SE3.Identity() for _ in self._convexes]
         self._n_seg = -1
 
     def _build(self, n_seg: int) -> None:
@@ -169,6 +170,7 @@ class CoalBackend:
         self._changed = np.zeros(n_seg, dtype=np.bool_)
         self._capsules = [cap for chunk in self._chunks for cap in chunk[5]]
         self._n_seg = n_seg
+        self._apply_placements()
 
     def _build_chunk(self, s0: int, n: int) -> tuple:
         """(model, data, geom, gdata, q view, capsules, results) for capsules s0..s0+n."""
@@ -196,6 +198,22 @@ class CoalBackend:
             req.gjk_max_iterations = 1000
             req.epa_max_iterations = 1000
         return model, model.createData(), geom, gdata, (s0, n), capsules, gdata.distanceResults
+
+    def place(self, rotations: np.ndarray, translations: np.ndarray) -> None:
+        """Put fixture ``m``'s convex at rotation ``rotations[m]``, translation
+        ``translations[m]`` [m] (rest-frame vertices, like the pack's).
+        """
+        self._placements = [
+            self._pin.SE3(np.array(R), np.array(t))
+            for R, t in zip(rotations, translations, strict=True)
+        ]
+        if self._n_seg >= 0:
+            self._apply_placements()
+
+    def _apply_placements(self) -> None:
+        for _, _, geom, _, (_, n), _, _ in self._chunks:
+            for m, placement in enumerate(self._placements):
+                geom.geometryObjects[n + m].placement = placement
 
     def bind(self, fout: np.ndarray, ftype: np.ndarray, iout: np.ndarray):
         """``run(seg, radii) -> int`` writing into these buffers (0, or -1 on bad input)."""

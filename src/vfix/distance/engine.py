@@ -19,9 +19,10 @@ from vfix._log import logger
 from vfix.distance.brute import BruteBackend, empty_outputs
 from vfix.distance.closest_pairs import ClosestPairs
 from vfix.distance.coal_backend import CoalBackend
-from vfix.distance.packed_fixtures import PackedFixtures
+from vfix.distance.packed_fixtures import PackedFixtures, place_fixtures
 from vfix.distance.tracker import TrackerBackend
 from vfix.errors import InvalidInputError, UnknownBackendError
+from vfix.fixtures.fixture_motion import AT_REST
 
 #: Valid backend names.
 BACKENDS: tuple[str, ...] = ("brute", "coal", "tracker")
@@ -89,6 +90,8 @@ class DistanceEngine:
         version, items = _snapshot(self._fixtures)
         self._packed = PackedFixtures.from_fixtures(items, version)
         self._version = version
+        self._X_rest = self._packed.X.copy()
+        self._motion_version = -1  # placed before the next query
         self._impl = _CLASSES[self.backend](self._packed)
         self._n_seg = -1
         logger.debug(
@@ -97,6 +100,21 @@ class DistanceEngine:
             len(items),
             version,
         )
+
+    def _place(self) -> None:
+        """Move the packed geometry to the fixtures' current placements (no re-packing: the
+        tracker keeps its features, and its certificates check the moved geometry).
+        """
+        snapshot = getattr(self._fixtures, "motions_snapshot", None)
+        version, motions = snapshot() if snapshot is not None else (0, {})
+        placed = [motions.get(name, AT_REST) for name in self._packed.names]
+        rotations = np.array([m.rotation for m in placed]).reshape(-1, 3, 3)
+        translations = np.array([m.translation_m for m in placed]).reshape(-1, 3)
+        place_fixtures(self._X_rest, self._packed.G, rotations, translations, self._packed.X)
+        place = getattr(self._impl, "place", None)
+        if place is not None:  # a backend with shapes of its own (coal)
+            place(rotations, translations)
+        self._motion_version = version
 
     def _allocate(self, n_seg: int) -> None:
         """Fresh buffers (and tracker state) for ``n_seg`` capsules."""
@@ -127,6 +145,8 @@ class DistanceEngine:
         """
         if self._fixtures.version != self._version:
             self._rebuild()
+        if getattr(self._fixtures, "motion_version", 0) != self._motion_version:
+            self._place()
         seg, r = segments, radii
         # Hot path: the kernels take float64, C-contiguous, aligned, writeable arrays as they
         # are (``flags.carray``); anything else would make numba compile a new

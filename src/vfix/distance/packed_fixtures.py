@@ -19,7 +19,11 @@ view inside a kernel ~17 ns (measured here), so the whole set is two arrays inde
 * The last row of ``G``: (M, R0, V, F, E, 0).
 
 Fixtures keep the set's iteration order; a result's local index is the ID minus the
-fixture's first ID of that kind. A pack is immutable and remembers the set's ``version``.
+fixture's first ID of that kind. A pack's topology is immutable and remembers the set's
+``version``; its coordinates ``X`` are where the fixtures are now: a moving fixture's rows
+are placed from their rest values by :func:`place_fixtures` (vertices and centroid
+:math:`R x + t`, face planes :math:`n' = R n`, :math:`o' = o + n' \cdot t`), which keeps
+every kernel's geometry and the tracker's features valid.
 """
 
 from __future__ import annotations
@@ -111,6 +115,41 @@ class PackedFixtures:
             G[r0 + m] = v0, v1, f0, f1, e0, e1
             v0, f0, e0, c0 = v1, f1, e1, c0 + 3 * nf[m]
         return cls(version=int(version), names=names, hulls=hulls, X=X, G=G)
+
+
+@njit(cache=True)
+def place_fixtures(X_rest, G, rotations, translations, X):  # pragma: no cover  (compiled)
+    """Write into ``X`` every fixture's rows of ``X_rest`` placed by its rotation and
+    translation (module docstring).
+
+    Args:
+        X_rest: (rows, 4) the pack's coordinates in each fixture's rest frame [m].
+        G: The pack's topology.
+        rotations: (M, 3, 3) rotations.
+        translations: (M, 3) translations [m].
+        X: (rows, 4) written (may share nothing with ``X_rest``).
+    """
+    last = G.shape[0] - 1
+    M, V, F, E = G[last, 0], G[last, 2], G[last, 3], G[last, 4]
+    for m in range(M):
+        R, t = rotations[m], translations[m]
+        r = G[G[last, 1] + m]
+        centre = V + F + E + m
+        for lo, hi, is_plane in (
+            (r[0], r[1], False),
+            (r[2], r[3], True),
+            (centre, centre + 1, False),
+        ):
+            for i in range(lo, hi):
+                x0, x1, x2 = X_rest[i, 0], X_rest[i, 1], X_rest[i, 2]
+                for a in range(3):
+                    X[i, a] = R[a, 0] * x0 + R[a, 1] * x1 + R[a, 2] * x2
+                if is_plane:
+                    X[i, 3] = X_rest[i, 3] + X[i, 0] * t[0] + X[i, 1] * t[1] + X[i, 2] * t[2]
+                else:
+                    for a in range(3):
+                        X[i, a] += t[a]
+                    X[i, 3] = X_rest[i, 3]
 
 
 @njit(cache=True)
