@@ -123,3 +123,50 @@ def test_the_set_keeps_motions_by_name_and_rejects_bad_ones() -> None:
     with pytest.raises(InvalidInputError, match="translation_m"):
         FixtureMotion(translation_m=[0.0, np.inf, 0.0])
     assert fs.motion_version == 2  # nothing half-applied
+
+
+def _organ_rises_into_the_parked_tip(robot, fixture_velocity: bool) -> tuple[float, float, bool]:
+    """A box 15 mm below the resting tip rises at 20 mm/s for 1.5 s (30 mm: past where
+    the tip is); the operator holds still. Returns the smallest capsule-fixture distance
+    (independent brute-force engine on the moved box), the largest RCM error [m] and
+    whether every command stayed within the rate limit."""
+    from vfix.control import QPFilter, QPFilterParams
+
+    lo, hi = np.array([0.40, -0.05, 0.0]), np.array([0.50, 0.05, 0.105])
+    corners = [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    organ = Fixture.from_points(np.array(corners), merge_radius=1e-4, inflation=1.0, name="organ")
+    fixtures = FixtureSet([organ])
+    params = QPFilterParams(fixture_velocity=fixture_velocity)
+    qp = QPFilter(robot, fixtures, robot.description.trocar_in_base, params=params)
+    judge = DistanceEngine(fixtures, backend="brute")
+    dt, speed = 1e-3, 0.02
+    q, qdot_prev = robot.home_q.copy(), np.zeros(robot.nq)
+    min_d, max_rcm, in_limit = np.inf, 0.0, True
+    for k in range(1500):
+        fixtures.set_motion(
+            "organ",
+            FixtureMotion(translation_m=[0, 0, speed * k * dt], linear_velocity_mps=[0, 0, speed]),
+        )
+        out = qp.step(q, np.zeros(3), dt)
+        in_limit &= bool(
+            np.all(np.abs(out.qdot - qdot_prev) <= params.max_joint_accel_rad_s2 * dt + 1e-9)
+        )
+        q, qdot_prev = q + out.qdot * dt, out.qdot
+        robot.update(q)
+        min_d = min(
+            min_d, float(judge.query(robot.capsule_segments(), robot.capsule_radii).distance.min())
+        )
+        r = robot.rcm(robot.description.trocar_in_base)[0]
+        max_rcm = max(max_rcm, float(np.hypot(r[0], r[1])))
+    return min_d, max_rcm, in_limit
+
+
+def test_an_organ_rising_into_the_parked_instrument_pushes_it_back(robot) -> None:
+    """Motion-aware: the instrument retracts along the shaft, the organ never reaches it.
+    The static assumption (w = 0) lets the organ run into it."""
+    min_d, max_rcm, in_limit = _organ_rises_into_the_parked_tip(robot, fixture_velocity=True)
+    assert min_d > 0.95e-3 and in_limit and max_rcm < 1e-3  # held at d_s = 1 mm
+    static_min_d, _, _ = _organ_rises_into_the_parked_tip(robot, fixture_velocity=False)
+    # The static filter only reacts to the distance it sees shrink, one cycle late each
+    # time, and the organ runs into the instrument before its damper catches up.
+    assert static_min_d < -1e-3

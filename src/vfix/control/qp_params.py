@@ -56,6 +56,9 @@ class QPFilterParams:
             deceleration budget may count on (the rest is left to the RCM and the other
             rows).
         max_distance_rows: Capacity of distance rows (the closest pairs win).
+        fixture_velocity: Account for the fixtures' own motion in the dampers (moving
+            organs, :class:`~vfix.fixtures.FixtureMotion`); False is the static
+            assumption, kept for comparison.
         haptic: Render a proxy force on the master (the velocity the filter removed).
         haptic_stiffness_n_per_m: Spring between commanded and filtered position [N/m].
         haptic_leak_time_s: The spring's offset decays with this time constant [s].
@@ -84,6 +87,7 @@ class QPFilterParams:
     max_approach_decel_mps2: float = 1.5
     brake_share: float = 0.5
     max_distance_rows: int = 24
+    fixture_velocity: bool = True
     haptic: bool = False
     haptic_stiffness_n_per_m: float = 200.0
     haptic_leak_time_s: float = 0.5
@@ -148,6 +152,7 @@ class QPFilterParams:
             )
         check_capsules(self.capsules, "QPFilterParams")
         check_flag(self.haptic, "QPFilterParams.haptic")
+        check_flag(self.fixture_velocity, "QPFilterParams.fixture_velocity")
         if self.damping + self.posture_weight <= 0:
             raise InvalidInputError(
                 "QPFilterParams: damping + posture_weight must be > 0 "

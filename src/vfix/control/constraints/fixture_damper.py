@@ -75,6 +75,17 @@ witness point's sliding direction :math:`t` under the last command bounds
 :math:`t^T J_p \dot q \le \max(\sqrt{\alpha\rho}, t^T J_p \dot q_{prev})`: the slide
 may not speed up past the speed whose turn costs :math:`\alpha`.
 
+Moving fixtures (an organ that breathes, :class:`~vfix.fixtures.FixtureMotion`): the
+fixture's witness point moves at :math:`\dot p_f = v + \omega \times (p_f - t)`, so
+:math:`\dot d = -(c - w)` with :math:`w = n^T \dot p_f` (the dynamic velocity-field
+inequality of Marinho et al., T-RO 2019). Every rate above is taken relative to the
+fixture, :math:`c_{prev} - w`, and every bound is shifted back, :math:`c \le u + w`:
+the damper, the viability bound and the braking profile hold in the fixture's frame, and
+a fixture moving toward a resting capsule (:math:`w < 0`) makes the row ask the arm to
+move away by :math:`|w|`, within the rate limit (the profile's floor stays reachable:
+:math:`c_{prev} - \tfrac12\rho\Delta t`). ``fixture_velocity=False`` leaves
+:math:`w = 0`: the static assumption, for comparison.
+
 Planes, sliding-speed rows and the braking profile's remainder are *comfort* rows: the
 filter's rows are written with the closest-point (safety) rows first and the comfort
 rows as a suffix, which the filter
@@ -118,7 +129,17 @@ SLIDE_SHARE = 0.0
 
 @njit(cache=True)
 def fixture_damper_rows(  # pragma: no cover  (compiled)
-    pairs, features, capsules, memory, next_memory, settings, kinematics, qdot_prev, dt, out
+    pairs,
+    features,
+    capsules,
+    memory,
+    next_memory,
+    settings,
+    kinematics,
+    twists,
+    qdot_prev,
+    dt,
+    out,
 ):
     """Fill the damper rows (module docstring) and the pairs' next memory.
 
@@ -134,6 +155,8 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             the rate limit a [rad/s^2]).
         kinematics: (J_world (6,n), capsule support (L,n), owner link of each capsule (S,),
             the RCM rows' null-space projector (n,n)).
+        twists: (M, 9) each fixture's (v [m/s], omega [rad/s], t [m]) in the base frame
+            (:class:`~vfix.fixtures.FixtureMotion`; zeros: at rest).
         qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
             (:attr:`Cycle.qdot_base`) [rad/s].
         dt: Period [s].
@@ -179,13 +202,16 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         J_world, support, pair_owner, pair_p, pair_n, np.empty((S * M, n))
     )
     pair_rate, pair_reach = np.empty(S * M), np.empty(S * M)
+    cand_w = np.zeros(3 * S * M)  # the fixture's own speed along each candidate's row
     for s in range(S):
         for m in range(M):
             d = distance[s, m]
             d_min = min(d_min, d)
             feature = ftype[s, m] * 1_000_000 + fidx[s, m]
             row = pair_rows[s * M + m]
-            rate, grow = 0.0, 0.0
+            # Rates relative to the fixture: its witness point moves at w along n.
+            w = _fixture_speed(twists[m], p_fix[s, m], normal[s, m])
+            rate, grow = -w, 0.0
             for j in range(n):
                 rate += row[j] * qdot_prev[j]
                 grow += abs(row[j])
@@ -214,6 +240,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                 cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d, s, m
                 cand_kind[n_cand] = KIND_CLOSEST
                 cand_pair[n_cand] = s * M + m
+                cand_w[n_cand] = w
                 n_cand += 1
             if active and (ftype[s, m] == _EDGE or ftype[s, m] == _VERTEX) and d > 0.0:
                 # The witness point's velocity under the last command, less its approach.
@@ -229,6 +256,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                     for a in range(3):
                         cand_n[n_cand, a] = t[a] / speed
                     cand_rho[n_cand] = d + radii[s]
+                    cand_w[n_cand] = _fixture_speed(twists[m], p_fix[s, m], cand_n[n_cand])
                     n_cand += 1
             if n_cycles[s, m] > 0:
                 n_cycles[s, m] -= 1
@@ -243,6 +271,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                     cand_p[n_cand] = b_ if db > da else a_
                     cand_n[n_cand] = nk[:3]
                     cand_age[n_cand] = (memory_cycles - n_cycles[s, m]) * dt
+                    cand_w[n_cand] = _fixture_speed(twists[m], cand_p[n_cand], cand_n[n_cand])
                     n_cand += 1
     # The closest pairs win the capacity; within it the safety rows come first, so that
     # the comfort rows (planes, sliding speed) are a suffix the filter can drop.
@@ -267,7 +296,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             rows[i] = pair_rows[cand_pair[c]]
             rate, reach = pair_rate[cand_pair[c]], pair_reach[cand_pair[c]]
         else:
-            rate = 0.0
+            rate = -cand_w[c]
             for j in range(n):
                 rate += rows[i, j] * qdot_prev[j]
             reach = null_space_reach(rows[i], rcm_null, beta_a)
@@ -288,10 +317,23 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             upper[i] = max(u, rate - HARD_SHARE * reach * dt, profile)
             if profile < upper[i] and extra < rows.shape[0]:
                 rows[extra] = rows[i]
-                upper[extra], lower[extra] = profile, -NO_BOUND
+                upper[extra], lower[extra] = profile + cand_w[c], -NO_BOUND
                 out_s[extra], out_m[extra], out_kind[extra] = s, m, KIND_PROFILE
                 extra += 1
+        upper[i] += cand_w[c]  # back from the fixture's frame to the arm's rate
     return extra, n_safe, d_min
+
+
+@njit(cache=True)
+def _fixture_speed(twist, p, direction):  # pragma: no cover  (compiled)
+    r"""Speed [m/s] along ``direction`` of the fixture point ``p`` [m]: :math:`u^T (v +
+    \omega \times (p - t))` with ``twist`` = (v, omega, t).
+    """
+    rx, ry, rz = p[0] - twist[6], p[1] - twist[7], p[2] - twist[8]
+    vx = twist[0] + twist[4] * rz - twist[5] * ry
+    vy = twist[1] + twist[5] * rx - twist[3] * rz
+    vz = twist[2] + twist[3] * ry - twist[4] * rx
+    return direction[0] * vx + direction[1] * vy + direction[2] * vz
 
 
 class PairMemory:
@@ -339,16 +381,19 @@ class FixtureDamper(ConstraintFamily):
         activation_distance_m, safety_distance_m, damper_speed_mps: :math:`d_i, d_s, \xi`.
         max_decel_mps2: :math:`\alpha_{max}` [m/s^2].
         decel_per_m: :math:`\beta a` [1/s^2].
-        memory_cycles: Cycles a supporting plane is kept after a feature switch.
         max_rows: Row capacity.
+        fixture_velocity: Account for the fixtures' own motion (module docstring).
     """
 
     def __init__(
         self, fixtures, engine, capsule_indices, capsule_names, radii, *, activation_distance_m,
         safety_distance_m, damper_speed_mps, max_decel_mps2, decel_per_m, max_accel_rad_s2,
-        max_rows,
+        max_rows, fixture_velocity=True,
     ) -> None:  # fmt: skip
         self.fixtures, self.engine = fixtures, engine
+        self.fixture_velocity = bool(fixture_velocity)
+        self._twists = np.zeros((0, 9))
+        self._motion_version = -1
         self.capacity = 2 * int(max_rows)  # each closest-point row may add a profile row
         self._caps = np.asarray(capsule_indices, dtype=np.int64)
         self._names = capsule_names
@@ -382,6 +427,21 @@ class FixtureDamper(ConstraintFamily):
         self._pairs = (res.distance, res.point_on_segment, res.normal, res.point_on_fixture)
         self._features = (res.feature_type, res.feature_index)
         self._kinematics = (robot.J_world, robot.capsule_support, self._caps, self._rcm_null)
+        self._twists = np.zeros((len(self._fixture_names), 9))
+        self._motion_version = -1
+
+    def _read_twists(self) -> None:
+        """Each fixture's (v, omega, t) in the engine's fixture order (zeros at rest)."""
+        version, motions = self.fixtures.motions_snapshot()
+        for m, name in enumerate(self._fixture_names):
+            motion = motions.get(name)
+            if motion is None:
+                self._twists[m] = 0.0
+            else:
+                self._twists[m, 0:3] = motion.linear_velocity_mps
+                self._twists[m, 3:6] = motion.angular_velocity_rad_s
+                self._twists[m, 6:9] = motion.translation_m
+        self._motion_version = version
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
         """Query the distances, write the damper rows (safety rows first, then comfort
@@ -396,6 +456,8 @@ class FixtureDamper(ConstraintFamily):
         res = self.engine.query(segments, self._radii)
         if res is not self._bound:
             self._bind(res, robot)
+        if self.fixture_velocity and self.fixtures.motion_version != self._motion_version:
+            self._read_twists()
         rcm_null_projector(cycle.J_r2, self._rcm_null)
         k, self.safety_rows, self.min_distance_m = fixture_damper_rows(
             self._pairs,
@@ -405,6 +467,7 @@ class FixtureDamper(ConstraintFamily):
             self._memory.next,
             self._settings,
             self._kinematics,
+            self._twists,
             cycle.qdot_base,
             cycle.dt,
             (rows, lower, upper, self._s, self._m, self._kind),
