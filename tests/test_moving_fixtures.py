@@ -170,3 +170,44 @@ def test_an_organ_rising_into_the_parked_instrument_pushes_it_back(robot) -> Non
     # The static filter only reacts to the distance it sees shrink, one cycle late each
     # time, and the organ runs into the instrument before its damper catches up.
     assert static_min_d < -1e-3
+
+
+def _motions():
+    from vfix.scenarios.organ_motion import OrganMotionDef
+
+    q = [np.cos(0.1), 0.0, np.sin(0.1), 0.0]  # 0.2 rad about y
+    return {
+        "breathing": OrganMotionDef(
+            "breathing", direction=[0.1, 0.2, 1.0], amplitude_m=0.015, frequency_hz=0.25,
+            axis=[1.0, 0.3, 0.0], angle_rad=0.05, pivot_m=[0.4, 0.0, 0.1],
+        ),
+        "pulse": OrganMotionDef("pulse", direction=[1, 0, 0], amplitude_m=0.002, frequency_hz=1.2),
+        "trajectory": OrganMotionDef(
+            "trajectory",
+            samples=np.array([[0.0, 0, 0, 0, 1, 0, 0, 0], [1.0, 0.01, 0.0, 0.02, *q]]),
+        ),
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", ["breathing", "pulse", "trajectory"])
+def test_an_organ_motion_s_twist_is_the_derivative_of_its_pose(kind) -> None:
+    motion = _motions()[kind]
+    x_rest = np.random.default_rng(2).normal(scale=0.05, size=(6, 3)) + [0.4, 0.0, 0.1]
+    for t in (0.3, 0.55, 1.7) if kind != "trajectory" else (0.3, 0.55):
+        h = 1e-6
+        fd = (motion.motion_at(t + h).place(x_rest) - motion.motion_at(t - h).place(x_rest)) / (
+            2 * h
+        )
+        now = motion.motion_at(t)
+        np.testing.assert_allclose(now.point_velocity(now.place(x_rest)), fd, atol=1e-7)
+
+
+def test_breathing_lingers_at_exhale_and_peaks_at_the_amplitude() -> None:
+    from vfix.scenarios.organ_motion import OrganMotionDef
+
+    breath = OrganMotionDef("breathing", direction=[0, 0, 1], amplitude_m=0.02, frequency_hz=0.25)
+    ts = np.linspace(0.0, 4.0, 4001)  # one period
+    z = np.array([breath.motion_at(t).translation_m[2] for t in ts])
+    assert z[0] == 0.0 and z.max() == pytest.approx(0.02, abs=1e-9)
+    assert ts[z.argmax()] == pytest.approx(2.0, abs=1e-3)
+    assert np.mean(z < 0.01) > 0.6  # asymmetric: more than 60 % of the cycle near exhale

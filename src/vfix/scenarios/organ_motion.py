@@ -1,0 +1,201 @@
+r"""How an organ moves: breathing, a pulse, or a recorded trajectory.
+
+Every motion is the organ's rigid displacement from the pose its scenario gives (the
+*rest* pose, end of exhale), as a :class:`~vfix.fixtures.FixtureMotion`: a point
+:math:`x` of the organ at rest is at :math:`R(t)(x - c) + c + D(t)` at time :math:`t`,
+with :math:`c` the rotation's pivot. A fixture built from marks made at rest moves the
+same way.
+
+**Breathing** (``kind = "breathing"``): the asymmetric profile of Lujan et al. (Med.
+Phys. 1999), the organ lingers at exhale and passes through inhale quickly,
+
+.. math::
+
+    s(t) = \sin^{2n}(\pi f t + \varphi), \qquad D(t) = A\, s(t)\, \hat u, \qquad
+    \theta(t) = \theta_{max}\, s(t)
+
+along the unit direction :math:`\hat u` (amplitude :math:`A`, frequency :math:`f`,
+phase :math:`\varphi`, :math:`n` = ``profile_power``, 2 or 3 for breathing), rotating
+by :math:`\theta(t)` about ``axis`` through ``pivot_m``. **Pulse** (``kind = "pulse"``):
+the same with :math:`n = 1` (a raised sine), small and fast (a vessel at ~1.2 Hz).
+(Lujan's :math:`z_0 - b\cos^{2n}`, shifted half a period so that the organ is at rest at
+:math:`t = 0`.) The twist is exact: :math:`\dot s = 2n \pi f \sin^{2n-1}(x) \cos(x)`,
+:math:`\omega = \dot\theta \hat a`, and the velocity of the frame point :math:`t =
+c - R c + D` is :math:`v = \dot D - \omega \times (R c)`.
+
+**Trajectory** (``kind = "trajectory"``): samples (time [s], position [m], unit quaternion
+w, x, y, z) of the displacement, linearly interpolated (positions) and slerped
+(rotations), held at the ends; the twist is the sample interval's constant velocity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfix.errors import ScenarioError
+from vfix.fixtures import AT_REST, FixtureMotion
+
+MOTION_KINDS = ("breathing", "pulse", "trajectory")
+
+
+def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix of ``angle`` [rad] about the unit ``axis`` (Rodrigues)."""
+    x, y, z = axis
+    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+def _unit(v, what: str) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    norm = float(np.linalg.norm(v)) if v.shape == (3,) else 0.0
+    if not (norm > 0 and np.all(np.isfinite(v))):
+        raise ScenarioError(f"organ motion: {what} must be 3 finite numbers, not all 0")
+    return v / norm
+
+
+@dataclass(frozen=True)
+class OrganMotionDef:
+    r"""An organ's motion (module docstring).
+
+    Attributes:
+        kind: One of :data:`MOTION_KINDS`.
+        direction: Unit direction of the displacement (breathing, pulse), base frame.
+        amplitude_m: Peak displacement :math:`A` [m].
+        frequency_hz: :math:`f` [Hz] (breathing 0.2-0.3, a pulse ~1.2).
+        phase_rad: :math:`\varphi` [rad] (0: at rest at t = 0).
+        profile_power: :math:`n` of the profile (breathing 2-3; a pulse is 1).
+        axis: Unit rotation axis; ``angle_rad`` :math:`\theta_{max}` [rad] (0: none).
+        pivot_m: The rotation's pivot [m], base frame.
+        samples: (N, 8) rows (t, x, y, z, qw, qx, qy, qz) of a trajectory, times
+            increasing.
+        latency_s: Delay of the pose the controller receives (a tracking system's) [s].
+        noise_m: Standard deviation of the position noise on that pose [m].
+
+    Raises:
+        ScenarioError: A value out of range (named).
+    """
+
+    kind: str
+    direction: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 1.0)
+    amplitude_m: float = 0.0
+    frequency_hz: float = 0.25
+    phase_rad: float = 0.0
+    profile_power: int = 2
+    axis: tuple[float, float, float] | np.ndarray = (1.0, 0.0, 0.0)
+    angle_rad: float = 0.0
+    pivot_m: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0)
+    samples: np.ndarray | None = None
+    latency_s: float = 0.0
+    noise_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in MOTION_KINDS:
+            raise ScenarioError(
+                f"organ motion: kind must be one of {MOTION_KINDS}, got {self.kind!r}"
+            )
+        object.__setattr__(self, "direction", _unit(self.direction, "direction"))
+        object.__setattr__(self, "axis", _unit(self.axis, "axis"))
+        pivot = np.asarray(self.pivot_m, dtype=float)
+        if pivot.shape != (3,) or not np.all(np.isfinite(pivot)):
+            raise ScenarioError("organ motion: pivot_m must be 3 finite numbers [m]")
+        object.__setattr__(self, "pivot_m", pivot)
+        for name, low in (("amplitude_m", 0.0), ("latency_s", 0.0), ("noise_m", 0.0)):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= low):
+                raise ScenarioError(
+                    f"organ motion: {name} must be a finite number >= 0, got {value!r}"
+                )
+        if not (isinstance(self.frequency_hz, int | float) and 0 < self.frequency_hz <= 50):
+            raise ScenarioError(
+                f"organ motion: frequency_hz must be in (0, 50], got {self.frequency_hz!r}"
+            )
+        if self.kind == "pulse":
+            object.__setattr__(self, "profile_power", 1)
+        if not (isinstance(self.profile_power, int) and 1 <= self.profile_power <= 5):
+            raise ScenarioError(
+                f"organ motion: profile_power must be an int in [1, 5], got {self.profile_power!r}"
+            )
+        if not (math.isfinite(self.angle_rad) and abs(self.angle_rad) <= math.pi / 4):
+            raise ScenarioError(
+                f"organ motion: angle_rad must be within +-pi/4, got {self.angle_rad!r}"
+            )
+        if self.kind == "trajectory":
+            self._check_samples()
+
+    def _check_samples(self) -> None:
+        s = None if self.samples is None else np.asarray(self.samples, dtype=float)
+        if s is None or s.ndim != 2 or s.shape[1] != 8 or len(s) < 2 or not np.all(np.isfinite(s)):
+            raise ScenarioError(
+                "organ motion: a trajectory needs >= 2 finite rows (t, x, y, z, qw, qx, qy, qz)"
+            )
+        if np.any(np.diff(s[:, 0]) <= 0):
+            raise ScenarioError("organ motion: trajectory times must increase")
+        norms = np.linalg.norm(s[:, 4:], axis=1)
+        if np.any(np.abs(norms - 1.0) > 1e-6):
+            raise ScenarioError("organ motion: trajectory quaternions must be unit (w, x, y, z)")
+        object.__setattr__(self, "samples", s)
+
+    @property
+    def reach_m(self) -> float:
+        """Upper bound of how far any point within 1 m of the pivot moves [m]."""
+        if self.kind == "trajectory":
+            q = self.samples[:, 4:]
+            angle = 2 * np.arccos(np.clip(np.abs(q[:, 0]), 0, 1)).max()
+            return float(np.linalg.norm(self.samples[:, 1:4], axis=1).max() + angle)
+        return self.amplitude_m + abs(self.angle_rad)
+
+    def motion_at(self, t: float) -> FixtureMotion:
+        """The displacement from rest and its twist at time ``t`` [s]."""
+        if self.kind == "trajectory":
+            return self._trajectory_at(t)
+        n, w = self.profile_power, math.pi * self.frequency_hz
+        x = w * t + self.phase_rad
+        c, s_ = math.cos(x), math.sin(x)
+        s = s_ ** (2 * n)
+        s_dot = 2 * n * w * s_ ** (2 * n - 1) * c
+        R = axis_angle(self.axis, self.angle_rad * s)
+        D, D_dot = self.amplitude_m * s * self.direction, self.amplitude_m * s_dot * self.direction
+        omega = self.angle_rad * s_dot * self.axis
+        Rc = R @ self.pivot_m
+        if self.amplitude_m == 0.0 and self.angle_rad == 0.0:
+            return AT_REST
+        return FixtureMotion(R, self.pivot_m - Rc + D, D_dot - np.cross(omega, Rc), omega)
+
+    def _trajectory_at(self, t: float) -> FixtureMotion:
+        s = self.samples
+        if t <= s[0, 0] or t >= s[-1, 0]:
+            row = s[0] if t <= s[0, 0] else s[-1]
+            return FixtureMotion(_quat_matrix(row[4:]), row[1:4])
+        k = int(np.searchsorted(s[:, 0], t, side="right")) - 1
+        a, b = s[k], s[k + 1]
+        span = b[0] - a[0]
+        u = (t - a[0]) / span
+        qa, qb = a[4:], b[4:] if a[4:] @ b[4:] >= 0 else -b[4:]
+        angle = 2 * math.acos(min(1.0, abs(float(qa @ qb))))
+        rel = _quat_matrix(qb) @ _quat_matrix(qa).T  # a to b, in the base frame
+        axis = _rotation_axis(rel)
+        R = axis_angle(axis, u * angle) @ _quat_matrix(qa)
+        p = a[1:4] + u * (b[1:4] - a[1:4])
+        omega = axis * angle / span
+        # the frame point t is the displacement itself here (no pivot)
+        return FixtureMotion(R, p, (b[1:4] - a[1:4]) / span, omega)
+
+
+def _quat_matrix(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _rotation_axis(R: np.ndarray) -> np.ndarray:
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    norm = np.linalg.norm(v)
+    return v / norm if norm > 1e-12 else np.array([1.0, 0.0, 0.0])
