@@ -1,5 +1,5 @@
-"""Helpers shared by the comparison scripts: CSV writing, figure saving, 2-D outlines,
-summary statistics.
+"""Helpers shared by the comparison scripts: CSV writing, pyplot and figure saving, 2-D
+outlines, summary statistics and the command line of a script run by itself.
 
 The scripts import it by putting ``comparisons/`` on ``sys.path`` (they also run as
 ``vfix compare <name>``, which loads them by path).
@@ -7,8 +7,10 @@ The scripts import it by putting ``comparisons/`` on ``sys.path`` (they also run
 
 from __future__ import annotations
 
+import argparse
 import csv
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -22,21 +24,68 @@ def write_csv(path: Path, rows: list[dict], fields: tuple[str, ...]) -> None:
         writer.writerows([{k: ("" if r[k] is None else r[k]) for k in fields} for r in rows])
 
 
-def save_figure(fig, path: Path, dpi: int = 110) -> Path:
-    """Lay out, write (nothing clipped at the edges) and close a pyplot figure."""
+def write_episode_tables(
+    out: Path,
+    rows: list[dict],
+    fields: tuple[str, ...],
+    episodes: list[dict],
+    episode_fields: tuple[str, ...],
+) -> dict[str, Path]:
+    """Write ``results.csv`` (the aggregated ``rows``) and ``episodes.csv`` (one row per
+    episode) into ``out``.
+
+    Returns:
+        ``{"csv": results.csv, "episodes_csv": episodes.csv, "md": results.md}``, the
+        markdown for the caller to write.
+    """
+    paths = {
+        "csv": out / "results.csv",
+        "episodes_csv": out / "episodes.csv",
+        "md": out / "results.md",
+    }
+    write_csv(paths["csv"], rows, fields)
+    write_csv(paths["episodes_csv"], episodes, episode_fields)
+    return paths
+
+
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (files only, no display)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    return plt
+
+
+def save_figure(
+    fig, path: Path, dpi: int = 110, top: float = 1.0, bbox_inches: str | None = "tight"
+) -> Path:
+    """Lay out (below ``top``, a fraction of the height, to leave room for a suptitle),
+    write and close a pyplot figure; ``bbox_inches="tight"`` clips nothing at the edges,
+    None keeps the figure's size.
+    """
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, top))
+    fig.savefig(path, dpi=dpi, bbox_inches=bbox_inches)
     plt.close(fig)
     return path
 
 
-def outline(points: np.ndarray) -> np.ndarray:
-    """Closed 2-D convex outline (K+1, 2) of ``points`` (N, 2)."""
+def outline(points: np.ndarray, empty_if_degenerate: bool = False) -> np.ndarray:
+    """Closed 2-D convex outline (K+1, 2) of ``points`` (N, 2); with
+    ``empty_if_degenerate``, an empty (0, 2) array where the hull fails (collinear
+    points: nothing to draw) instead of the error.
+    """
     from scipy.spatial import ConvexHull as Hull2D
 
-    v = points[Hull2D(points).vertices]
+    try:
+        v = points[Hull2D(points).vertices]
+    except Exception:
+        if not empty_if_degenerate:
+            raise
+        return points[:0]
     return np.vstack([v, v[:1]])
 
 
@@ -51,3 +100,52 @@ def stats(values: Iterable) -> tuple[float | None, float | None, float | None]:
 def rounded(x: float | None, nd: int = 4) -> float | None:
     """``round(x, nd)``, None stays None."""
     return None if x is None else round(x, nd)
+
+
+def run_as_script(
+    main: Callable[..., dict],
+    doc: str,
+    default_out: Path,
+    quick_help: str,
+    seeds: int | None = None,
+    count: str = "episodes",
+    before_paths: Callable[[dict], Iterable[str]] | None = None,
+    after_paths: Callable[[dict], Iterable[str]] | None = None,
+) -> dict:
+    """The ``if __name__ == "__main__":`` of a comparison script: parse ``--out``,
+    ``--quick`` (and ``--seeds`` where ``seeds`` is given), run ``main`` and print
+    ``<len(result[count])> <count> in <t> s``, the lines of ``before_paths(result)``,
+    the written paths, then the lines of ``after_paths(result)``.
+
+    Args:
+        main: The script's ``main(out_dir, quick=..., seeds=...)``.
+        doc: The script's docstring (its first line describes the command).
+        default_out: The script's default output folder (for ``--help``).
+        quick_help: What ``--quick`` does.
+        seeds: The default number of seeds (for ``--seeds``'s help); None: the script
+            has no ``--seeds``.
+        count: The key of ``result`` whose length the first line counts.
+        before_paths: Extra lines printed before the paths.
+        after_paths: Extra lines printed after the paths.
+
+    Returns:
+        ``main``'s result.
+    """
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help=f"default: {default_out}")
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    if seeds is not None:
+        help_seeds = f"number of seeds (default {seeds})"
+        parser.add_argument("--seeds", type=int, default=None, help=help_seeds)
+    args = parser.parse_args()
+    kwargs = {} if seeds is None else {"seeds": args.seeds}
+    t0 = time.perf_counter()
+    result = main(args.out, quick=args.quick, **kwargs)
+    print(f"{len(result[count])} {count} in {time.perf_counter() - t0:.1f} s")
+    for line in before_paths(result) if before_paths else ():
+        print(line)
+    for name, path in result["paths"].items():
+        print(f"  {name}: {path}")
+    for line in after_paths(result) if after_paths else ():
+        print(line)
+    return result

@@ -27,14 +27,16 @@ columns (``median_us``, ``p99_us``) change from run to run; the rest is determin
 
 from __future__ import annotations
 
-import argparse
-import csv
-import time
+import sys
 from pathlib import Path
 
 from tqdm import tqdm
 
 from vfix.bench.distance_bench import BACKENDS, run_case, single_case, whole_arm_case
+
+# _common sits next to this script (``vfix compare`` loads it by path).
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import pyplot, run_as_script, save_figure, write_csv
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "distance_backends"
 FACES_SINGLE = (20, 50, 100, 200, 500, 1000)
@@ -130,14 +132,6 @@ def summary(rows: list[dict]) -> dict:
         r["max_abs_diff_m"] for r in rows if r["max_abs_diff_m"] is not None
     )
     return s
-
-
-def write_csv(path: Path, rows: list[dict]) -> None:
-    """Write the rows (None as an empty cell)."""
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=CSV_FIELDS, lineterminator="\n")
-        writer.writeheader()
-        writer.writerows([{k: ("" if r[k] is None else r[k]) for k in CSV_FIELDS} for r in rows])
 
 
 def write_markdown(path: Path, rows: list[dict], config: dict, reading: str) -> None:
@@ -282,11 +276,8 @@ def reading_of(rows: list[dict]) -> str:
 
 def plot_times(path: Path, rows: list[dict]) -> Path:
     """Median query time (solid, markers) and p99 (dashed) against faces per hull."""
-    import matplotlib
+    plt = pyplot()
     import matplotlib.ticker
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     for ax, kind, title in zip(
@@ -319,10 +310,7 @@ def plot_times(path: Path, rows: list[dict]) -> Path:
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=7, ncol=2)
     fig.suptitle("Distance query time per control cycle (one run; timings vary between runs)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, bbox_inches="tight")  # nothing clipped at the edges
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(out_dir: Path | None = None, quick: bool = False) -> dict:
@@ -347,21 +335,23 @@ def main(out_dir: Path | None = None, quick: bool = False) -> dict:
         "md": out / "results.md",
         "png": out / "query_time_vs_faces.png",
     }
-    write_csv(paths["csv"], rows)
+    write_csv(paths["csv"], rows, CSV_FIELDS)
     write_markdown(paths["md"], rows, config, reading_of(rows))
     plot_times(paths["png"], rows)
     return {"rows": rows, "summary": summary(rows), "paths": paths, "config": config}
 
 
+def _summary_lines(result: dict) -> list[str]:
+    """The benchmark's headline figures as text (printed by the script)."""
+    return [f"  {key}: {value:.4g}" for key, value in result["summary"].items()]
+
+
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help=f"default: {DEFAULT_OUT}")
-    parser.add_argument("--quick", action="store_true", help="200 steps, fewer sizes")
-    args = parser.parse_args()
-    t0 = time.perf_counter()
-    result = main(args.out, quick=args.quick)
-    print(f"{len(result['rows'])} rows in {time.perf_counter() - t0:.1f} s")
-    for key, value in result["summary"].items():
-        print(f"  {key}: {value:.4g}")
-    for name, path in result["paths"].items():
-        print(f"  {name}: {path}")
+    run_as_script(
+        main,
+        __doc__,
+        DEFAULT_OUT,
+        "200 steps, fewer sizes",
+        count="rows",
+        before_paths=_summary_lines,
+    )

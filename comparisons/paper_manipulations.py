@@ -55,12 +55,10 @@ deterministic for a seed, so a rerun writes the same numbers.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import itertools
 import logging
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -80,7 +78,7 @@ from vfix.sim.results import EpisodeResult
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paper_manipulations_plots as plots
 import paper_manipulations_report as report
-from _common import write_csv
+from _common import run_as_script, write_episode_tables
 from paper_manipulations_fixtures import (
     fixture_facts,
     fixture_variant,
@@ -197,7 +195,8 @@ def replay(result: EpisodeResult) -> dict[str, np.ndarray | float]:
 
 def extract(result: EpisodeResult) -> dict:
     """Worker-side extract: the fixture, force and distance statistics of the replay and
-    thinned time series."""
+    thinned time series.
+    """
     s, log, fixture = result.scenario, result.log, result.fixtures[0]
     r = replay(result)
     rep_n, gui_n = np.linalg.norm(r["repulsive"], axis=1), np.linalg.norm(r["guiding"], axis=1)
@@ -341,26 +340,11 @@ def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = N
     episodes = [episode_row(o, cases) for o in outcomes]
     rows = summarise(episodes)
     config["max_force_n"] = episodes[0]["master_force_limit_n"]
-    paths = {
-        "csv": out / "results.csv",
-        "episodes_csv": out / "episodes.csv",
-        "md": out / "results.md",
-    }
-    write_csv(paths["csv"], rows, CSV_FIELDS)
-    write_csv(paths["episodes_csv"], episodes, EPISODE_FIELDS)
+    paths = write_episode_tables(out, rows, CSV_FIELDS, episodes, EPISODE_FIELDS)
     report.write_markdown(paths["md"], rows, episodes, config)
     paths.update(plots.plot_all(out, outcomes, cases, rows, config["fixtures"]))
     return {"rows": rows, "episodes": episodes, "paths": paths, "config": config}
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help=f"default: {DEFAULT_OUT}")
-    parser.add_argument("--quick", action="store_true", help="2 seeds, key4 at intent 0 only")
-    parser.add_argument("--seeds", type=int, default=None, help="number of seeds (default 10)")
-    args = parser.parse_args()
-    t0 = time.perf_counter()
-    result = main(args.out, quick=args.quick, seeds=args.seeds)
-    print(f"{len(result['episodes'])} episodes in {time.perf_counter() - t0:.1f} s")
-    for name, path in result["paths"].items():
-        print(f"  {name}: {path}")
+    run_as_script(main, __doc__, DEFAULT_OUT, "2 seeds, key4 at intent 0 only", seeds=len(SEEDS))

@@ -81,7 +81,8 @@ def thinnest_width(vertices: np.ndarray, triangles: np.ndarray) -> float:
 
 def fixture_facts(scenario: Scenario, fixtures: tuple[str, ...]) -> dict[str, dict]:
     """Per variant: its key positions [m] and how deep [m] the trocar-to-key-position line
-    runs inside the organ (for results.md)."""
+    runs inside the organ (for results.md).
+    """
     corners, depth = touchable_corners(scenario)
     out = {}
     for fx in fixtures:
@@ -94,7 +95,8 @@ def fixture_facts(scenario: Scenario, fixtures: tuple[str, ...]) -> dict[str, di
 
 def hull_sizes(outcomes: list, cases: dict) -> dict[str, dict]:
     """Per fixture variant: the mean size (x, y, z) [mm] of its hull over the episodes and
-    the lowest and highest z [mm] of any of them."""
+    the lowest and highest z [mm] of any of them.
+    """
     out = {}
     for fx in dict.fromkeys(c["fixture"] for c in cases.values()):
         v = [o.extra["fixture_vertices"] for o in outcomes if cases[o.job.tag]["fixture"] == fx]

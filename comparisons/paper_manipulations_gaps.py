@@ -1,5 +1,6 @@
 """What the paper does not give (gains, merge radius, hand, ...) and how each was chosen
-for ``paper_manipulations.py``; the guiding force's sign reading; the master's saturation."""
+for ``paper_manipulations.py``; the guiding force's sign reading; the master's saturation.
+"""
 
 from __future__ import annotations
 

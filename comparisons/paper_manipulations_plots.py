@@ -1,12 +1,13 @@
 """The figures of ``paper_manipulations.py`` (cf. the paper's Figures 12-14), drawn from
-the outcomes' thinned time series (``extract``'s ``series``)."""
+the outcomes' thinned time series (``extract``'s ``series``).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
-from _common import outline, save_figure
+from _common import outline, pyplot, save_figure
 from paper_manipulations_tables import MODES
 
 from vfix.scenarios import Scenario
@@ -18,15 +19,6 @@ FIXTURE_NAMES = {"key4": "4 key positions", "key8": "8 key positions"}
 PLOT_SEED = 0
 # The manipulation lies in the base frame's y-z plane (x is constant): plot that plane.
 PLANE = (1, 2)
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _series(outcomes: list[EpisodeOutcome], tag: str, mode: str) -> list[tuple[int, dict]]:
@@ -62,7 +54,8 @@ def _plot_scene(ax, scenario: Scenario, fixture_vertices: np.ndarray) -> None:
 
 def _line_frame(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Start a [m], unit direction u of the hand's straight line and the unit e
-    perpendicular to it in the plane of the manipulation, pointing up."""
+    perpendicular to it in the plane of the manipulation, pointing up.
+    """
     goals = np.array([g.position_m for g in scenario.operator.goals])
     a = goals[0]
     u = (goals[-1] - a) / np.linalg.norm(goals[-1] - a)
@@ -72,7 +65,8 @@ def _line_frame(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 def _zoom_row(axes, outcomes, tag: str, scenario: Scenario, vertices: np.ndarray) -> None:
     """Each mode's trajectories, to scale, where the tip meets the fixture: around the
-    first point of ``apf``'s seed 0 more than 2 mm above the hand's line."""
+    first point of ``apf``'s seed 0 more than 2 mm above the hand's line.
+    """
     i, j = PLANE
     a, u, e = _line_frame(scenario)
     tip = _seed0(outcomes, tag, "apf")["tip"]
@@ -97,8 +91,9 @@ def _zoom_row(axes, outcomes, tag: str, scenario: Scenario, vertices: np.ndarray
 def plot_fig12(path: Path, outcomes: list[EpisodeOutcome], cases: dict, tag: str) -> Path:
     """Top: tip trajectories, one panel per mode (cf. the paper's Figure 12). Middle: the
     same, zoomed where the tip meets the fixture. Bottom: the deviation from the hand's
-    line against the position along it, and the tip's speed, both modes overlaid."""
-    plt = _plt()
+    line against the position along it, and the tip's speed, both modes overlaid.
+    """
+    plt = pyplot()
     i, j = PLANE
     scenario = cases[tag]["scenario"]
     vertices = _extra0(outcomes, tag)["fixture_vertices"]
@@ -162,7 +157,7 @@ def plot_fig12(path: Path, outcomes: list[EpisodeOutcome], cases: dict, tag: str
 
 def plot_fig13(path: Path, outcomes: list[EpisodeOutcome], cases: dict, tag: str) -> Path:
     """Force at the tip against time for seed 0, one panel per mode (cf. Figure 13)."""
-    plt = _plt()
+    plt = pyplot()
     limit = _extra0(outcomes, tag)["max_force_n"]
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.2), sharey=True)
     peak = 0.0
@@ -194,8 +189,9 @@ def plot_fig13(path: Path, outcomes: list[EpisodeOutcome], cases: dict, tag: str
 def plot_fig14(path: Path, outcomes: list[EpisodeOutcome], cases: dict, tag: str) -> Path:
     """The instrument's minimum distance to the fixture against time (the paper's Fig. 14
     quantity), one panel per mode, and both modes' seed 0 together; the whole arm's
-    distance (judge) dashed. Distance axes from 0."""
-    plt = _plt()
+    distance (judge) dashed. Distance axes from 0.
+    """
+    plt = pyplot()
     d_th = cases[tag]["scenario"].threshold_m
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.4), sharey=True)
     for ax, mode in zip(axes[:2], MODES, strict=True):
@@ -239,7 +235,7 @@ def _box_faces(shape) -> list[np.ndarray]:
 
 def plot_fixtures(path: Path, outcomes: list[EpisodeOutcome], cases: dict, tags: dict) -> Path:
     """The organ and each fixture variant (seed 0) in 3-D, with the key points."""
-    plt = _plt()
+    plt = pyplot()
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     fig = plt.figure(figsize=(6.0 * len(tags), 5.2))
@@ -280,7 +276,7 @@ def plot_fixtures(path: Path, outcomes: list[EpisodeOutcome], cases: dict, tags:
 
 def plot_by_intent(path: Path, outcomes: list[EpisodeOutcome], cases: dict, fx: str) -> Path:
     """Seed 0's trajectory at every intent height: rows = modes, columns = heights."""
-    plt = _plt()
+    plt = pyplot()
     i, j = PLANE
     tags = sorted((t for t, c in cases.items() if c["fixture"] == fx and "/offset" in t),
                   key=lambda t: cases[t]["offset_m"])  # fmt: skip
@@ -320,8 +316,9 @@ def _errorbar(ax, sel: list[dict], xkey: str, key: str, **kw) -> None:
 
 def plot_claim(path: Path, rows: list[dict], fixtures: tuple[str, ...]) -> Path:
     """Oscillations, time to goal and jerk against intent height (top, both fixtures) and
-    guiding gain (bottom, the primary fixture): mean over seeds with the min-max range."""
-    plt = _plt()
+    guiding gain (bottom, the primary fixture): mean over seeds with the min-max range.
+    """
+    plt = pyplot()
     metrics = (
         ("oscillations", "instrument distance oscillations"),
         ("time_to_goal_s", "time to goal [s]"),
@@ -374,7 +371,8 @@ def plot_all(
     out: Path, outcomes: list[EpisodeOutcome], cases: dict, rows: list[dict], fixtures
 ) -> dict[str, Path]:
     """Every figure; the primary fixture's Figs 12-14 without suffix, the others' with
-    ``_<fixture>``. Returns {name: path}."""
+    ``_<fixture>``. Returns {name: path}.
+    """
     tag0 = {fx: f"{fx}/offset+0mm" for fx in fixtures if f"{fx}/offset+0mm" in cases}
     paths = {}
     for fx, tag in tag0.items():

@@ -1,5 +1,6 @@
 """results.md of ``paper_manipulations.py``: the fixtures and their coverage, the claim's
-tables, the parameters the paper does not give, and a reading computed from the numbers."""
+tables, the parameters the paper does not give, and a reading computed from the numbers.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from paper_manipulations_gaps import parameters_section
-from paper_manipulations_tables import FIXTURES, MODES, offset_row
+from paper_manipulations_tables import FIXTURES, MODES, fixture_stats, offset_row
 
 FIXTURE_LABELS = {
     "key4": "4 key positions (the paper)",
@@ -38,14 +39,6 @@ def _force(r: dict) -> str:
     return text
 
 
-def _fixture_stats(episodes: list[dict], fx: str) -> dict:
-    group = {e["seed"]: e for e in episodes if e["fixture"] == fx}.values()  # one per seed
-    pick = {k: [e[k] for e in group] for k in ("coverage", "coverage_worst_outside_mm")}
-    for k in ("fixture_key_points", "fixture_thickness_mm", "key_points_off_surface_mm"):
-        pick[k] = [e[k] for e in group]
-    return {k: (min(v), float(np.mean(v)), max(v)) for k, v in pick.items()}
-
-
 def fixture_section(episodes: list[dict], config: dict, hulls: dict) -> list[str]:
     """Where the key positions are, why, what the hull looks like and its coverage."""
     facts, fdef = config["facts"], config["fixture_def"]
@@ -70,7 +63,7 @@ def fixture_section(episodes: list[dict], config: dict, hulls: dict) -> list[str
             f"; the line to each bottom corner passes through the organ, up to "
             f"{max(hidden):.0f} mm below its surface, so the 8-key variant cannot mark the "
             "bottom corners themselves: its key points lie up to "
-            f"{_fixture_stats(episodes, 'key8')['key_points_off_surface_mm'][2]:.1f} mm off "
+            f"{fixture_stats(episodes, 'key8')['key_points_off_surface_mm'][2]:.1f} mm off "
             "the organ's surface (vfix's marking moves an unreachable key position beside "
             "the organ, or skips its marks)."
             if hidden and any(e["fixture"] == "key8" for e in episodes)
@@ -91,7 +84,7 @@ def fixture_section(episodes: list[dict], config: dict, hulls: dict) -> list[str
     for fx in FIXTURES:
         if fx not in hulls:
             continue
-        st, size = _fixture_stats(episodes, fx), hulls[fx]["size_mm"]
+        st, size = fixture_stats(episodes, fx), hulls[fx]["size_mm"]
         kp, th, cov, out = (
             st[k]
             for k in (
@@ -106,7 +99,7 @@ def fixture_section(episodes: list[dict], config: dict, hulls: dict) -> list[str
             f"{out[1]:.1f} ({out[0]:.1f}-{out[2]:.1f}) |"
         )
     if "key4" in hulls:
-        st, z = _fixture_stats(episodes, "key4"), hulls["key4"]["z_mm"]
+        st, z = fixture_stats(episodes, "key4"), hulls["key4"]["z_mm"]
         lines += [
             "",
             "What the 4-key fixture is: the 4 key points lie in the plane of the top face, "
@@ -207,7 +200,8 @@ def _verdict(g: dict, n: int) -> str:
 
 def _claim_check(rows: list[dict], fx: str, n: int) -> str:
     """Per intent height, on how many seeds the guided pass was earlier, had a lower jerk
-    and fewer oscillations than repulsion alone."""
+    and fewer oscillations than repulsion alone.
+    """
     guided = sorted(
         (r for r in rows if r["fixture"] == fx and "/offset" in r["case"]
          and r["mode"] == "apf-guided" and r["paired_earlier"] is not None),

@@ -17,13 +17,10 @@ MODES = ("apf", "apf-guided")
 #: The fixture variants, the primary (the paper's 4 key positions) first.
 FIXTURES = ("key4", "key8")
 
+#: The columns that name a case and mode, first in both CSVs.
+CASE_FIELDS = ("case", "fixture", "n_key_positions", "intent_offset_mm", "guiding_gain", "mode")
 CSV_FIELDS = (
-    "case",
-    "fixture",
-    "n_key_positions",
-    "intent_offset_mm",
-    "guiding_gain",
-    "mode",
+    *CASE_FIELDS,
     "n_seeds",
     "coverage_mean",
     "coverage_min",
@@ -60,12 +57,7 @@ CSV_FIELDS = (
 )
 PAIRED_FIELDS = CSV_FIELDS[-6:]
 EPISODE_FIELDS = (
-    "case",
-    "fixture",
-    "n_key_positions",
-    "intent_offset_mm",
-    "guiding_gain",
-    "mode",
+    *CASE_FIELDS,
     "seed",
     "coverage",
     "coverage_worst_outside_mm",
@@ -216,7 +208,8 @@ def _paired(base: list[dict], guided: list[dict]) -> dict:
 
 def summarise(episodes: list[dict]) -> list[dict]:
     """One row per (case, mode) over seeds, sorted by (case, mode); the ``apf-guided`` row
-    of a case that also ran ``apf`` carries the paired per-seed comparison."""
+    of a case that also ran ``apf`` carries the paired per-seed comparison.
+    """
     groups: dict[tuple[str, str], list[dict]] = {}
     for e in episodes:
         groups.setdefault((e["case"], e["mode"]), []).append(e)
@@ -226,6 +219,17 @@ def summarise(episodes: list[dict]) -> list[dict]:
             row.update(_paired(groups[(row["case"], "apf")], groups[(row["case"], "apf-guided")]))
     rows.sort(key=lambda r: (FIXTURES.index(r["fixture"]), r["case"], r["mode"]))
     return rows
+
+
+def fixture_stats(episodes: list[dict], fx: str) -> dict:
+    """(min, mean, max) over the seeds of the fixture ``fx``'s coverage, worst point
+    outside, key points, thickness and key points' distance off the surface.
+    """
+    group = {e["seed"]: e for e in episodes if e["fixture"] == fx}.values()  # one per seed
+    pick = {k: [e[k] for e in group] for k in ("coverage", "coverage_worst_outside_mm")}
+    for k in ("fixture_key_points", "fixture_thickness_mm", "key_points_off_surface_mm"):
+        pick[k] = [e[k] for e in group]
+    return {k: (min(v), float(np.mean(v)), max(v)) for k, v in pick.items()}
 
 
 def offset_row(rows: list[dict], fixture: str, offset_mm: float, mode: str) -> dict | None:

@@ -36,11 +36,9 @@ controller and gain), ``episodes.csv``, ``renders.png``, ``trajectory.png``, ``f
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import logging
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -57,7 +55,7 @@ from vfix.sim.results import EpisodeResult
 # The helper modules sit next to this script (``vfix compare`` loads it by path).
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paper_stomach_plots as plots
-from _common import rounded, stats, write_csv
+from _common import rounded, run_as_script, stats, write_csv
 from paper_stomach_report import APFS, write_markdown
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "paper_stomach"
@@ -76,7 +74,8 @@ CAMERA = {"lookat": (0.47, -0.005, 0.06), "distance": 0.34, "azimuth": 180, "ele
 
 def variant(scenario: Scenario, gain: float, quick: bool) -> Scenario:
     """The scene with apf-guided's guiding gain ``gain`` [N m s], and for ``quick`` the
-    first 3.5 s of the task without the marking drive."""
+    first 3.5 s of the task without the marking drive.
+    """
     over = {k: dict(v) for k, v in scenario.controller_overrides.items()}
     over.setdefault("apf-guided", {})["guiding_gain"] = gain
     s = dataclasses.replace(scenario, controller_overrides=over)
@@ -169,7 +168,8 @@ def extract(result: EpisodeResult, render: bool = False) -> dict:
 
 def _every(reduce: np.ufunc, a: np.ndarray) -> np.ndarray:
     """``a`` reduced over blocks of STRIDE cycles (np.minimum: the dips kept, np.maximum:
-    the peaks), aligned with ``log.t[::STRIDE]``."""
+    the peaks), aligned with ``log.t[::STRIDE]``.
+    """
     return reduce.reduceat(a, np.arange(0, len(a), STRIDE), axis=0)
 
 
@@ -180,7 +180,8 @@ def extract_render(result: EpisodeResult) -> dict:
 
 def goal_closest(s: Scenario, t: np.ndarray, tip: np.ndarray) -> list[float]:
     """Per hand goal, the tip's closest approach to it [mm], from the previous goal's time
-    to the next one's."""
+    to the next one's.
+    """
     times = [0.0] + [g.t_s for g in s.operator.goals] + [np.inf]
     out = []
     for i, g in enumerate(s.operator.goals):
@@ -191,7 +192,8 @@ def goal_closest(s: Scenario, t: np.ndarray, tip: np.ndarray) -> list[float]:
 
 def renders(result: EpisodeResult, d_gallbladder: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """Images of the scene at t = 0 without and with the fixtures (cf. Figs. 15, 16), and
-    close up with the instrument nearest the gallbladder's fixture (cf. Fig. 17)."""
+    close up with the instrument nearest the gallbladder's fixture (cf. Fig. 17).
+    """
     import mujoco
 
     scene, log = result.scene, result.log
@@ -225,7 +227,8 @@ def renders(result: EpisodeResult, d_gallbladder: np.ndarray) -> list[tuple[str,
 
 def make_jobs(scenario: Scenario, config: dict) -> list[EpisodeJob]:
     """Every controller at the scene's guiding gain (case ``main``), then apf-guided at the
-    sweep's other gains (cases ``gain<g>``)."""
+    sweep's other gains (cases ``gain<g>``).
+    """
     base = variant(scenario, config["gain"], config["quick"])
     jobs = []
     for c in CONTROLLERS:
@@ -274,7 +277,8 @@ def episode_row(o: EpisodeOutcome, apf_tips: dict) -> dict:
 
 def summarise(episodes: list[dict]) -> list[dict]:
     """One row per (case, controller): mean, min and max over the seeds of every numeric
-    column, and the sum of judge collisions."""
+    column, and the sum of judge collisions.
+    """
     groups: dict[tuple, list[dict]] = {}
     for e in episodes:
         groups.setdefault((e["case"], e["controller"]), []).append(e)
@@ -339,13 +343,4 @@ def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = N
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help=f"default: {DEFAULT_OUT}")
-    parser.add_argument("--quick", action="store_true", help="1 seed, 3.5 s, no sweep")
-    parser.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5)")
-    args = parser.parse_args()
-    t0 = time.perf_counter()
-    result = main(args.out, quick=args.quick, seeds=args.seeds)
-    print(f"{len(result['episodes'])} episodes in {time.perf_counter() - t0:.1f} s")
-    for name, p in result["paths"].items():
-        print(f"  {name}: {p}")
+    run_as_script(main, __doc__, DEFAULT_OUT, "1 seed, 3.5 s, no sweep", seeds=len(SEEDS))

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from _common import outline, save_figure
+from _common import outline, pyplot, save_figure
 
 from vfix.scenarios import Scenario
 
@@ -17,18 +17,9 @@ COLOURS = {"apf": "tab:red", "apf-guided": "tab:blue", "qp": "tab:green"}
 PLANES = ((0, 1, "top view"), (0, 2, "side view"))
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_renders(path: Path, images: list[tuple[str, np.ndarray]], what: str) -> Path:
     """The MuJoCo images side by side (cf. the paper's screenshots, Figs. 15-17)."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(images), figsize=(6.4 * len(images), 5.2))
     for ax, (title, image) in zip(axes, images, strict=True):
         ax.imshow(image)
@@ -44,8 +35,9 @@ def plot_renders(path: Path, images: list[tuple[str, np.ndarray]], what: str) ->
 
 def plot_trajectory(path: Path, seed0: dict, scenario: Scenario, seed: int) -> Path:
     """Tip paths over the organs and the fixtures, top and side views (projections), one
-    column per controller (cf. the paper's Fig. 17, in the layout of its Fig. 12)."""
-    plt = _plt()
+    column per controller (cf. the paper's Fig. 17, in the layout of its Fig. 12).
+    """
+    plt = pyplot()
     rng = np.random.default_rng(0)
     organs = [(o, o.shape.sample_surface(800, rng)) for o in scenario.organs]
     fig, axes = plt.subplots(2, len(seed0), figsize=(5.2 * len(seed0), 9.5), squeeze=False)
@@ -82,8 +74,9 @@ def plot_force(path: Path, runs: dict, scenario: Scenario, seed: int, saturation
     """Force at the tip against time for the APF controllers (cf. Fig. 13): the master's
     saturated force, the law's raw force and its repulsive and guiding parts, for ``seed``
     (top) and the seed with the largest raw peak (bottom); ``runs``: (controller, seed) ->
-    extract. Log axis: the raw peaks lie far above the saturation."""
-    plt = _plt()
+    extract. Log axis: the raw peaks lie far above the saturation.
+    """
+    plt = pyplot()
     apfs = sorted({c for c, _ in runs if c.startswith("apf")})
     fig, axes = plt.subplots(2, len(apfs), figsize=(6.5 * len(apfs), 8), sharex=True)
     curves = (
@@ -117,8 +110,9 @@ def plot_force(path: Path, runs: dict, scenario: Scenario, seed: int, saturation
 
 def plot_distance(path: Path, seed0: dict, scenario: Scenario, seed: int) -> Path:
     """The instrument's distance to each fixture (top, the paper's quantity, cf. Fig. 14)
-    and its clearance to each organ with the whole arm's (bottom), against time."""
-    plt = _plt()
+    and its clearance to each organ with the whole arm's (bottom), against time.
+    """
+    plt = pyplot()
     d_th, top = 1e3 * scenario.threshold_m, 3e3 * scenario.threshold_m
     fig, axes = plt.subplots(2, len(seed0), figsize=(5.4 * len(seed0), 7.5), sharex=True)
     for col, (c, x) in enumerate(seed0.items()):
