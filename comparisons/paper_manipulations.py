@@ -40,11 +40,11 @@ Design choices (and why):
 - The guiding and repulsive forces, and the instrument's own distance to the fixture
   (the paper's Fig. 14 quantity; the judge logs the whole arm's), are not logged; each
   episode is replayed through the controller's own force law on its logged joints and
-  commands (``APFController.forces``: the shaft inside the body, QP, against the fixture
-  by the controller's DistanceEngine). The replay reproduces the logged master force
-  exactly (``replay_error_n`` in episodes.csv) and the controller's logged distance
-  (``instrument_distance_check_m``), and gives the guiding force's peak and impulse and
-  the unsaturated master force.
+  commands (``vfix.sim.force_replay.replay_apf_forces``: ``APFController.forces``, the
+  shaft inside the body against the fixture by the controller's DistanceEngine). The
+  replay reproduces the logged master force exactly (``replay_error_n`` in
+  episodes.csv) and the controller's logged distance (``instrument_distance_check_m``),
+  and gives the guiding force's peak and impulse and the unsaturated master force.
 
 Run ``python comparisons/paper_manipulations.py`` (2-5 min on 2 cores) or
 ``--quick`` (a few seconds). Results go to ``comparisons/results/paper_manipulations/``:
@@ -63,13 +63,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vfix.control import make_controller
-from vfix.control.apf import APFController
 from vfix.errors import ScenarioError
-from vfix.fixtures import FixtureSet, coverage
+from vfix.fixtures import coverage
 from vfix.robot import RobotModel, solve_tip_ik
 from vfix.scenarios import SCENARIO_DIR, Scenario, load_scenario
 from vfix.sim.batch import EpisodeJob, run_batch
+from vfix.sim.force_replay import replay_apf_forces
 from vfix.sim.metrics import count_oscillations
 from vfix.sim.operator import Goal
 from vfix.sim.results import EpisodeResult
@@ -157,49 +156,13 @@ def scenario_gain(scenario: Scenario) -> float:
     return float(scenario.overrides_for("apf-guided")["guiding_gain"])
 
 
-def replay(result: EpisodeResult) -> dict[str, np.ndarray | float]:
-    """The episode replayed through the controller's force law at its logged joints.
-
-    Returns:
-        ``repulsive``, ``guiding`` (N, 3) [N]: the sums of :math:`F_r/k` and
-        :math:`F_g/k` over the pairs used; ``master`` (N, 3) [N] the saturated master
-        force; ``instrument`` (N,) [m] the instrument's (QP capsule) distance to the
-        closest fixture; ``max_force_n`` the master's saturation [N].
-    """
-    s, log = result.scenario, result.log
-    overrides = s.overrides_for(result.controller_name)
-    overrides.setdefault("threshold_m", s.threshold_m)  # what the episode does
-    robot = RobotModel(s.robot)
-    controller = make_controller(
-        result.controller_name, robot, FixtureSet(result.fixtures), s.trocar_in_base, **overrides
-    )
-    if not isinstance(controller, APFController):
-        raise ScenarioError(f"{result.controller_name!r} is not an APF controller")
-    n = log.t.size
-    rep, gui, master = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-    instrument = np.zeros(n)
-    for k in range(n):
-        robot.update(log.q[k])
-        master[k], used, instrument[k] = controller.forces(log.v_des[k])
-        for f in used:
-            rep[k] += f.repulsive / f.k
-            gui[k] += f.guiding / f.k
-    return {
-        "repulsive": rep,
-        "guiding": gui,
-        "master": master,
-        "instrument": instrument,
-        "max_force_n": float(controller.params.max_force_n),
-    }
-
-
 def extract(result: EpisodeResult) -> dict:
     """Worker-side extract: the fixture, force and distance statistics of the replay and
     thinned time series.
     """
     s, log, fixture = result.scenario, result.log, result.fixtures[0]
-    r = replay(result)
-    rep_n, gui_n = np.linalg.norm(r["repulsive"], axis=1), np.linalg.norm(r["guiding"], axis=1)
+    r = replay_apf_forces(result)
+    rep_n, gui_n = np.linalg.norm(r.repulsive_n, axis=1), np.linalg.norm(r.guiding_n, axis=1)
     organ = s.organ(s.fixtures[0].organ).shape
     vfix_log = logging.getLogger("vfix")
     level = vfix_log.level
@@ -208,7 +171,7 @@ def extract(result: EpisodeResult) -> dict:
         cov = coverage(fixture, organ)
     finally:
         vfix_log.setLevel(level)
-    inst = r["instrument"]
+    inst = r.instrument_distance_m
     sl = slice(None, None, SERIES_STRIDE)
     return {
         "n_key_positions": n_key_positions(s),
@@ -222,10 +185,10 @@ def extract(result: EpisodeResult) -> dict:
         # Equal time steps: the ratio of the sums is the ratio of the impulses.
         "guiding_impulse_ratio": float(gui_n.sum() / rep_n.sum()) if rep_n.sum() > 0 else 0.0,
         "master_raw_peak_n": float(
-            np.linalg.norm(r["repulsive"] + r["guiding"], axis=1).max(initial=0.0)
+            np.linalg.norm(r.repulsive_n + r.guiding_n, axis=1).max(initial=0.0)
         ),
-        "max_force_n": r["max_force_n"],
-        "replay_error_n": float(np.abs(r["master"] - log.force).max(initial=0.0)),
+        "max_force_n": r.max_force_n,
+        "replay_error_n": float(np.abs(r.master_n - log.force).max(initial=0.0)),
         "min_instrument_distance_m": float(inst.min()),
         "instrument_oscillations": count_oscillations(
             inst, s.threshold_m, s.oscillation_hysteresis_m
@@ -241,8 +204,8 @@ def extract(result: EpisodeResult) -> dict:
             "fixture_distance": log.fixture_distance[sl].copy(),
             "instrument_distance": inst[sl].copy(),
             "master": log.force[sl].copy(),
-            "repulsive": r["repulsive"][sl],
-            "guiding": r["guiding"][sl],
+            "repulsive": r.repulsive_n[sl],
+            "guiding": r.guiding_n[sl],
         },
     }
 

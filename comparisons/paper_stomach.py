@@ -50,6 +50,7 @@ from vfix.fixtures.coverage import coverage
 from vfix.robot import RobotModel
 from vfix.scenarios import SCENARIO_DIR, Scenario, load_scenario
 from vfix.sim.batch import EpisodeJob, EpisodeOutcome, run_batch
+from vfix.sim.force_replay import replay_apf_forces
 from vfix.sim.results import EpisodeResult
 
 # The helper modules sit next to this script (``vfix compare`` loads it by path).
@@ -96,19 +97,15 @@ def extract(result: EpisodeResult, render: bool = False) -> dict:
     robot, n = RobotModel(s.robot), log.t.size
     full = FixtureSet(result.fixtures)
     added = {name: t for t, name in result.fixture_events}
-    live = FixtureSet(f for f in result.fixtures if f.name not in added)
-    pending = sorted(result.fixture_events)
-    ctl = None
+    raw = rep = gui = master = np.zeros((n, 3))  # the QP renders no APF forces
     if result.controller_name in APFS:
-        over = {"threshold_m": s.threshold_m, **s.overrides_for(result.controller_name)}
-        ctl = make_controller(result.controller_name, robot, live, s.trocar_in_base, **over)
+        forces = replay_apf_forces(result)
+        raw, rep, gui = forces.at_tip_n, forces.repulsive_n, forces.guiding_n
+        master = forces.master_n
     engine, r_shaft = DistanceEngine(full), robot.capsule_radii[[robot.shaft_index]]
     shaft, organs = int(scene.capsule_geom_ids[robot.shaft_index]), scene.protected_geom_ids
     inst, clear = np.empty((n, len(full))), np.empty((n, len(organs)))
-    raw, rep, gui, master = (np.zeros((n, 3)) for _ in range(4))
     for k in range(n):
-        while pending and pending[0][0] <= log.t[k]:
-            live.add(full[pending.pop(0)[1]])
         robot.update(log.q[k])
         segment = robot.shaft_inside_segment(s.trocar_in_base)[None]
         inst[k] = engine.query(segment, r_shaft).distance[0]
@@ -116,12 +113,6 @@ def extract(result: EpisodeResult, render: bool = False) -> dict:
         mujoco.mj_kinematics(scene.model, scene.data)
         for j, g in enumerate(organs.tolist()):
             clear[k, j] = mujoco.mj_geomDistance(scene.model, scene.data, shaft, g, 1.0, None)
-        if ctl is not None:
-            master[k], used, _ = ctl.forces(log.v_des[k])
-            for f in used:
-                raw[k] += f.at_tip
-                rep[k] += f.repulsive / f.k
-                gui[k] += f.guiding / f.k
     for j, name in enumerate(full.names):  # a fixture added mid-run is absent before
         inst[log.t < added.get(name, -1.0), j] = np.inf
     organ_of = {f.name: f.organ for f in s.fixtures}
@@ -145,7 +136,9 @@ def extract(result: EpisodeResult, render: bool = False) -> dict:
         "repulsive_peak_n": float(rep_n.max()),
         "guiding_peak_n": float(gui_n.max()),
         "guiding_impulse_ratio": float(gui_n.sum() / rep_n.sum()) if rep_n.sum() > 0 else 0.0,
-        "replay_error_n": float(np.abs(master - log.force).max()) if ctl else 0.0,
+        "replay_error_n": (
+            float(np.abs(master - log.force).max()) if result.controller_name in APFS else 0.0
+        ),
         "goal_closest_mm": goal_closest(s, log.t, log.tip),
         "vertices": [f.vertices.copy() for f in result.fixtures],
         "series": {

@@ -179,3 +179,25 @@ def test_jerk_rms_of_a_cubic_is_its_constant_jerk():
     tip = np.zeros((t.size, 3))
     tip[:, 0] = 0.5 * t**3  # jerk = 3 m/s^3
     assert jerk_rms(tip, 1e-3) == pytest.approx(3.0, rel=1e-6)
+
+
+def test_the_force_replay_reproduces_the_logged_master_force_exactly(tmp_path):
+    """An APF episode that presses toward the box (goal 1 cm above its fixture) while the
+    second fixture joins mid-run: the replay's master force is the logged one, bit for
+    bit; a QP episode has no forces to replay."""
+    from vfix.errors import InvalidInputError
+    from vfix.sim.force_replay import replay_apf_forces
+
+    path = tmp_path / "press.toml"
+    path.write_text(SCENARIO.replace("[0.46, 0.0, 0.09]", "[0.47, 0.07, 0.093]"))
+    result = run_episode(load_scenario(path), "apf")
+    with pytest.raises(InvalidInputError, match="not an APF controller"):
+        replay_apf_forces(run_episode(load_scenario(path), "qp"))
+    replay = replay_apf_forces(result)
+    assert np.abs(replay.master_n).max() > 0.1  # the episode does feel the fixtures
+    np.testing.assert_array_equal(replay.master_n, result.log.force)
+    np.testing.assert_array_equal(replay.instrument_distance_m, result.log.controller_distance)
+    raw = np.linalg.norm(replay.at_tip_n, axis=1)
+    assert np.all(
+        np.linalg.norm(replay.master_n, axis=1) <= np.minimum(raw, replay.max_force_n) + 1e-9
+    )

@@ -77,6 +77,24 @@ def controller_summary(name: str) -> str:
     return _entry(name).summary
 
 
+def controller_class(name: str) -> type[Controller]:
+    """The class :func:`make_controller` builds for ``name``.
+
+    Raises:
+        UnknownBackendError: Not a name of :data:`CONTROLLER_NAMES`.
+    """
+    return _entry(name).cls
+
+
+def params_fields(name: str) -> tuple[str, ...]:
+    """The fields of ``name``'s params dataclass (the options it takes besides keywords).
+
+    Raises:
+        UnknownBackendError: Not a name of :data:`CONTROLLER_NAMES`.
+    """
+    return tuple(f.name for f in dataclasses.fields(_entry(name).params()))
+
+
 def make_controller(
     name: str,
     robot: RobotModel,

@@ -20,7 +20,7 @@ import numpy as np
 
 from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
-from vfix.control.registry import CONTROLLER_NAMES, make_controller
+from vfix.control.registry import CONTROLLER_NAMES, make_controller, params_fields
 from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
@@ -38,6 +38,22 @@ _STATUS_CODE = {s: i for i, s in enumerate(ControlStatus)}
 START_RCM_TOLERANCE_M = 1e-3
 #: Fields the scene's d_th is written to, in the first one a controller's params have.
 THRESHOLD_FIELDS = ("threshold_m", "activation_distance_m")
+
+
+def controller_options(scenario: Scenario, controller_name: str) -> dict:
+    """The options the scenario gives ``controller_name``: its overrides, plus the scene's
+    :math:`d_{th}` (``threshold_m``) in the field of :data:`THRESHOLD_FIELDS` the
+    controller's params have, unless an override sets it.
+
+    Raises:
+        UnknownBackendError: Unknown controller name.
+    """
+    options = scenario.overrides_for(controller_name)
+    fields = params_fields(controller_name)
+    key = next((k for k in THRESHOLD_FIELDS if k in fields), None)
+    if key is not None and key not in options:  # an explicit override wins
+        options[key] = scenario.threshold_m
+    return options
 
 
 def build_scene(
@@ -109,16 +125,11 @@ class _Runner:
         """Build the controller on the live fixture set (after marking: the distance
         engine is built from the fixtures present).
         """
-        s, overrides = self.scenario, self.scenario.overrides_for(self.controller_name)
-        for _ in range(2):  # built again if the scene's d_th has to go into its params
-            c = make_controller(
-                self.controller_name, self.robot, self.fixture_set, s.trocar_in_base, **overrides
-            )
-            fields = getattr(type(c.params), "__dataclass_fields__", {})
-            key = next((k for k in THRESHOLD_FIELDS if k in fields), None)
-            if key is None or key in overrides:  # an explicit override wins
-                break
-            overrides[key] = s.threshold_m
+        s = self.scenario
+        options = controller_options(s, self.controller_name)
+        c = make_controller(
+            self.controller_name, self.robot, self.fixture_set, s.trocar_in_base, **options
+        )
         self.controller = c
         return c
 
