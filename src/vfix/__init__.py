@@ -59,7 +59,8 @@ _LAZY = {
     ),
     **dict.fromkeys(("ClosestPairs", "DistanceEngine"), "vfix.distance"),
     **dict.fromkeys(
-        ("CoverageReport", "Fixture", "FixtureSet", "coverage", "merge_points"), "vfix.fixtures"
+        ("CoverageReport", "Fixture", "FixtureMotion", "FixtureSet", "coverage", "merge_points"),
+        "vfix.fixtures",
     ),
     **dict.fromkeys(("MarkedPoints", "simulate_marking"), "vfix.fixtures.marking"),
     **dict.fromkeys(
@@ -109,6 +110,7 @@ __all__ = [  # constants first, then by name
     "Fixture",
     "FixtureError",
     "FixtureFileError",
+    "FixtureMotion",
     "FixtureSet",
     "InvalidInputError",
     "InvalidStartError",

@@ -43,17 +43,16 @@ it last sent, or from the measured velocity passed to :meth:`Controller.reset`.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
 from vfix._log import logger
 from vfix.control.constraints.braking import stop_command
+from vfix.control.control_output import ControlDiagnostics, ControlOutput, ControlStatus
 from vfix.errors import InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
@@ -66,79 +65,6 @@ JOINT_LIMIT_TOLERANCE_RAD = 0.01
 STOP_DECEL_RAD_S2 = 15.0
 #: Period assumed for a stop when the cycle's own ``dt`` is invalid [s].
 _DEFAULT_DT_S = 1e-3
-
-
-class ControlStatus(enum.Enum):
-    """What the controller did this cycle."""
-
-    OK = "ok"  # command followed, no constraint active
-    CONSTRAINED = "constrained"  # command modified by active constraints
-    RCM_RELAXED = "rcm_relaxed"  # QP infeasible; fixtures kept, RCM as a heavy cost
-    HOLD = "hold"  # controlled stop: failure, overrun, stale command (diagnostics.message)
-    INVALID_INPUT = "invalid_input"  # NaN/inf, wrong shape, dt <= 0, joints out of range
-    HOLD_INFEASIBLE = "hold_infeasible"  # controlled stop: the QP had no solution
-    HOLD_SOLVER = "hold_solver"  # controlled stop: the QP solver did not converge
-    COMFORT_RELAXED = "comfort_relaxed"  # QP infeasible with its comfort rows, solved without
-
-    @property
-    def is_safe_fallback(self) -> bool:
-        """A controlled stop of any cause."""
-        return self in _STOPS
-
-    @property
-    def is_fallback(self) -> bool:
-        """Anything but the controller's normal answer (``OK`` / ``CONSTRAINED``)."""
-        return self not in (ControlStatus.OK, ControlStatus.CONSTRAINED)
-
-
-_STOPS = frozenset(
-    (
-        ControlStatus.HOLD,
-        ControlStatus.INVALID_INPUT,
-        ControlStatus.HOLD_INFEASIBLE,
-        ControlStatus.HOLD_SOLVER,
-    )
-)
-
-
-@dataclass(frozen=True)
-class ControlDiagnostics:
-    """Per-cycle diagnostics.
-
-    Attributes:
-        active_constraints: Number of fixture-distance rows in the problem.
-        min_distance_m: Smallest capsule-fixture distance this cycle [m] (inf if none).
-        rcm_error_m: Lateral distance of the shaft from the trocar [m].
-        step_time_us: Wall time of the step [µs].
-        conflicting_rows: Labels of rows that made the problem infeasible.
-        message: Human-readable reason for a fallback, else "".
-        overrun: The step took longer than the controller's ``budget_s``.
-    """
-
-    active_constraints: int = 0
-    min_distance_m: float = float("inf")
-    rcm_error_m: float = 0.0
-    step_time_us: float = 0.0
-    conflicting_rows: tuple[str, ...] = ()
-    message: str = ""
-    overrun: bool = False
-
-
-@dataclass(frozen=True)
-class ControlOutput:
-    """The result of one control cycle.
-
-    Attributes:
-        qdot: Joint velocities to command [rad/s], (nq,), always finite.
-        force: Force to render on the master [N], base frame, (3,), always finite.
-        status: What happened.
-        diagnostics: Details.
-    """
-
-    qdot: np.ndarray
-    force: np.ndarray
-    status: ControlStatus
-    diagnostics: ControlDiagnostics = field(default_factory=ControlDiagnostics)
 
 
 _VALID, _NOT_FINITE, _OUT_OF_RANGE = 0, 1, 2

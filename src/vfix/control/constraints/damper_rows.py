@@ -1,0 +1,243 @@
+r"""The fixture dampers' rows in one compiled call: the math is in
+:mod:`vfix.control.constraints.fixture_damper`, this module computes it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from vfix.control.constraints.braking import braked_upper, braking_speed
+from vfix.control.constraints.reach import null_space_reach
+from vfix.robot.point_rows import normal_velocity_rows, point_velocity
+
+KIND_CLOSEST = 0  # the pair's closest points this cycle
+KIND_PLANE = 1  # a supporting plane kept after the closest feature switched
+KIND_SLIDE = 2  # the sliding speed around a fixture's edge or vertex
+KIND_PROFILE = 3  # the part of a braking profile beyond what the hard row asks
+KIND_NAMES = ("distance", "plane", "slide", "braking")
+_EDGE, _VERTEX = 1, 2  # FeatureType values (numba compiles plain ints)
+NO_BOUND = 1e20
+#: The viability bound plans with this share of the deceleration the floor may use: the
+#: budget :math:`\alpha` shrinks when the witness point's lever does during a brake.
+VIABILITY_SHARE = 0.5
+#: The braking profile uses at most this share of a row's reach, so that two rows braking
+#: at once, or a row and the RCM's own correction, still fit in the rate limit together.
+PROFILE_SHARE = 0.5
+#: A closest-point row asks, as a hard constraint, for at most this share of its reach per
+#: cycle; the rest of its braking profile is a comfort row (two dampers braking on
+#: opposite sides of the shaft had no common solution with the RCM for 56 cycles of a
+#: stress episode).
+HARD_SHARE = 0.5
+#: A sliding-speed row slows the slide at this share of the row's budget at most (it is
+#: comfort, not safety: it must not compete with the distance rows for the rate limit).
+SLIDE_SHARE = 0.0
+
+
+@njit(cache=True)
+def fixture_damper_rows(  # pragma: no cover  (compiled)
+    pairs,
+    features,
+    capsules,
+    memory,
+    next_memory,
+    settings,
+    kinematics,
+    twists,
+    qdot_prev,
+    dt,
+    out,
+):
+    """Fill the damper rows (module docstring) and the pairs' next memory.
+
+    Args:
+        pairs: (distance (S,M), point_on_segment, normal, point_on_fixture (S,M,3)).
+        features: (feature_type, feature_index), (S,M) each.
+        capsules: (segments (S,2,3) [m], radii (S,) [m]).
+        memory: (feature (S,M) int64, plane (S,M,4) [n, offset], plane_cycles (S,M) int64,
+            kept_plane (S,M,4), bounds (S,M,2) [closest row, plane row; inf: none] [m/s])
+            of the last committed cycle; read only.
+        next_memory: The same arrays, written for this cycle.
+        settings: (d_i, d_s, xi, plane lifetime [s], alpha_max, beta a, max_rows,
+            the rate limit a [rad/s^2]).
+        kinematics: (J_world (6,n), capsule support (L,n), owner link of each capsule (S,),
+            the RCM rows' null-space projector (n,n)).
+        twists: (M, 9) each fixture's (v [m/s], omega [rad/s], t [m]) in the base frame
+            (:class:`~vfix.fixtures.FixtureMotion`; zeros: at rest).
+        qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
+            (:attr:`Cycle.qdot_base`) [rad/s].
+        dt: Period [s].
+        out: (rows (K,n), lower (K,), upper (K,), pair s (K,), pair m (K,), kind (K,)).
+
+    Returns:
+        (rows written, of which closest-point rows (first), smallest distance of any pair
+        [m]).
+    """
+    distance, p_seg, normal, p_fix = pairs
+    ftype, fidx = features
+    segments, radii = capsules
+    feat, plane, cycles, kept, last_u = memory
+    n_feat, n_plane, n_cycles, n_kept, n_last_u = next_memory
+    n_last_u[:] = np.inf
+    d_act, d_safe, xi = settings[0], settings[1], settings[2]
+    alpha_max, beta_a = settings[4], settings[5]
+    memory_cycles = int(np.ceil(settings[3] / dt))
+    max_rows, accel = int(settings[6]), settings[7]
+    J_world, support, owner_of, rcm_null = kinematics
+    rows, lower, upper, out_s, out_m, out_kind = out
+    S, M = distance.shape
+    cand_d = np.empty(3 * S * M)
+    cand_s = np.empty(3 * S * M, np.int64)
+    cand_m = np.empty(3 * S * M, np.int64)
+    cand_kind = np.empty(3 * S * M, np.int64)
+    cand_p = np.empty((3 * S * M, 3))
+    cand_n = np.empty((3 * S * M, 3))
+    cand_age = np.zeros(3 * S * M)
+    cand_rho = np.zeros(3 * S * M)
+    cand_pair = np.full(3 * S * M, -1, np.int64)  # closest-point rows: their pair_rows row
+    n_cand = 0
+    d_min = np.inf
+    # Every pair's closest-point row, to know how fast the last command approaches it.
+    n = qdot_prev.size
+    pair_p, pair_n = np.empty((S * M, 3)), np.empty((S * M, 3))
+    pair_owner = np.empty(S * M, np.int64)
+    for s in range(S):
+        for m in range(M):
+            pair_p[s * M + m], pair_n[s * M + m] = p_seg[s, m], normal[s, m]
+            pair_owner[s * M + m] = owner_of[s]
+    pair_rows = normal_velocity_rows(
+        J_world, support, pair_owner, pair_p, pair_n, np.empty((S * M, n))
+    )
+    pair_rate, pair_reach = np.empty(S * M), np.empty(S * M)
+    cand_w = np.zeros(3 * S * M)  # the fixture's own speed along each candidate's row
+    for s in range(S):
+        for m in range(M):
+            d = distance[s, m]
+            d_min = min(d_min, d)
+            feature = ftype[s, m] * 1_000_000 + fidx[s, m]
+            row = pair_rows[s * M + m]
+            # Rates relative to the fixture: its witness point moves at w along n.
+            w = _fixture_speed(twists[m], p_fix[s, m], normal[s, m])
+            rate, grow = -w, 0.0
+            for j in range(n):
+                rate += row[j] * qdot_prev[j]
+                grow += abs(row[j])
+            reach = null_space_reach(row, rcm_null, beta_a)
+            pair_rate[s * M + m], pair_reach[s * M + m] = rate, reach
+            decel = max(min(alpha_max, PROFILE_SHARE * reach), 1e-9)
+            # Two cycles at the full rate limit: how fast the pair may approach by then.
+            soon = rate + 2.0 * accel * dt * grow
+            active = d < d_act or soon >= braking_speed(d - d_safe, VIABILITY_SHARE * decel, dt)
+            n_cycles[s, m] = cycles[s, m]
+            n_kept[s, m] = kept[s, m]
+            if not active:
+                n_cycles[s, m] = 0
+            elif feat[s, m] >= 0 and feature != feat[s, m]:
+                n_cycles[s, m] = memory_cycles
+                n_kept[s, m] = plane[s, m]
+            n_feat[s, m] = feature
+            for a in range(3):
+                n_plane[s, m, a] = normal[s, m, a]
+            n_plane[s, m, 3] = (
+                normal[s, m, 0] * p_fix[s, m, 0]
+                + normal[s, m, 1] * p_fix[s, m, 1]
+                + normal[s, m, 2] * p_fix[s, m, 2]
+            )
+            if active:
+                cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d, s, m
+                cand_kind[n_cand] = KIND_CLOSEST
+                cand_pair[n_cand] = s * M + m
+                cand_w[n_cand] = w
+                n_cand += 1
+            if active and (ftype[s, m] == _EDGE or ftype[s, m] == _VERTEX) and d > 0.0:
+                # The witness point's velocity under the last command, less its approach.
+                t = point_velocity(J_world, support[owner_of[s]], p_seg[s, m], qdot_prev)
+                vn = t[0] * normal[s, m, 0] + t[1] * normal[s, m, 1] + t[2] * normal[s, m, 2]
+                for a in range(3):
+                    t[a] -= vn * normal[s, m, a]
+                speed = np.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+                if speed > 1e-6:
+                    cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d, s, m
+                    cand_kind[n_cand] = KIND_SLIDE
+                    cand_p[n_cand] = p_seg[s, m]
+                    for a in range(3):
+                        cand_n[n_cand, a] = t[a] / speed
+                    cand_rho[n_cand] = d + radii[s]
+                    cand_w[n_cand] = _fixture_speed(twists[m], p_fix[s, m], cand_n[n_cand])
+                    n_cand += 1
+            if n_cycles[s, m] > 0:
+                n_cycles[s, m] -= 1
+                nk = n_kept[s, m]
+                a_, b_ = segments[s, 0], segments[s, 1]
+                da = nk[0] * a_[0] + nk[1] * a_[1] + nk[2] * a_[2]
+                db = nk[0] * b_[0] + nk[1] * b_[1] + nk[2] * b_[2]
+                d_plane = nk[3] - max(da, db) - radii[s]
+                if d_plane > d_safe:
+                    cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d_plane, s, m
+                    cand_kind[n_cand] = KIND_PLANE
+                    cand_p[n_cand] = b_ if db > da else a_
+                    cand_n[n_cand] = nk[:3]
+                    cand_age[n_cand] = (memory_cycles - n_cycles[s, m]) * dt
+                    cand_w[n_cand] = _fixture_speed(twists[m], cand_p[n_cand], cand_n[n_cand])
+                    n_cand += 1
+    # The closest pairs win the capacity; within it the safety rows come first, so that
+    # the comfort rows (planes, sliding speed) are a suffix the filter can drop.
+    chosen = np.argsort(cand_d[:n_cand], kind="mergesort")[:max_rows]
+    safety = chosen[cand_kind[chosen] == KIND_CLOSEST]
+    order = np.concatenate((safety, chosen[cand_kind[chosen] != KIND_CLOSEST]))
+    k = order.size
+    for i in range(k):
+        c = order[i]
+        out_s[i], out_m[i], out_kind[i] = cand_s[c], cand_m[c], cand_kind[c]
+    # Closest-point rows were computed for every pair above; only the comfort rows' are new.
+    n_safe = safety.size
+    comfort = order[n_safe:]
+    normal_velocity_rows(
+        J_world, support, owner_of[out_s[n_safe:k]], cand_p[comfort], cand_n[comfort],
+        rows[n_safe:k],
+    )  # fmt: skip
+    extra = k  # braking-profile rows are appended after the comfort rows
+    for i in range(k):
+        c, s, m, kind = order[i], out_s[i], out_m[i], out_kind[i]
+        if kind == KIND_CLOSEST:
+            rows[i] = pair_rows[cand_pair[c]]
+            rate, reach = pair_rate[cand_pair[c]], pair_reach[cand_pair[c]]
+        else:
+            rate = -cand_w[c]
+            for j in range(n):
+                rate += rows[i, j] * qdot_prev[j]
+            reach = null_space_reach(rows[i], rcm_null, beta_a)
+        decel = min(alpha_max, PROFILE_SHARE * reach)
+        gap = cand_d[c] - d_safe
+        u = braking_speed(gap, VIABILITY_SHARE * decel, dt)
+        if cand_d[c] < d_act:
+            u = min(u, xi * gap / (d_act - d_safe))
+        lower[i] = -NO_BOUND
+        if kind == KIND_SLIDE:  # around the edge at most sqrt(alpha rho): v^2 / rho <= alpha
+            upper[i] = max(np.sqrt(decel * cand_rho[c]), rate - SLIDE_SHARE * decel * dt)
+        elif kind == KIND_PLANE:  # never asks for a change: the last command meets it
+            upper[i] = max(u + decel * cand_age[c], rate)
+        else:
+            profile = braked_upper(u, last_u[s, m, kind], rate, decel, reach, dt)
+            n_last_u[s, m, kind] = profile
+            # Hard: half the reach at most; the rest of the profile as a comfort row.
+            upper[i] = max(u, rate - HARD_SHARE * reach * dt, profile)
+            if profile < upper[i] and extra < rows.shape[0]:
+                rows[extra] = rows[i]
+                upper[extra], lower[extra] = profile + cand_w[c], -NO_BOUND
+                out_s[extra], out_m[extra], out_kind[extra] = s, m, KIND_PROFILE
+                extra += 1
+        upper[i] += cand_w[c]  # back from the fixture's frame to the arm's rate
+    return extra, n_safe, d_min
+
+
+@njit(cache=True)
+def _fixture_speed(twist, p, direction):  # pragma: no cover  (compiled)
+    r"""Speed [m/s] along ``direction`` of the fixture point ``p`` [m]: :math:`u^T (v +
+    \omega \times (p - t))` with ``twist`` = (v, omega, t).
+    """
+    rx, ry, rz = p[0] - twist[6], p[1] - twist[7], p[2] - twist[8]
+    vx = twist[0] + twist[4] * rz - twist[5] * ry
+    vy = twist[1] + twist[5] * rx - twist[3] * rz
+    vz = twist[2] + twist[3] * ry - twist[4] * rx
+    return direction[0] * vx + direction[1] * vy + direction[2] * vz
