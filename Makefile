@@ -43,7 +43,7 @@ test: lint
 
 bench: install
 	$(BIN)/vfix bench distance --json comparisons/results/bench/distance.json
-	$(BIN)/vfix bench controller --json comparisons/results/bench/controller.json
+	$(BIN)/vfix bench controller --profile --json comparisons/results/bench/controller.json
 	$(BIN)/vfix bench episode --json comparisons/results/bench/episode.json
 
 clean:
