@@ -211,3 +211,21 @@ def test_breathing_lingers_at_exhale_and_peaks_at_the_amplitude() -> None:
     assert z[0] == 0.0 and z.max() == pytest.approx(0.02, abs=1e-9)
     assert ts[z.argmax()] == pytest.approx(2.0, abs=1e-3)
     assert np.mean(z < 0.01) > 0.6  # asymmetric: more than 60 % of the cycle near exhale
+
+
+def test_in_the_simulation_the_static_assumption_is_overrun_where_the_motion_aware_is_not():
+    """The shipped scene of an organ rising into the parked instrument, judged by MuJoCo
+    on the moving geometry: the motion-aware filter keeps out of its fixture, the same
+    filter assuming static fixtures penetrates it by more than the 0.5 mm bound."""
+    import dataclasses
+
+    from vfix.scenarios import load_scenario
+    from vfix.sim import compute_metrics, run_episode
+
+    aware = load_scenario("organ_rises_into_instrument")
+    static = dataclasses.replace(aware, controller_overrides={"qp": {"fixture_velocity": False}})
+    m_aware = compute_metrics(run_episode(aware, "qp"))
+    m_static = compute_metrics(run_episode(static, "qp"))
+    assert m_aware.judge_collisions == 0 and m_aware.max_fixture_penetration_m == 0.0
+    assert m_aware.max_rcm_error_m < 1e-3 and m_aware.fallback_cycles == 0
+    assert m_static.max_fixture_penetration_m > 0.5e-3

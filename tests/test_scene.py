@@ -128,8 +128,20 @@ def test_pair_judge_counts_a_contact_event_and_its_time(description):
     assert report.min_pair == ("shaft", "ball")
 
 
-def test_sparse_judge_matches_brute_force(description):
+@pytest.mark.parametrize("moving", [False, True])
+def test_sparse_judge_matches_brute_force(description, moving):
+    """Exactly brute force, with still organs and with organs that breathe and rock (the
+    judge's bound then adds each organ's own motion)."""
+    from vfix.scenarios.organ_motion import OrganMotionDef
+
     rng = np.random.default_rng(3)
+
+    def motion(i):
+        return OrganMotionDef(
+            "breathing", direction=rng.normal(size=3), amplitude_m=0.02, frequency_hz=1.0 + i,
+            axis=rng.normal(size=3), angle_rad=0.15, pivot_m=[0.45, 0.0, 0.3],
+        )  # fmt: skip
+
     organs = tuple(
         OrganDef(
             f"box{i}",
@@ -142,6 +154,7 @@ def test_sparse_judge_matches_brute_force(description):
                     rng.uniform(0.15, 0.45),
                 ],
             ),
+            motion=motion(i) if moving else None,
         )
         for i in range(4)
     )
@@ -149,11 +162,13 @@ def test_sparse_judge_matches_brute_force(description):
     odometer = CapsuleOdometer(scene)
     judge = PairJudge(
         scene, odometer, scene.protected_geom_ids, scene.protected_names, band_m=0.01,
-        full_every=10_000,
+        full_every=10_000, moving=[moving] * 4,
     )  # fmt: skip
     brute_min, brute_events, inside, worst = np.inf, 0, set(), 0.0
     freq = rng.uniform(0.5, 2.0, size=scene.nq)
     for k in range(2000):
+        if moving:
+            scene.move_organs(k * 1e-3)
         scene.begin_cycle()
         odometer.update()
         judged = judge.measure(k * 1e-3)
@@ -186,3 +201,49 @@ def test_scene_rejects_bad_config(description):
     scene = _scene(description, ())
     with pytest.raises(SimulationError, match="not pre-allocated"):
         scene.show_fixture("nope")
+
+
+@pytest.mark.parametrize("told", [True, False])
+def test_the_judge_sees_an_organ_that_moves_into_a_still_arm(description, told):
+    """The arm does not move; a still box stays 8 mm from the shaft (the closest pair,
+    measured every cycle) while another breathes 35 mm into the shaft and out again: the
+    sparse judge equals brute force only if it is told that organ moves (the capsule
+    odometer alone never re-measures its pair)."""
+    from vfix.scenarios.organ_motion import OrganMotionDef
+
+    breath = OrganMotionDef("breathing", direction=[0, -1, 0], amplitude_m=0.035, frequency_hz=1)
+    organs = (
+        OrganDef("still", Box(half_extents=[0.02] * 3, center_in_base=[0.45, -0.03, 0.4])),
+        OrganDef(
+            "box", Box(half_extents=[0.02] * 3, center_in_base=[0.45, 0.045, 0.25]), motion=breath
+        ),
+    )
+    scene = _scene(description, organs, actuation="kinematic")
+    odometer = CapsuleOdometer(scene)
+    judge = PairJudge(
+        scene, odometer, scene.protected_geom_ids, scene.protected_names, band_m=0.005,
+        full_every=10_000, moving=[False, told],
+    )  # fmt: skip
+    model, data = scene.model, scene.data
+    brute_min, brute_events, touching = np.inf, 0, False
+    for k in range(1000):
+        scene.move_organs(k * 1e-3)
+        scene.begin_cycle()
+        odometer.update()
+        judge.measure(k * 1e-3)
+        d = min(
+            mujoco.mj_geomDistance(model, data, int(c), int(o), 1.0, None)
+            for c in scene.capsule_geom_ids
+            for o in scene.protected_geom_ids
+        )
+        brute_min = min(brute_min, d)
+        brute_events += d <= 0 and not touching
+        touching = d <= 0
+        scene.end_cycle(np.zeros(scene.nq), 1e-3)
+    report = judge.report()
+    assert brute_events == 1 and brute_min < -0.005
+    if told:
+        assert report.collisions == 1
+        assert report.min_distance_m == pytest.approx(brute_min, abs=1e-12)
+    else:  # the bound without the organ's motion misses the contact: why it is there
+        assert report.collisions == 0

@@ -27,6 +27,7 @@ from vfix.geometry.shapes import (
 )
 from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solve_tip_ik
 from vfix.scenarios.operator_spec import Goal, OperatorParams
+from vfix.scenarios.organ_motion import OrganMotionDef
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
 from vfix.scenarios.toml_table import NUMBER, TomlTable
 
@@ -78,16 +79,47 @@ def _shape(t: TomlTable) -> Shape:
         raise ScenarioError(f"{t.file}: {t.where}: invalid {kind}: {e}") from e
 
 
-def _organ(t: TomlTable) -> OrganDef:
+def _organ(t: TomlTable, folder: Path) -> OrganDef:
     rgba = t.array("rgba", (4,), default=False)
     organ = OrganDef(
         name=t.get("name", str, required=True),
         shape=_shape(t),
         protected=t.get("protected", bool, True),
         rgba=None if rgba is False else tuple(float(x) for x in rgba),
+        motion=_motion(t.table("motion"), folder) if "motion" in t.data else None,
     )
     t.finish()
     return organ
+
+
+def _motion(t: TomlTable, folder: Path) -> OrganMotionDef:
+    """``[organs.motion]``: the keys of :class:`OrganMotionDef`; a trajectory's samples
+    inline (``samples``) or in a CSV file (``samples_file``, relative to the scenario).
+    """
+    kwargs: dict[str, Any] = {"kind": t.get("kind", str, required=True)}
+    for key in ("amplitude_m", "frequency_hz", "phase_rad", "angle_rad", "latency_s", "noise_m"):
+        if key in t.data:
+            kwargs[key] = t.get(key, NUMBER)
+    for key in ("direction", "axis", "pivot_m"):
+        if key in t.data:
+            kwargs[key] = t.array(key, (3,))
+    if "profile_power" in t.data:
+        kwargs["profile_power"] = t.get("profile_power", int)
+    if "samples" in t.data:
+        kwargs["samples"] = t.array("samples", (None, 8))
+    if "samples_file" in t.data:
+        path = folder / t.get("samples_file", str)
+        try:
+            kwargs["samples"] = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+        except (OSError, ValueError) as e:
+            raise t.error(
+                "samples_file", "a readable CSV of t,x,y,z,qw,qx,qy,qz rows", str(path)
+            ) from e
+    t.finish()
+    try:
+        return OrganMotionDef(**kwargs)
+    except ScenarioError as e:
+        raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
 
 
 def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
@@ -233,7 +265,7 @@ def loads_scenario(text: str, *, source: str | Path = "<string>") -> Scenario:
         robot=description,
         home_q=home,
         trocar_in_base=trocar,
-        organs=tuple(_organ(o) for o in top.tables("organs")),
+        organs=tuple(_organ(o, path.parent) for o in top.tables("organs")),
         fixtures=tuple(fixtures),
         operator=_operator(top.table("operator")),
         threshold_m=threshold,

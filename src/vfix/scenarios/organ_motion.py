@@ -53,7 +53,8 @@ def _unit(v, what: str) -> np.ndarray:
     norm = float(np.linalg.norm(v)) if v.shape == (3,) else 0.0
     if not (norm > 0 and np.all(np.isfinite(v))):
         raise ScenarioError(f"organ motion: {what} must be 3 finite numbers, not all 0")
-    return v / norm
+    # Already unit (as written back by the writer): kept, so files round-trip exactly.
+    return v if abs(norm - 1.0) < 1e-12 else v / norm
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from vfix.errors import ScenarioError
 from vfix.geometry.shapes import Shape
 from vfix.robot import RobotDescription
 from vfix.scenarios.operator_spec import Goal, OperatorParams
+from vfix.scenarios.organ_motion import OrganMotionDef
 
 FIXTURE_SOURCES = ("marking", "surface", "points")
 ACTUATIONS = ("servo", "kinematic")
@@ -25,12 +26,15 @@ ACTUATIONS = ("servo", "kinematic")
 
 @dataclass(frozen=True)
 class OrganDef:
-    """An organ: a shape with its pose; the judge watches it when ``protected``."""
+    """An organ: a shape with its rest pose; the judge watches it when ``protected``;
+    ``motion`` (:mod:`vfix.scenarios.organ_motion`) moves it during the task.
+    """
 
     name: str
     shape: Shape
     protected: bool = True
     rgba: tuple[float, float, float, float] | None = None
+    motion: OrganMotionDef | None = None
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from vfix.geometry.shapes import (
     quaternion_from_rotation,
 )
 from vfix.scenarios.operator_spec import OperatorParams
+from vfix.scenarios.organ_motion import OrganMotionDef
 from vfix.scenarios.schema import FixtureDef, Scenario, SimDef
 
 
@@ -73,6 +74,18 @@ def _shape_keys(shape: Shape) -> dict[str, Any]:
     if isinstance(shape, ConvexMesh):
         return {"shape": "convex_mesh", **keys, "vertices_m": shape.vertices}
     raise InvalidInputError(f"cannot write a {type(shape).__name__} organ")
+
+
+def _motion_keys(m: OrganMotionDef) -> dict[str, Any]:
+    keys = {"kind": m.kind, "latency_s": m.latency_s, "noise_m": m.noise_m}
+    if m.kind == "trajectory":
+        return {**keys, "samples": m.samples}  # inline: the file need not travel along
+    return {
+        **keys, "direction": m.direction, "amplitude_m": m.amplitude_m,
+        "frequency_hz": m.frequency_hz, "phase_rad": m.phase_rad,
+        "profile_power": m.profile_power, "axis": m.axis, "angle_rad": m.angle_rad,
+        "pivot_m": m.pivot_m,
+    }  # fmt: skip
 
 
 def _fixture_keys(f: FixtureDef) -> dict[str, Any]:
@@ -124,6 +137,8 @@ def scenario_to_toml(scenario: Scenario, *, robot_ref: str = "panda_lap") -> str
     for organ in s.organs:
         keys = {"name": organ.name, **_shape_keys(organ.shape), "protected": organ.protected}
         lines += _table("[[organs]]", {**keys, "rgba": organ.rgba})
+        if organ.motion is not None:
+            lines += _table("[organs.motion]", _motion_keys(organ.motion))
     for f in s.fixtures:
         lines += _table("[[fixtures]]" if f.t_s is None else "[[fixtures_added]]", _fixture_keys(f))
     params = {k: getattr(s.operator.params, k) for k in OperatorParams.__dataclass_fields__}

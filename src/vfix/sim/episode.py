@@ -56,6 +56,14 @@ def controller_options(scenario: Scenario, controller_name: str) -> dict:
     return options
 
 
+def attached_fixtures(scenario: Scenario) -> dict[str, str]:
+    """Fixture name -> organ name, for the fixtures of organs that move (marked at rest,
+    so their rest frame is the base frame and they move as the organ does).
+    """
+    moving = {o.name for o in scenario.organs if o.motion is not None}
+    return {f.name: f.organ for f in scenario.fixtures if f.organ in moving}
+
+
 def build_scene(
     scenario: Scenario, robot: RobotModel, seed: int
 ) -> tuple[Scene, dict[str, BuiltFixture]]:
@@ -74,6 +82,7 @@ def build_scene(
         organs=scenario.organs,
         trocar_in_base=scenario.trocar_in_base,
         fixtures=tuple(b.fixture for b in built.values()),
+        fixture_organs=tuple(attached_fixtures(scenario).items()),
         actuation=sim.actuation,
         kp_nm_per_rad=sim.kp_nm_per_rad,
         kv_nms_per_rad=sim.kv_nms_per_rad,
@@ -104,13 +113,19 @@ class _Runner:
         band = dict(
             band_m=max(sim.judge_band_m, scenario.threshold_m), full_every=sim.judge_full_every
         )
+        organs = {o.name: o for o in scenario.organs}
+        self.attached = attached_fixtures(scenario)
         self.organ_judge = PairJudge(
             self.scene, self.odometer, self.scene.protected_geom_ids, self.scene.protected_names,
-            **band,
+            moving=[organs[n].motion is not None for n in self.scene.protected_names], **band,
         )  # fmt: skip
         names = tuple(self.fixtures)
         ids = np.array([self.scene.fixture_geom_ids[n] for n in names], dtype=int)
-        self.fixture_judge = PairJudge(self.scene, self.odometer, ids, names, **band)
+        self.fixture_judge = PairJudge(
+            self.scene, self.odometer, ids, names, moving=[n in self.attached for n in names],
+            **band,
+        )  # fmt: skip
+        self._tracking = np.random.default_rng([seed, 0x7E57])  # the pose tracker's noise
         self.fixture_judge.active[:] = False
         self.fixture_set = FixtureSet()
         if controller_name not in CONTROLLER_NAMES:  # fail before marking, not after it
@@ -132,6 +147,25 @@ class _Runner:
         )
         self.controller = c
         return c
+
+    def track_organs(self, t: float) -> None:
+        r"""Move the organs to time ``t`` [s] in the scene, and give the controller's
+        fixtures the pose a tracking system would report: the organ's motion at
+        :math:`t - \tau` (``latency_s``) with Gaussian position noise (``noise_m``). The
+        margin this asks of a fixture: the organ's largest speed times :math:`\tau` plus
+        three noise deviations (``scenarios/README.md``).
+        """
+        self.scene.move_organs(t)
+        organs = {o.name: o for o in self.scenario.organs}
+        for name, organ in self.attached.items():
+            if name not in self.fixture_set:
+                continue
+            motion = organs[organ].motion
+            seen = motion.motion_at(max(t - motion.latency_s, 0.0))
+            if motion.noise_m > 0.0:
+                noise = self._tracking.normal(scale=motion.noise_m, size=3)
+                seen = dataclasses.replace(seen, translation_m=seen.translation_m + noise)
+            self.fixture_set.set_motion(name, seen)
 
     def add_fixture(self, name: str) -> None:
         self.fixture_set.add(self.fixtures[name])
@@ -220,6 +254,7 @@ class _Runner:
         data, tip_id, clock = scene.data, scene.tip_body_id, time.perf_counter_ns
         cpu_clock = time.thread_time_ns
         messages = self.messages
+        moving = scene.has_moving_organs
         start = clock()
         for k in steps:
             t0 = clock()
@@ -228,6 +263,8 @@ class _Runner:
                 name = pending.pop(0).name
                 self.add_fixture(name)
                 events.append((t, name))
+            if moving:
+                self.track_organs(t)
             scene.begin_cycle()  # mj_step1: qpos, xpos and geom poses now agree
             self.odometer.update()
             clearance = self.organ_judge.measure(t)

@@ -13,6 +13,13 @@ moves at most that much, and a distance is 1-Lipschitz, so after a measurement
 
 .. math:: d_{st}(t) \ge \ell_{st}(t) = d_{st} - (D_s(t) - D_s^0).
 
+A target that moves (a breathing organ, a mocap body) has an odometer of its own,
+:math:`E_t`, adding up per cycle the displacement of its centre and its bounding radius
+times the rotation angle (a point at radius :math:`r` moves at most
+:math:`|\Delta c| + r\,\theta`), and the bound becomes
+:math:`\ell_{st} = d_{st} - (D_s - D_s^0) - (E_t - E_t^0)`; a still target's
+:math:`E_t` stays 0.
+
 A pair is re-measured whenever :math:`\ell_{st} < \max(b, m)`, with :math:`b` the exact
 band (``band_m``) and :math:`m` the smallest distance seen so far, and every pair at least
 every ``full_every`` cycles; then the pair with the smallest bound is measured until that
@@ -59,15 +66,73 @@ def _odometer_step(xpos, xmat, ids, half_length, ends, total):  # pragma: no cov
 
 
 @njit(cache=True)
-def _due_pairs(odo_at, total, d, active, full, threshold, lb, pairs):  # pragma: no cover
-    """Write every pair's lower bound ``lb = d - (total - odo_at)`` [m] and list in
+def _target_step(xpos, xmat, ids, rbound, last_pos, last_mat, total):  # pragma: no cover
+    r"""Add each moving target's displacement bound :math:`|\Delta c| + r\theta` since
+    ``last_pos`` / ``last_mat`` to ``total`` [m] and store the new pose.
+    """
+    for k in range(ids.size):
+        g = ids[k]
+        dc2, trace = 0.0, 0.0
+        for a in range(3):
+            step = xpos[g, a] - last_pos[k, a]
+            dc2 += step * step
+            last_pos[k, a] = xpos[g, a]
+        for i in range(9):  # trace(R_old^T R_new)
+            trace += last_mat[k, i] * xmat[g, i]
+            last_mat[k, i] = xmat[g, i]
+        cos_angle = min(1.0, max(-1.0, 0.5 * (trace - 1.0)))
+        total[k] += math.sqrt(dc2) + rbound[k] * math.acos(cos_angle)
+
+
+class TargetOdometer:
+    """Upper bound [m] of how far any point of each moving target geom has moved (module
+    docstring); still targets stay at 0. Reads MuJoCo's kinematics.
+    """
+
+    def __init__(self, scene: Scene, target_ids, moving) -> None:
+        self.scene = scene
+        self.total = np.zeros(len(target_ids))
+        self._index = np.flatnonzero(np.asarray(moving, dtype=bool))
+        self._ids = np.asarray(target_ids, dtype=np.int64)[self._index]
+        self._rbound = scene.model.geom_rbound[self._ids].copy()
+        self._moved = np.zeros(self._index.size)
+        self._pos, self._mat = np.zeros((self._index.size, 3)), np.zeros((self._index.size, 9))
+
+    @property
+    def any_moving(self) -> bool:
+        """Whether any target moves."""
+        return self._index.size > 0
+
+    def reset(self) -> None:
+        """Start counting from the current kinematics."""
+        d = self.scene.data
+        self._pos[:], self._mat[:] = d.geom_xpos[self._ids], d.geom_xmat[self._ids]
+        self.total[:] = 0.0
+
+    def update(self) -> None:
+        """Add this cycle's motion; call once after every kinematics update."""
+        if self._index.size:
+            d = self.scene.data
+            self._moved[:] = self.total[self._index]
+            _target_step(
+                d.geom_xpos, d.geom_xmat, self._ids, self._rbound, self._pos, self._mat, self._moved
+            )
+            self.total[self._index] = self._moved
+
+
+@njit(cache=True)
+def _due_pairs(
+    odo_at, total, tgt_at, tgt_total, d, active, full, threshold, lb, pairs
+):  # pragma: no cover
+    """Write every pair's lower bound ``lb = d - (total - odo_at) - (tgt_total - tgt_at)``
+    [m] and list in
     ``pairs`` the pairs to measure now: every active pair when ``full``, else those whose
     bound is below ``threshold`` [m]; returns their number.
     """
     count = 0
     for s in range(lb.shape[0]):
         for k in range(lb.shape[1]):
-            lb[s, k] = (odo_at[s, k] - total[s]) + d[s, k]
+            lb[s, k] = ((odo_at[s, k] - total[s]) + d[s, k]) + (tgt_at[s, k] - tgt_total[k])
             if active[k] if full else lb[s, k] < threshold:
                 pairs[count, 0], pairs[count, 1] = s, k
                 count += 1
@@ -143,6 +208,7 @@ class PairJudge:
         scene: The compiled scene.
         odometer: The scene's shared :class:`CapsuleOdometer` (updated by the caller).
         target_ids: (T,) geom ids to watch; ``target_names`` their names.
+        moving: (T,) which targets move (their bound gets a :class:`TargetOdometer`).
         band_m: Below this distance [m] a pair is measured every cycle.
         full_every: Every pair is re-measured at least this often [cycles].
     """
@@ -154,6 +220,7 @@ class PairJudge:
         target_ids: np.ndarray,
         target_names: tuple[str, ...],
         *,
+        moving=None,
         band_m: float = 0.02,
         full_every: int = 50,
     ) -> None:
@@ -175,6 +242,9 @@ class PairJudge:
         self.active = np.ones(shape[1], dtype=bool)
         self._d = np.empty(shape)
         self._odo_at = np.zeros(shape)
+        self._tgt_at = np.zeros(shape)
+        moving = np.zeros(shape[1], dtype=bool) if moving is None else moving
+        self.targets = TargetOdometer(scene, self.target_ids, moving)
         self._contact = np.zeros(shape, dtype=bool)
         self._lb = np.empty(shape)
         self._fresh = np.zeros(shape, dtype=np.int64)  # cycle of each pair's last measurement
@@ -184,6 +254,8 @@ class PairJudge:
 
     def reset(self) -> None:
         """Forget everything measured (call after the odometer's reset)."""
+        self.targets.reset()
+        self._tgt_at[:] = 0.0
         # -inf: never measured, so measured next cycle; +inf: inactive, never measured.
         self._d[:] = np.where(self.active, -np.inf, np.inf)
         self._contact[:] = False
@@ -212,8 +284,10 @@ class PairJudge:
         # A pair in contact has lb <= 0 and is always re-measured, so contact flags of
         # pairs skipped here are necessarily False already.
         full = self._cycle % self.full_every == 0
+        self.targets.update()
         count = _due_pairs(
-            self._odo_at, self.odometer.total, self._d, self.active, full,
+            self._odo_at, self.odometer.total, self._tgt_at, self.targets.total, self._d,
+            self.active, full,
             max(self.band_m, self.min_distance_m), lb, pairs,
         )  # fmt: skip
         self._cycle += 1
@@ -233,6 +307,7 @@ class PairJudge:
         )
         self.checks += 1
         self._d[s, k], self._odo_at[s, k], self._lb[s, k] = dist, self.odometer.total[s], dist
+        self._tgt_at[s, k] = self.targets.total[k]
         self._fresh[s, k] = self._cycle
         self._pair_min[s, k] = min(self._pair_min[s, k], dist)
         if dist < self.min_distance_m:

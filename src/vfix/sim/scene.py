@@ -53,6 +53,17 @@ class Scene:
         self.trocar_in_base = np.asarray(config.trocar_in_base, dtype=float)
         self._trocar = self.trocar_in_base.tolist()
         self.nq = m.nq
+        organs = {o.name: o for o in config.organs}
+        self._moving_organs = [
+            (o.motion, m.body_mocapid[m.body(f"organ_body/{o.name}").id],
+             np.array(o.shape.center_in_base, float), np.array(o.shape.R_base_shape, float))
+            for o in config.organs if o.motion is not None
+        ]  # fmt: skip
+        self._moving_fixtures = [
+            (organs[organ].motion, m.body_mocapid[m.body(f"fixture_body/{name}").id])
+            for name, organ in config.fixture_organs
+        ]
+        self._quat = np.zeros(4)
         self.q_ref = np.zeros(m.nq)
         self._qdot_cmd = np.zeros(m.nq)  # last command [rad/s], for the inertia feed-forward
         self._accel_cmd = np.zeros(m.nq)
@@ -106,6 +117,28 @@ class Scene:
         """One cycle toward the joint target ``q_target`` [rad] (used while marking)."""
         dt = self.model.opt.timestep
         self.end_cycle((q_target - self.q_ref) / dt, dt)
+
+    @property
+    def has_moving_organs(self) -> bool:
+        """Whether any organ moves (:meth:`move_organs` does something)."""
+        return bool(self._moving_organs)
+
+    def move_organs(self, t: float) -> None:
+        """Put every moving organ, and the fixtures attached to it, where its motion has
+        it at time ``t`` [s] (mocap bodies: the next kinematics places their geoms).
+        A rest point x is at :math:`R x + t` (:class:`~vfix.fixtures.FixtureMotion`).
+        """
+        d = self.data
+        for motion, mocap, centre, R0 in self._moving_organs:
+            now = motion.motion_at(t)
+            d.mocap_pos[mocap] = now.rotation @ centre + now.translation_m
+            mujoco.mju_mat2Quat(self._quat, (now.rotation @ R0).ravel())
+            d.mocap_quat[mocap] = self._quat
+        for motion, mocap in self._moving_fixtures:
+            now = motion.motion_at(t)
+            d.mocap_pos[mocap] = now.translation_m
+            mujoco.mju_mat2Quat(self._quat, np.ascontiguousarray(now.rotation).ravel())
+            d.mocap_quat[mocap] = self._quat
 
     def tip_position(self) -> np.ndarray:
         """Tip position in the base frame from MuJoCo's last kinematics [m], (3,)."""

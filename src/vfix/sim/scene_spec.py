@@ -58,6 +58,8 @@ class SceneConfig:
             colour by default green when protected, red otherwise).
         trocar_in_base: RCM point [m], (3,).
         fixtures: Every fixture the episode may show (pre-allocated, hidden at start).
+        fixture_organs: (fixture, organ) names of the fixtures attached to a moving organ
+            (they move with it: a mocap body each).
         actuation: ``"servo"`` or ``"kinematic"`` (see the module docstring).
         kp_nm_per_rad: Position servo gain [N m/rad]; ``kv_nms_per_rad`` velocity gain.
         armature_kgm2: Rotor inertia added to every joint [kg m^2].
@@ -71,6 +73,7 @@ class SceneConfig:
     organs: tuple[OrganDef, ...]
     trocar_in_base: np.ndarray
     fixtures: tuple[Fixture, ...] = ()
+    fixture_organs: tuple[tuple[str, str], ...] = ()
     actuation: str = _SIM.actuation
     kp_nm_per_rad: float = _SIM.kp_nm_per_rad
     kv_nms_per_rad: float = _SIM.kv_nms_per_rad
@@ -134,6 +137,7 @@ def _add_organ(spec, organ: OrganDef) -> None:
     body.name = f"organ_body/{organ.name}"
     body.pos = s.center_in_base
     body.quat = _quat(s.R_base_shape)
+    body.mocap = organ.motion is not None  # moved every step by Scene.move_organs
     name = f"organ/{organ.name}"
     if isinstance(s, Box):
         geom = _add_mesh_geom(spec, body, name, _BOX_CORNERS * s.half_extents)
@@ -239,8 +243,13 @@ def build_spec(description: RobotDescription, config: SceneConfig) -> mujoco.MjS
         _add_organ(spec, organ)
     holder = spec.worldbody.add_body()
     holder.name = "fixtures"  # at the base origin: fixture vertices are in the base frame
+    attached = dict(config.fixture_organs)
     for fixture in config.fixtures:
-        geom = _add_mesh_geom(spec, holder, f"fixture/{fixture.name}", fixture.vertices)
+        body = holder
+        if fixture.name in attached:  # its rest frame is the base frame; the body moves it
+            body = spec.worldbody.add_body()
+            body.name, body.mocap = f"fixture_body/{fixture.name}", True
+        geom = _add_mesh_geom(spec, body, f"fixture/{fixture.name}", fixture.vertices)
         geom.rgba = (*FIXTURE_RGBA[:3], 0.0)  # hidden until show_fixture
         geom.group = 1
         _no_contact(geom)
