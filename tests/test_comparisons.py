@@ -206,3 +206,14 @@ def test_distance_backends_through_the_cli_is_deterministic(distances):
 def test_compare_rejects_unknown_experiments():
     with pytest.raises(SystemExit):
         main(["compare", "no_such_experiment"])
+
+
+def test_moving_organs_shows_the_static_assumption_overrun(tmp_path):
+    module = load_comparison("moving_organs")
+    result = module.main(tmp_path, quick=True)
+    _check_outputs(tmp_path, result)
+    rows = {(r["scenario"], r["variant"]): r for r in result["rows"]}
+    for scene in module.SCENES:
+        aware = rows[(scene, "qp")]
+        assert aware["judge_collisions"] == 0 and aware["max_penetration_mm"] == 0.0
+    assert rows[("organ_rises_into_instrument", "qp-static")]["max_penetration_mm"] > 0.5

@@ -19,6 +19,7 @@ COMPARISONS = (
     "paper_manipulations",
     "paper_stomach",
     "controllers",
+    "moving_organs",
 )
 
 
