@@ -6,6 +6,7 @@ The 100-episode campaign is the first tenth of the committed 1000-episode run
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -162,3 +163,18 @@ def test_the_command_writes_its_files_and_rejects_bad_arguments(tmp_path, capsys
         run_campaign(0, 0, path)
     with pytest.raises(InvalidInputError):
         random_scene(-1)
+
+
+def test_a_moving_fraction_moves_one_organ_and_leaves_the_rest_of_the_scene_alone() -> None:
+    seed = episode_seed(0, 3)
+    still = stress_scenario(seed)[1]
+    scene, moving, text = stress_scenario(seed, moving_fraction=1.0)
+    moved = [o for o in moving.organs if o.motion is not None]
+    assert len(moved) == 1 and moved[0].name in {f.organ for f in moving.fixtures}
+    assert scene.moves[-1].startswith(moved[0].name)
+    assert [o.name for o in moving.organs] == [o.name for o in still.organs]
+    same = dataclasses.replace(moving, organs=still.organs, description=still.description)
+    assert scenario_to_toml(same) == scenario_to_toml(still)  # only the motion differs
+    assert scenario_to_toml(loads_scenario(text, source="s.toml")) == text  # round trip
+    with pytest.raises(InvalidInputError, match="moving_fraction"):
+        run_campaign(1, 0, "unused.json", moving_fraction=1.5)

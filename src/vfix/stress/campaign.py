@@ -49,7 +49,10 @@ def episode_seed(campaign_seed: int, index: int) -> int:
 
 
 def stress_scenario(
-    seed: int, duration_s: float = DEFAULT_DURATION_S, overrides: Overrides | None = None
+    seed: int,
+    duration_s: float = DEFAULT_DURATION_S,
+    overrides: Overrides | None = None,
+    moving_fraction: float = 0.0,
 ) -> tuple[StressScene, Scenario, str]:
     """The scene of ``seed``, the scenario as loaded from its TOML text, and the text.
 
@@ -58,8 +61,9 @@ def stress_scenario(
         duration_s: Task duration [s].
         overrides: Controller name -> params overrides added to the scenario's own
             (``vfix stress --set qp.max_joint_accel_rad_s2=20``: to try a fix).
+        moving_fraction: Share of scenes with a moving organ (:func:`random_scene`).
     """
-    scene = random_scene(seed, duration_s=duration_s)
+    scene = random_scene(seed, duration_s=duration_s, moving_fraction=moving_fraction)
     scenario = scene.scenario
     if overrides:
         merged = {k: dict(v) for k, v in scenario.controller_overrides.items()}
@@ -71,18 +75,18 @@ def stress_scenario(
 
 
 def run_stress_episode(
-    task: tuple[int, int, tuple[str, ...], float, Overrides | None],
+    task: tuple[int, int, tuple[str, ...], float, Overrides | None, float],
 ) -> dict[str, Any]:
-    """One episode (index, seed, controllers, duration [s], overrides) with every
-    controller: its JSON record. Never raises: a failure of the generator or of an
+    """One episode (index, seed, controllers, duration [s], overrides, moving fraction)
+    with every controller: its JSON record. Never raises: a failure of the generator or of an
     episode is recorded as ``error``.
     """
     from vfix.sim import run_episode  # here: a worker imports MuJoCo only when it works
 
-    index, seed, controllers, duration_s, overrides = task
+    index, seed, controllers, duration_s, overrides, moving_fraction = task
     record: dict[str, Any] = {"index": index, "seed": seed}
     try:
-        scene, scenario, _ = stress_scenario(seed, duration_s, overrides)
+        scene, scenario, _ = stress_scenario(seed, duration_s, overrides, moving_fraction)
     except Exception as e:  # a generator bug: keep the campaign going, report the seed
         return {**record, "error": f"{type(e).__name__}: {e}", "results": {}}
     record.update(
@@ -142,6 +146,7 @@ def run_campaign(
     on_record: Callable[[dict[str, Any]], None] | None = None,
     overrides: Overrides | None = None,
     ray: str | None = None,
+    moving_fraction: float = 0.0,
 ) -> dict[str, Any]:
     """Run (or resume) a campaign and write its summary to ``json_path``.
 
@@ -158,6 +163,7 @@ def run_campaign(
             :func:`stress_scenario`).
         ray: None (local processes), ``"local"`` (Ray started here) or the address of a
             Ray cluster (:mod:`vfix.task_pool`). The records do not depend on it.
+        moving_fraction: Share in [0, 1] of the scenes that get a moving organ.
 
     Returns:
         The summary (also written to ``json_path``).
@@ -180,6 +186,8 @@ def run_campaign(
     if not (isinstance(duration_s, int | float) and 0.1 <= duration_s <= 60.0):
         raise InvalidInputError(f"duration_s must be within [0.1, 60] s, got {duration_s!r}")
     _check_overrides(overrides)
+    if not (isinstance(moving_fraction, int | float) and 0.0 <= moving_fraction <= 1.0):
+        raise InvalidInputError(f"moving_fraction must be in [0, 1], got {moving_fraction!r}")
     pool = TaskPool(workers, ray=ray)
     json_path = Path(json_path)
     jsonl = json_path.with_name(json_path.name + ".jsonl")
@@ -188,9 +196,11 @@ def run_campaign(
     }  # fmt: skip
     if overrides:  # only then: files of plain campaigns stay resumable
         config["overrides"] = overrides
+    if moving_fraction:
+        config["moving_fraction"] = float(moving_fraction)
     done = _read_jsonl(jsonl, config)
     pending = [
-        (i, episode_seed(seed, i), controllers, float(duration_s), overrides)
+        (i, episode_seed(seed, i), controllers, float(duration_s), overrides, moving_fraction)
         for i in range(episodes)
         if i not in done
     ]

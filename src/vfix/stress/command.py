@@ -116,6 +116,10 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes")
     add_ray_option(p)
+    p.add_argument(
+        "--moving-fraction", type=float, default=0.0, metavar="F",
+        help="share of the scenes in which one marked organ breathes or pulses (default 0)",
+    )  # fmt: skip
     p.add_argument("--duration", type=_duration, default=DEFAULT_DURATION_S, help="task time [s]")
     p.add_argument(
         "--set",
@@ -170,6 +174,7 @@ def run_stress_command(args: argparse.Namespace) -> int:
         summary = run_campaign(
             args.episodes, args.seed, args.json, controllers=args.controllers,
             workers=args.workers, duration_s=args.duration, overrides=overrides, ray=args.ray,
+            moving_fraction=args.moving_fraction,
         )  # fmt: skip
     except KeyboardInterrupt:
         print(

@@ -39,6 +39,7 @@ from vfix.fixtures import Fixture, FixtureSet, coverage
 from vfix.fixtures.marking import spread_key_positions, within_reach
 from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Shape, Sphere
 from vfix.geometry.shapes import rotation_from_quaternion as rotation
+from vfix.scenarios.organ_motion import OrganMotionDef
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
 from vfix.sim.marking_phase import build_fixture, fixture_seed
 from vfix.stress.adversary import adversarial_operator
@@ -194,12 +195,17 @@ def _start_clearance(ws: Workspace, built: list[Fixture]) -> float:
     return float(engine.query(ws.start_segments, ws.capsule_radii).distance.min())
 
 
-def random_scene(seed: int, *, duration_s: float = 2.5) -> StressScene:
+def random_scene(
+    seed: int, *, duration_s: float = 2.5, moving_fraction: float = 0.0
+) -> StressScene:
     """The stress scene of ``seed`` (deterministic: the same seed gives the same scene).
 
     Args:
         seed: Episode seed, an int >= 0.
         duration_s: Task duration [s].
+        moving_fraction: Probability in [0, 1] that one marked organ of the scene moves
+            (:func:`_organ_motion`); drawn from a stream of its own, so the scene is
+            otherwise the same as without it.
 
     Raises:
         InvalidInputError: A seed that is not an int >= 0, or a bad duration.
@@ -240,14 +246,40 @@ def random_scene(seed: int, *, duration_s: float = 2.5) -> StressScene:
             continue
         operator, moves = adversarial_operator(rng, ws, built, duration_s)
         apf = {"repulsive_gain": 3 * threshold**3 / 48}  # 3 N at d_th / 4
+        organs = scenario.organs
+        motion_rng = np.random.default_rng([seed, 0x4D4F5645])  # "MOVE": its own stream
+        if motion_rng.random() < moving_fraction:
+            name = fdefs[int(motion_rng.integers(len(fdefs)))].organ
+            organs = tuple(
+                dataclasses.replace(o, motion=_organ_motion(motion_rng)) if o.name == name else o
+                for o in organs
+            )
+            moves = (*moves, f"{name} {next(o for o in organs if o.name == name).motion.kind}")
         scenario = dataclasses.replace(
             scenario,
+            organs=organs,
             operator=operator,
             description="stress: " + ", ".join(moves),
             controller_overrides={"apf": dict(apf), "apf-guided": dict(apf)},
         )
         return StressScene(seed, scenario, moves, covered, clearance, attempt)
     raise VfixError(f"stress seed {seed}: no valid scene in {_MAX_ATTEMPTS} draws")
+
+
+def _organ_motion(rng: np.random.Generator) -> OrganMotionDef:
+    """A breathing organ (5-20 mm at 0.2-0.5 Hz, 70 %) or a pulsing one (1-3 mm at
+    1-1.5 Hz), in a random direction, starting at rest.
+    """
+    direction = rng.normal(size=3)
+    if rng.random() < 0.7:
+        return OrganMotionDef(
+            "breathing", direction=direction, amplitude_m=float(rng.uniform(0.005, 0.02)),
+            frequency_hz=float(rng.uniform(0.2, 0.5)),
+        )  # fmt: skip
+    return OrganMotionDef(
+        "pulse", direction=direction, amplitude_m=float(rng.uniform(0.001, 0.003)),
+        frequency_hz=float(rng.uniform(1.0, 1.5)),
+    )  # fmt: skip
 
 
 def _coverage(built: list[Fixture], shapes: list[Shape], seed: int) -> dict[str, float]:
