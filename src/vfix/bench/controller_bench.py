@@ -11,12 +11,13 @@ third, untimed pass judges every step (minimum distance of every capsule by brut
 force, lateral RCM error from vfix's kinematics).
 
 Timed: the whole-arm QP filter (8 capsules x 5 fixtures, RCM, limits) with daqp (the
-default), with persistent proxsuite, and with the fastest other qpsolvers backend (chosen
-by a short probe of the installed ones), the APF controller (repulsive, and repulsive +
-guiding), the placo
-controller (without and with its min-distance diagnostic, a second coal pass), and
-mink's ``solve_ik`` with ``CollisionAvoidanceLimit`` on a MuJoCo model of the same arm
-(capsule geoms from the robot description, the fixtures as mesh geoms).
+default), the same with every fixture breathing (moved each step,
+:func:`breathing_motions`), with persistent proxsuite, and with the fastest other
+qpsolvers backend (chosen by a short probe of the installed ones), the APF controller
+(repulsive, and repulsive + guiding), the placo controller (without and with its
+min-distance diagnostic, a second coal pass), and mink's ``solve_ik`` with
+``CollisionAvoidanceLimit`` on a MuJoCo model of the same arm (capsule geoms from the
+robot description, the fixtures as mesh geoms).
 mink has no RCM: its task is the tip position only, so it does strictly less work.
 
 Run ``python -m vfix.bench.controller_bench [--quick] [--json PATH]``.
@@ -39,7 +40,7 @@ from tqdm import tqdm
 from vfix.control.controller import ControlStatus
 from vfix.control.registry import make_controller
 from vfix.distance import DistanceEngine
-from vfix.fixtures import Fixture, FixtureSet
+from vfix.fixtures import AT_REST, Fixture, FixtureSet
 from vfix.robot import RobotModel, panda_lap_description
 
 DT_S = 1e-3
@@ -143,12 +144,36 @@ def _passes(step, reset, robot, n_steps, n_warm, label, judge) -> np.ndarray:
     return times
 
 
-def _time_controller(name, robot, fixtures, n_steps, n_warm, judge, **overrides) -> dict:
+def breathing_motions(fixtures: FixtureSet, n_steps: int) -> list[list]:
+    """Per step, a (name, FixtureMotion) list moving every fixture as if breathing: 10 mm
+    along z at 0.25 Hz on Lujan's profile, rocking 3 degrees about x through its centroid.
+    """
+    from vfix.scenarios.organ_motion import OrganMotionDef
+
+    models = [
+        (f.name, OrganMotionDef("breathing", amplitude_m=0.01, angle_rad=0.05,
+                                pivot_m=f.hull.centroid))
+        for f in fixtures
+    ]  # fmt: skip
+    return [[(name, m.motion_at(k * DT_S)) for name, m in models] for k in range(n_steps)]
+
+
+def _time_controller(
+    name, robot, fixtures, n_steps, n_warm, judge, moving=False, **overrides
+) -> dict:
     trocar = robot.description.trocar_in_base
     controller = make_controller(name, robot, fixtures, trocar, **overrides)
     counts = {"constrained_steps": 0, "fallback_steps": 0}
+    # Moving fixtures: each step first moves them (FixtureSet.set_motion, timed too: a
+    # loop that moves organs pays it), then the controller re-places its geometry.
+    motions = breathing_motions(fixtures, max(n_steps, n_warm)) if moving else None
+    cycle = [0]
 
     def step(q, v):
+        if motions is not None:
+            for fixture, motion in motions[cycle[0] % len(motions)]:
+                fixtures.set_motion(fixture, motion)
+            cycle[0] += 1
         out = controller.step(q, v, DT_S)
         counts["constrained_steps"] += out.status is not ControlStatus.OK
         counts["fallback_steps"] += out.status.is_fallback
@@ -157,6 +182,9 @@ def _time_controller(name, robot, fixtures, n_steps, n_warm, judge, **overrides)
     def reset():
         controller.reset(robot.home_q)
         counts.update(constrained_steps=0, fallback_steps=0)
+        cycle[0] = 0
+        for f in fixtures if motions is not None else ():  # every pass starts at rest
+            fixtures.set_motion(f.name, AT_REST)
 
     times = _passes(step, reset, robot, n_steps, n_warm, name, judge)
     return _summary(times, judge, counts)
@@ -247,6 +275,7 @@ def run_controller_bench(
         return _time_controller(name, robot, fixtures, n, n_warm, judge, **overrides)
 
     details["qp (daqp)"] = run("qp")
+    details["qp (moving fixtures)"] = run("qp", moving=True)
     details["qp (proxsuite)"] = run("qp", solver="proxsuite")
     others = [s for s in qpsolvers.available_solvers if s not in ("daqp", "proxqp")]
     probes = {s: run("qp", n_probe, solver=s)["median_us"] for s in others}
@@ -265,6 +294,7 @@ def run_controller_bench(
     stats = ("median", "p99")
     runs = {
         "qp": "qp (daqp)",
+        "qp_moving": "qp (moving fixtures)",
         "qp_proxsuite": "qp (proxsuite)",
         "qp_qpsolvers": f"qp ({fastest}, qpsolvers)",
         "apf": "apf",

@@ -91,6 +91,8 @@ class DistanceEngine:
         self._packed = PackedFixtures.from_fixtures(items, version)
         self._version = version
         self._X_rest = self._packed.X.copy()
+        n = len(items)
+        self._placements = np.zeros((n, 3, 3)), np.zeros((n, 3))
         self._motion_version = -1  # placed before the next query
         self._impl = _CLASSES[self.backend](self._packed)
         self._n_seg = -1
@@ -107,9 +109,10 @@ class DistanceEngine:
         """
         snapshot = getattr(self._fixtures, "motions_snapshot", None)
         version, motions = snapshot() if snapshot is not None else (0, {})
-        placed = [motions.get(name, AT_REST) for name in self._packed.names]
-        rotations = np.array([m.rotation for m in placed]).reshape(-1, 3, 3)
-        translations = np.array([m.translation_m for m in placed]).reshape(-1, 3)
+        rotations, translations = self._placements
+        for m, name in enumerate(self._packed.names):
+            motion = motions.get(name, AT_REST)
+            rotations[m], translations[m] = motion.rotation, motion.translation_m
         place_fixtures(self._X_rest, self._packed.G, rotations, translations, self._packed.X)
         place = getattr(self._impl, "place", None)
         if place is not None:  # a backend with shapes of its own (coal)

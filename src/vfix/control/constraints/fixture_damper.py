@@ -202,12 +202,7 @@ class FixtureDamper(ConstraintFamily):
         version, motions = self.fixtures.motions_snapshot()
         for m, name in enumerate(self._fixture_names):
             motion = motions.get(name)
-            if motion is None:
-                self._twists[m] = 0.0
-            else:
-                self._twists[m, 0:3] = motion.linear_velocity_mps
-                self._twists[m, 3:6] = motion.angular_velocity_rad_s
-                self._twists[m, 6:9] = motion.translation_m
+            self._twists[m] = 0.0 if motion is None else motion.twist
         self._motion_version = version
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
