@@ -216,7 +216,7 @@ def test_breathing_lingers_at_exhale_and_peaks_at_the_amplitude() -> None:
 def test_in_the_simulation_the_static_assumption_is_overrun_where_the_motion_aware_is_not():
     """The shipped scene of an organ rising into the parked instrument, judged by MuJoCo
     on the moving geometry: the motion-aware filter keeps out of its fixture, the same
-    filter assuming static fixtures penetrates it by more than the 0.5 mm bound."""
+    filter assuming static fixtures penetrates it and runs into the organ."""
     import dataclasses
 
     from vfix.scenarios import load_scenario
@@ -228,4 +228,4 @@ def test_in_the_simulation_the_static_assumption_is_overrun_where_the_motion_awa
     m_static = compute_metrics(run_episode(static, "qp"))
     assert m_aware.judge_collisions == 0 and m_aware.max_fixture_penetration_m == 0.0
     assert m_aware.max_rcm_error_m < 1e-3 and m_aware.fallback_cycles == 0
-    assert m_static.max_fixture_penetration_m > 0.5e-3
+    assert m_static.max_fixture_penetration_m > 0.5e-3 and m_static.judge_collisions > 0
