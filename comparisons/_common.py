@@ -149,3 +149,28 @@ def run_as_script(
     for line in after_paths(result) if after_paths else ():
         print(line)
     return result
+
+
+def mm(x: float | None) -> float | None:
+    """``x`` [m] in mm, rounded to 0.1 µm; None stays None."""
+    return None if x is None else round(1e3 * x, 4)
+
+
+def judged_columns(outcome, label: str, value) -> dict:
+    """The first columns of an episode row: scenario, ``label`` = ``value`` (controller or
+    variant), seed, then the judge's (MuJoCo collisions, fixture penetration, clearances,
+    RCM error, the goal) in mm, from an :class:`~vfix.sim.batch.EpisodeOutcome`.
+    """
+    m = outcome.metrics
+    return {
+        "scenario": outcome.scenario_name,
+        label: value,
+        "seed": outcome.job.seed,
+        "judge_collisions": m["judge_collisions"],
+        "max_penetration_mm": mm(m["max_fixture_penetration_m"]),
+        "min_clearance_mm": mm(m["min_clearance_m"]),
+        "min_fixture_distance_mm": mm(m["min_fixture_distance_m"]),
+        "max_rcm_error_mm": mm(m["max_rcm_error_m"]),
+        "goal_reached": m["goal_reached"],
+        "final_tip_error_mm": mm(m["final_tip_error_m"]),
+    }

@@ -58,7 +58,7 @@ from vfix.sim.results import EpisodeResult
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import controllers_plots as plots
 import controllers_report as report
-from _common import rounded, run_as_script, stats, write_episode_tables
+from _common import judged_columns, rounded, run_as_script, stats, write_episode_tables
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "controllers"
 SEEDS = tuple(range(10))
@@ -142,26 +142,13 @@ def make_jobs(scenarios: list[Path], seeds: tuple[int, ...]) -> list[EpisodeJob]
     ]
 
 
-def _mm(x: float | None) -> float | None:
-    return None if x is None else round(1e3 * x, 4)
-
-
 def episode_row(o: EpisodeOutcome) -> dict:
     """One CSV row per episode."""
     m = o.metrics
     return {
-        "scenario": o.scenario_name,
-        "controller": o.job.controller,
-        "seed": o.job.seed,
-        "judge_collisions": m["judge_collisions"],
+        **judged_columns(o, "controller", o.job.controller),
         "judge_collision_cycles": m["judge_collision_cycles"],
-        "max_penetration_mm": _mm(m["max_fixture_penetration_m"]),
-        "min_clearance_mm": _mm(m["min_clearance_m"]),
-        "min_fixture_distance_mm": _mm(m["min_fixture_distance_m"]),
-        "max_rcm_error_mm": _mm(m["max_rcm_error_m"]),
-        "goal_reached": m["goal_reached"],
         "time_to_goal_s": m["time_to_goal_s"],
-        "final_tip_error_mm": _mm(m["final_tip_error_m"]),
         "path_length_m": round(m["path_length_m"], 6),
         "jerk_rms": round(m["jerk_rms"], 6),
         "distance_oscillations": m["distance_oscillations"],

@@ -24,7 +24,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import pyplot, rounded, run_as_script, save_figure, stats, write_episode_tables
+from _common import (
+    judged_columns,
+    pyplot,
+    rounded,
+    run_as_script,
+    save_figure,
+    stats,
+    write_episode_tables,
+)
 
 from vfix.scenarios import load_scenario
 from vfix.sim.batch import EpisodeJob, EpisodeOutcome, run_batch
@@ -75,19 +83,9 @@ def make_jobs(seeds: tuple[int, ...]) -> list[EpisodeJob]:
 
 
 def episode_row(o: EpisodeOutcome) -> dict:
-    m = o.metrics
     return {
-        "scenario": o.scenario_name,
-        "variant": o.job.tag,
-        "seed": o.job.seed,
-        "judge_collisions": m["judge_collisions"],
-        "max_penetration_mm": round(1e3 * m["max_fixture_penetration_m"], 4),
-        "min_clearance_mm": round(1e3 * m["min_clearance_m"], 4),
-        "min_fixture_distance_mm": round(1e3 * m["min_fixture_distance_m"], 4),
-        "max_rcm_error_mm": round(1e3 * m["max_rcm_error_m"], 5),
-        "goal_reached": m["goal_reached"],
-        "final_tip_error_mm": round(1e3 * m["final_tip_error_m"], 4),
-        "step_time_median_us": round(m["step_time_us"]["median"], 2),
+        **judged_columns(o, "variant", o.job.tag),
+        "step_time_median_us": round(o.metrics["step_time_us"]["median"], 2),
     }
 
 
