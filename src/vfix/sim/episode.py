@@ -114,6 +114,7 @@ class _Runner:
             band_m=max(sim.judge_band_m, scenario.threshold_m), full_every=sim.judge_full_every
         )
         organs = {o.name: o for o in scenario.organs}
+        self._organ_motions = {o.name: o.motion for o in scenario.organs}
         self.attached = attached_fixtures(scenario)
         self.organ_judge = PairJudge(
             self.scene, self.odometer, self.scene.protected_geom_ids, self.scene.protected_names,
@@ -155,13 +156,16 @@ class _Runner:
         margin this asks of a fixture: the organ's largest speed times :math:`\tau` plus
         three noise deviations (``scenarios/README.md``).
         """
-        self.scene.move_organs(t)
-        organs = {o.name: o for o in self.scenario.organs}
+        now = self.scene.move_organs(t)
         for name, organ in self.attached.items():
             if name not in self.fixture_set:
                 continue
-            motion = organs[organ].motion
-            seen = motion.motion_at(max(t - motion.latency_s, 0.0))
+            motion = self._organ_motions[organ]
+            seen = (
+                now[organ]
+                if motion.latency_s == 0.0
+                else motion.motion_at(max(t - motion.latency_s, 0.0))
+            )
             if motion.noise_m > 0.0:
                 noise = self._tracking.normal(scale=motion.noise_m, size=3)
                 seen = dataclasses.replace(seen, translation_m=seen.translation_m + noise)

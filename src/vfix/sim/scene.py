@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from vfix.errors import SimulationError
+from vfix.fixtures import FixtureMotion
 from vfix.robot import RobotDescription
 from vfix.scenarios.schema import OrganDef
 from vfix.sim.scene_spec import FIXTURE_RGBA, SceneConfig, build_spec
@@ -53,14 +54,13 @@ class Scene:
         self.trocar_in_base = np.asarray(config.trocar_in_base, dtype=float)
         self._trocar = self.trocar_in_base.tolist()
         self.nq = m.nq
-        organs = {o.name: o for o in config.organs}
         self._moving_organs = [
-            (o.motion, m.body_mocapid[m.body(f"organ_body/{o.name}").id],
+            (o.name, o.motion, m.body_mocapid[m.body(f"organ_body/{o.name}").id],
              np.array(o.shape.center_in_base, float), np.array(o.shape.R_base_shape, float))
             for o in config.organs if o.motion is not None
         ]  # fmt: skip
         self._moving_fixtures = [
-            (organs[organ].motion, m.body_mocapid[m.body(f"fixture_body/{name}").id])
+            (organ, m.body_mocapid[m.body(f"fixture_body/{name}").id])
             for name, organ in config.fixture_organs
         ]
         self._quat = np.zeros(4)
@@ -123,22 +123,26 @@ class Scene:
         """Whether any organ moves (:meth:`move_organs` does something)."""
         return bool(self._moving_organs)
 
-    def move_organs(self, t: float) -> None:
+    def move_organs(self, t: float) -> dict[str, FixtureMotion]:
         """Put every moving organ, and the fixtures attached to it, where its motion has
         it at time ``t`` [s] (mocap bodies: the next kinematics places their geoms).
         A rest point x is at :math:`R x + t` (:class:`~vfix.fixtures.FixtureMotion`).
+
+        Returns:
+            Organ name -> its motion at ``t`` (each evaluated once).
         """
-        d = self.data
-        for motion, mocap, centre, R0 in self._moving_organs:
-            now = motion.motion_at(t)
+        d, motions = self.data, {}
+        for name, motion, mocap, centre, R0 in self._moving_organs:
+            motions[name] = now = motion.motion_at(t)
             d.mocap_pos[mocap] = now.rotation @ centre + now.translation_m
             mujoco.mju_mat2Quat(self._quat, (now.rotation @ R0).ravel())
             d.mocap_quat[mocap] = self._quat
-        for motion, mocap in self._moving_fixtures:
-            now = motion.motion_at(t)
+        for organ, mocap in self._moving_fixtures:
+            now = motions[organ]
             d.mocap_pos[mocap] = now.translation_m
             mujoco.mju_mat2Quat(self._quat, np.ascontiguousarray(now.rotation).ravel())
             d.mocap_quat[mocap] = self._quat
+        return motions
 
     def tip_position(self) -> np.ndarray:
         """Tip position in the base frame from MuJoCo's last kinematics [m], (3,)."""
