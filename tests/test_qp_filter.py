@@ -103,6 +103,33 @@ def _tip_descends_into(robot, fixtures, steps, params=None):
     return q, worst_rcm, distances
 
 
+@pytest.mark.parametrize("speed_mps", [0.03, 0.1])
+def test_a_damper_that_starts_to_bind_does_not_kick_the_tip(robot, speed_mps) -> None:
+    """The tip descends at constant speed onto a box 55 mm below it (beyond the activation
+    distance): with the onset rows its jerk (1 ms differences) stays small where the damper
+    starts braking; without them the acceleration steps in one cycle."""
+    deep = FixtureSet([box_fixture("deep", [0.40, -0.05, 0.0], [0.50, 0.05, 0.065])])
+    peak_jerk = {}
+    for onset_s in (QPFilterParams().damper_onset_time_s, 0.0):
+        params = QPFilterParams(damper_onset_time_s=onset_s)
+        qp = QPFilter(robot, deep, robot.description.trocar_in_base, params=params)
+        q, v_tip, d_min = robot.home_q.copy(), [], np.inf
+        for _ in range(2500):
+            out = qp.step(q, np.array([0.0, 0.0, -speed_mps]), DT)
+            assert out.status in (ControlStatus.OK, ControlStatus.CONSTRAINED)
+            robot.update(q)
+            v_tip.append(robot.tip_linear_jacobian @ out.qdot)
+            d_min = min(d_min, out.diagnostics.min_distance_m)
+            q = q + out.qdot * DT
+        assert d_min >= QPFilterParams().safety_distance_m - 1e-6
+        accel = np.diff(v_tip, axis=0) / DT
+        jerk = np.linalg.norm(np.diff(accel, axis=0), axis=1) / DT
+        peak_jerk[onset_s] = jerk[200:].max()  # after the tip filter's own start-up
+    with_onset, without = peak_jerk.values()
+    assert with_onset < 10.0  # m/s^3
+    assert without > 100.0  # the kick the onset rows remove
+
+
 def test_pushing_into_a_fixture_stops_at_the_safety_distance(robot, below_tip) -> None:
     _, worst_rcm, d = _tip_descends_into(robot, below_tip, 1500)
     d_s = QPFilterParams().safety_distance_m

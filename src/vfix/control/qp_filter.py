@@ -120,6 +120,7 @@ class QPFilter(Controller):
             safety_distance_m=p.safety_distance_m, damper_speed_mps=p.damper_speed_mps,
             max_decel_mps2=p.max_approach_decel_mps2, decel_per_m=decel_per_m,
             max_accel_rad_s2=a, max_rows=p.max_distance_rows,
+            onset_time_s=p.damper_onset_time_s,
             fixture_velocity=p.fixture_velocity,
         )  # fmt: skip
         self.haptic = (

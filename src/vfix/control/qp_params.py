@@ -52,6 +52,10 @@ class QPFilterParams:
         max_approach_decel_mps2: :math:`\alpha_{max}`, the largest deceleration a fixture
             row may ask of its witness point [m/s^2] (braking distance and the smoothness
             of rows entering; see :mod:`vfix.control.constraints.fixture_damper`).
+        damper_onset_time_s: :math:`\tau_o`, the margin between a damper's bound and
+            the approach may shrink no faster than with this time constant [s] (0: off),
+            so a bound that comes down on the arm starts braking it smoothly (the onset
+            rows of :mod:`vfix.control.constraints.fixture_damper`).
         brake_share: :math:`\beta \in (0, 1]`, the share of the rate limit a row's
             deceleration budget may count on (the rest is left to the RCM and the other
             rows).
@@ -85,6 +89,7 @@ class QPFilterParams:
     joint_limit_gain_per_s: float = 10.0
     max_joint_accel_rad_s2: float = 15.0
     max_approach_decel_mps2: float = 1.5
+    damper_onset_time_s: float = 0.1
     brake_share: float = 0.5
     max_distance_rows: int = 24
     fixture_velocity: bool = True
@@ -120,6 +125,7 @@ class QPFilterParams:
             "joint_limit_margin_rad",
             "haptic_stiffness_n_per_m",
             "tip_filter_hz",
+            "damper_onset_time_s",
         )
         for name in positive + non_negative:
             value = getattr(self, name)

@@ -15,7 +15,8 @@ KIND_CLOSEST = 0  # the pair's closest points this cycle
 KIND_PLANE = 1  # a supporting plane kept after the closest feature switched
 KIND_SLIDE = 2  # the sliding speed around a fixture's edge or vertex
 KIND_PROFILE = 3  # the part of a braking profile beyond what the hard row asks
-KIND_NAMES = ("distance", "plane", "slide", "braking")
+KIND_ONSET = 4  # the margin to the damper's bound decays at most exponentially
+KIND_NAMES = ("distance", "plane", "slide", "braking", "onset")
 _EDGE, _VERTEX = 1, 2  # FeatureType values (numba compiles plain ints)
 NO_BOUND = 1e20
 #: The viability bound plans with this share of the deceleration the floor may use: the
@@ -55,11 +56,13 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         features: (feature_type, feature_index), (S,M) each.
         capsules: (segments (S,2,3) [m], radii (S,) [m]).
         memory: (feature (S,M) int64, plane (S,M,4) [n, offset], plane_cycles (S,M) int64,
-            kept_plane (S,M,4), bounds (S,M,2) [closest row, plane row; inf: none] [m/s])
+            kept_plane (S,M,4), bounds (S,M,kinds) by row kind [m/s]; inf: none: the
+            closest row's braking profile in the ``KIND_CLOSEST`` slot, its nominal bound
+            in the ``KIND_ONSET`` slot)
             of the last committed cycle; read only.
         next_memory: The same arrays, written for this cycle.
         settings: (d_i, d_s, xi, plane lifetime [s], alpha_max, beta a, max_rows,
-            the rate limit a [rad/s^2]).
+            the rate limit a [rad/s^2], the onset time tau_o [s]).
         kinematics: (J_world (6,n), capsule support (L,n), owner link of each capsule (S,),
             the RCM rows' null-space projector (n,n)).
         twists: (M, 9) each fixture's (v [m/s], omega [rad/s], t [m]) in the base frame
@@ -83,8 +86,10 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     alpha_max, beta_a = settings[4], settings[5]
     memory_cycles = int(np.ceil(settings[3] / dt))
     max_rows, accel = int(settings[6]), settings[7]
+    onset_pole = settings[8] / (settings[8] + dt)
     J_world, support, owner_of, rcm_null = kinematics
     rows, lower, upper, out_s, out_m, out_kind = out
+    cap = rows.shape[0]
     S, M = distance.shape
     cand_d = np.empty(3 * S * M)
     cand_s = np.empty(3 * S * M, np.int64)
@@ -226,6 +231,23 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                 rows[extra] = rows[i]
                 upper[extra], lower[extra] = profile + cand_w[c], -NO_BOUND
                 out_s[extra], out_m[extra], out_kind[extra] = s, m, KIND_PROFILE
+                extra += 1
+            # Onset: the margin u - c may shrink at most as exp(-t / tau_o), braking at
+            # the row's budget at most (a comfort row never asks for what cannot be done).
+            margin_prev = last_u[s, m, KIND_ONSET] - rate
+            n_last_u[s, m, KIND_ONSET] = u
+            onset = max(u - onset_pole * margin_prev, rate - decel * dt)
+            fresh = margin_prev == np.inf  # the pair had no row last cycle
+            if (
+                onset_pole > 0.0
+                and not fresh
+                and margin_prev > 0.0
+                and onset < upper[i]
+                and extra < cap
+            ):
+                rows[extra] = rows[i]
+                upper[extra], lower[extra] = onset + cand_w[c], -NO_BOUND
+                out_s[extra], out_m[extra], out_kind[extra] = s, m, KIND_ONSET
                 extra += 1
         upper[i] += cand_w[c]  # back from the fixture's frame to the arm's rate
     return extra, n_safe, d_min

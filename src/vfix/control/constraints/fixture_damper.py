@@ -86,7 +86,25 @@ move away by :math:`|w|`, within the rate limit (the profile's floor stays reach
 :math:`c_{prev} - \tfrac12\rho\Delta t`). ``fixture_velocity=False`` leaves
 :math:`w = 0`: the static assumption, for comparison.
 
-Planes, sliding-speed rows and the braking profile's remainder are *comfort* rows: the
+Onset (rows that start to bind must not kick the command): a velocity damper binds where
+the falling bound :math:`u(d)` meets the approach :math:`c`, and from then on the arm must
+follow :math:`\dot u = -u'(d)\,c`: a step of the acceleration (:math:`\xi c/(d_i - d_s)`,
+0.5 m/s^2 in one cycle at 0.1 m/s) that no filter of the command can smooth, since the
+row is hard. Each closest-point row therefore gets a comfort row that lets the margin
+:math:`e = u - c` shrink no faster than :math:`e^{-t/\tau_o}`:
+
+.. math::
+
+    c_k \le u_k - \lambda\, (u_{k-1} - c_{prev}), \qquad \lambda = \frac{\tau_o}{\tau_o + \Delta t},
+
+built while the last margin is positive. A margin that shrinks linearly (constant approach
+onto a falling bound) meets it where :math:`e = \tau_o |\dot u|`, with the same slope, so
+the braking starts with zero deceleration and grows at :math:`|\dot u|/\tau_o`; the hard row
+never binds first. It also caps the acceleration toward a fixture at :math:`e/\tau_o`.
+(Measured: the tip's jerk when a damper starts to bind fell from 120-350 to 2-5 m/s^3,
+``tests/test_qp_filter.py``.)
+
+Planes, sliding-speed rows, onset rows and the braking profile's remainder are *comfort* rows: the
 filter's rows are written with the closest-point (safety) rows first and the comfort
 rows as a suffix, which the filter
 passes as soft constraints (daqp), or drops when a backend that takes them as hard finds
@@ -126,7 +144,7 @@ class PairMemory:
             np.zeros((S, M, 4)),
             np.zeros((S, M), np.int64),
             np.zeros((S, M, 4)),
-            np.full((S, M, 3), np.inf),
+            np.full((S, M, len(KIND_NAMES)), np.inf),
         )
 
     def advance(self) -> None:
@@ -148,27 +166,28 @@ class FixtureDamper(ConstraintFamily):
         activation_distance_m, safety_distance_m, damper_speed_mps: :math:`d_i, d_s, \xi`.
         max_decel_mps2: :math:`\alpha_{max}` [m/s^2].
         decel_per_m: :math:`\beta a` [1/s^2].
-        max_rows: Row capacity.
+        max_rows: Closest pairs that get rows (each may add a braking and an onset row).
+        onset_time_s: :math:`\tau_o` of the onset rows [s] (0: none).
         fixture_velocity: Account for the fixtures' own motion (module docstring).
     """
 
     def __init__(
         self, fixtures, engine, capsule_indices, capsule_names, radii, *, activation_distance_m,
         safety_distance_m, damper_speed_mps, max_decel_mps2, decel_per_m, max_accel_rad_s2,
-        max_rows, fixture_velocity=True,
+        max_rows, onset_time_s=0.0, fixture_velocity=True,
     ) -> None:  # fmt: skip
         self.fixtures, self.engine = fixtures, engine
         self.fixture_velocity = bool(fixture_velocity)
         self._twists = np.zeros((0, 9))
         self._motion_version = -1
-        self.capacity = 2 * int(max_rows)  # each closest-point row may add a profile row
+        self.capacity = 3 * int(max_rows)  # each closest-point row may add two comfort rows
         self._caps = np.asarray(capsule_indices, dtype=np.int64)
         self._names = capsule_names
         self._radii = np.asarray(radii, dtype=float)
         self._settings = np.array(
             [activation_distance_m, safety_distance_m, damper_speed_mps,
              damper_speed_mps / max_decel_mps2, max_decel_mps2, decel_per_m, max_rows,
-             max_accel_rad_s2],
+             max_accel_rad_s2, onset_time_s],
             dtype=float,
         )  # fmt: skip
         self._memory = PairMemory()
@@ -237,7 +256,7 @@ class FixtureDamper(ConstraintFamily):
         return k
 
     def labels(self, count: int) -> tuple[str, ...]:
-        """``kind[capsule,fixture]`` of each row, kind one of distance, plane, slide, braking."""
+        """``kind[capsule,fixture]`` of each row, kind one of :data:`KIND_NAMES`."""
         return tuple(
             f"{KIND_NAMES[kind]}[{self._names[self._caps[s]]},{self._fixture_names[m]}]"
             for s, m, kind in zip(self._s[:count], self._m[:count], self._kind[:count], strict=True)
