@@ -237,8 +237,9 @@ class _Runner:
             from tqdm import tqdm
 
             steps = tqdm(steps, desc=f"{s.name}/{controller.name}", unit="cycle", mininterval=0.5)
-        # The loop makes no cyclic garbage: a collector pause would only add jitter.
-        gc.collect()
+        # The loop makes no cyclic garbage: a collector pause would only add jitter. No
+        # gc.collect() before it either: in a campaign's long-lived worker a full
+        # collection took 0.1-0.5 s per episode, longer than a 2.5 s task's loop.
         gc_was_enabled = gc.isenabled()
         gc.disable()
         try:
