@@ -43,6 +43,22 @@ class FixtureFileError(FixtureError, ValueError):
     """A fixture file is missing, corrupt, truncated, or of an unknown version."""
 
 
+class MeshError(VfixError, ValueError):
+    """An organ mesh cannot be used: base class of the mesh input errors below."""
+
+
+class MeshFileError(MeshError):
+    """A mesh file is missing, unreadable, or of a format trimesh cannot read."""
+
+
+class MeshNotWatertightError(MeshError):
+    """A mesh has holes, open edges or inconsistent winding: it encloses no volume."""
+
+
+class DegenerateMeshError(MeshError):
+    """A mesh has NaN/inf vertices, too few faces, or (almost) zero volume."""
+
+
 class RobotModelError(VfixError, ValueError):
     """A robot description (URDF, frames, capsules) is missing or inconsistent."""
 

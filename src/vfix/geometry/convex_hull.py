@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
 import scipy.spatial
 from numpy.typing import ArrayLike, NDArray
 
@@ -297,7 +299,13 @@ class ConvexHull:
         planes = np.unique(np.round(np.column_stack([self.normals, self.offsets]), 12), axis=0)
         halfspaces = np.column_stack([planes[:, :3], -(planes[:, 3] + margin)])
         corners = scipy.spatial.HalfspaceIntersection(halfspaces, self.centroid).intersections
-        return ConvexHull.from_points(corners)
+        for rtol in _MERGE_RTOLS:
+            try:
+                return ConvexHull.from_points(_merge_close(corners, rtol))
+            except DegenerateHullError:
+                if rtol == _MERGE_RTOLS[-1]:
+                    raise
+        raise AssertionError("unreachable")  # pragma: no cover
 
     def plane_distance(self, points: ArrayLike) -> FloatArray:
         r"""Largest plane distance :math:`\max_f (n_f \cdot x - o_f)` [m], shape (N,) or ()."""
@@ -328,6 +336,30 @@ class ConvexHull:
             idx = out[i : i + step]
             sd[idx] = np.sqrt(_min_sq_distance_to_triangles(flat[idx], self))
         return sd.reshape(p.shape[:-1])
+
+
+#: Corners of an offset hull closer than this [x diagonal] are one corner, tried in turn:
+#: where more than three planes meet (a finely tessellated piece of a convex
+#: decomposition), qhull's half-space intersection returns one corner per triple,
+#: 1e-15-1e-8 m apart, and their hull can fail the convexity check. The largest, 1e-4 of
+#: the diagonal (5 µm on a 5 cm piece), moves the offset surface by at most that much.
+_MERGE_RTOLS = (0.0, 1e-9, 1e-7, 1e-6, 1e-5, 1e-4)
+
+
+def _merge_close(points: FloatArray, rtol: float) -> FloatArray:
+    """Points closer than ``rtol`` x their diagonal merged into their mean."""
+    tol = rtol * float(np.linalg.norm(np.ptp(points, axis=0)))
+    if tol == 0.0:
+        return points
+    pairs = scipy.spatial.cKDTree(points).query_pairs(tol, output_type="ndarray")
+    if len(pairs) == 0:
+        return points
+    n = len(points)
+    graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), (n, n))
+    _, label = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    sums = np.zeros((label.max() + 1, 3))
+    np.add.at(sums, label, points)
+    return sums / np.bincount(label)[:, None]
 
 
 def _min_sq_distance_to_triangles(x: FloatArray, hull: ConvexHull) -> FloatArray:
