@@ -7,7 +7,9 @@ construction (checked by :class:`vfix.geometry.TriangleMesh` when loaded). The c
 around a concavity whose centre, the target of its scenario, is the organ frame's origin
 (printed below, also in each scenario file). Lengths in metres.
 
-Run from the repository root (deterministic; rewrites the ``.obj`` files beside it)::
+Run from the repository root (deterministic; rewrites the ``.obj`` files beside it and
+their CoACD decompositions in ``cache/``: the fixtures' settings of the ``nonconvex_*``
+scenarios and the judge's, so that no test or episode has to run CoACD)::
 
     .venv/bin/python scenarios/meshes/generate_organ_meshes.py
 """
@@ -82,7 +84,7 @@ def arc(radius_m: float, start_rad: float, stop_rad: float) -> np.ndarray:
 def organs() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """The three organs (name -> curve, radius profile); the concavity centre is (0, 0, 0)."""
     s = np.linspace(0.0, 1.0, N_ALONG)
-    # Duodenum: a C of 270 degrees opening toward -x, an even 11 mm tube.
+    # Duodenum: a C of 270 degrees opening toward +x, an even 11 mm tube.
     duodenum = (arc(0.04, np.deg2rad(45), np.deg2rad(315)), np.full(N_ALONG, 0.011))
     # Kidney: a short thick bean, 200 degrees of a 34 mm arc, thickest in the middle; the
     # hilum (the notch) faces +x.
@@ -110,11 +112,22 @@ def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
 
 
 def main() -> None:
-    """Write every organ's OBJ beside this script."""
+    """Write every organ's OBJ beside this script, and cache its decompositions."""
+    from vfix.fixtures.convex_decomposition import DecompositionSettings, decompose
+    from vfix.geometry import TriangleMesh
+
+    fixture = DecompositionSettings(threshold=0.05, max_pieces=32)  # the scenarios' fixtures
+    judge = DecompositionSettings(threshold=0.02, max_pieces=64, max_piece_vertices=256)
     for name, (curve, radius) in organs().items():
         vertices, faces = tube(curve, radius)
-        write_obj(HERE / f"{name}.obj", vertices, faces)
-        print(f"{name}: {len(vertices)} vertices, {len(faces)} faces; target at (0, 0, 0)")
+        path = HERE / f"{name}.obj"
+        write_obj(path, vertices, faces)
+        mesh = TriangleMesh.from_file(path)
+        counts = [len(decompose(mesh, s, write_dir=HERE / "cache")) for s in (fixture, judge)]
+        print(
+            f"{name}: {len(vertices)} vertices, {len(faces)} faces; target at (0, 0, 0); "
+            f"{counts[0]} fixture pieces, {counts[1]} judge pieces"
+        )
 
 
 if __name__ == "__main__":

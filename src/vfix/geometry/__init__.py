@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from vfix.geometry.convex_hull import ConvexHull
+from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.geometry.shapes import (
     Box,
     Capsule,
@@ -22,6 +23,7 @@ __all__ = [
     "Ellipsoid",
     "Shape",
     "Sphere",
+    "TriangleMesh",
     "quaternion_from_rotation",
     "rotation_from_quaternion",
 ]

@@ -73,6 +73,8 @@ class TriangleMesh(Shape):
     vertices: FloatArray
     faces: NDArray[np.int64]
     name: str = "mesh"
+    source_file: str | None = None
+    source_scale: float = 1.0
     normals: FloatArray = field(init=False, repr=False)
     volume_m3: float = field(init=False)
     area_m2: float = field(init=False)
@@ -162,7 +164,8 @@ class TriangleMesh(Shape):
                 " export the organ's closed surface."
             )
         kwargs = {} if R_base_shape is None else {"R_base_shape": R_base_shape}
-        return cls(v * float(scale), f, name=p.stem, center_in_base=center_in_base, **kwargs)
+        return cls(v * float(scale), f, name=p.stem, source_file=str(p), source_scale=float(scale),
+                   center_in_base=center_in_base, **kwargs)  # fmt: skip
 
     @property
     def bounding_radius(self) -> float:

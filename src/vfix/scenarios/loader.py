@@ -15,7 +15,8 @@ import numpy as np
 
 from vfix._paths import shipped
 from vfix.control.registry import CONTROLLER_NAMES, check_overrides
-from vfix.errors import InvalidInputError, RobotModelError, ScenarioError
+from vfix.errors import InvalidInputError, RobotModelError, ScenarioError, VfixError
+from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.geometry.shapes import (
     Box,
     Capsule,
@@ -41,6 +42,7 @@ SHAPE_KEYS: dict[str, dict[str, str]] = {
     "ellipsoid": {"radii_m": "radii"},
     "capsule": {"radius_m": "radius", "half_length_m": "half_length"},
     "convex_mesh": {"vertices_m": "vertices"},
+    "mesh": {"mesh_file": "path"},  # a closed triangle mesh file, relative to the scenario
 }
 _SHAPE_CLASSES = {"box": Box, "sphere": Sphere, "ellipsoid": Ellipsoid, "capsule": Capsule}
 _SHAPE_CLASSES["convex_mesh"] = ConvexMesh
@@ -58,15 +60,34 @@ _FIXTURE_KEYS = {
     "noise_m": (NUMBER, 0.0005),
     "min_coverage": (NUMBER, 0.9),
     "points_m": (list, None),
+    "threshold": (NUMBER, 0.05),
+    "max_pieces": (int, 32),
+    "decomposition_seed": (int, 0),
 }
 
 
-def _shape(t: TomlTable) -> Shape:
+def _mesh_shape(t: TomlTable, folder: Path, kwargs: dict[str, Any]) -> TriangleMesh:
+    """``shape = "mesh"``: ``mesh_file`` (relative to the scenario) scaled by ``scale``."""
+    path = folder / t.get("mesh_file", str, required=True)
+    scale = t.positive("scale", 1.0)
+    try:
+        return TriangleMesh.from_file(path, scale=scale, **kwargs)
+    except VfixError as e:
+        raise ScenarioError(f"{t.file}: {t.key_path('mesh_file')}: {e}") from e
+
+
+def _shape(t: TomlTable, folder: Path = Path()) -> Shape:
     kind = t.get("shape", str, required=True)
     if kind not in SHAPE_KEYS:
         raise t.error("shape", f"one of {sorted(SHAPE_KEYS)}", kind)
     kwargs: dict[str, Any] = {"center_in_base": t.array("center_m", (3,))}
     quat = t.array("quat_wxyz", (4,), default=np.array([1.0, 0, 0, 0]))
+    if kind == "mesh":
+        try:
+            kwargs["R_base_shape"] = rotation_from_quaternion(quat)
+        except InvalidInputError as e:
+            raise ScenarioError(f"{t.file}: {t.where}: invalid mesh pose: {e}") from e
+        return _mesh_shape(t, folder, kwargs)
     for key, arg in SHAPE_KEYS[kind].items():
         if key in ("radius_m", "half_length_m"):  # scalars; a capsule may be a sphere
             kwargs[arg] = t.positive(key, zero_ok=key == "half_length_m")
@@ -81,12 +102,18 @@ def _shape(t: TomlTable) -> Shape:
 
 def _organ(t: TomlTable, folder: Path) -> OrganDef:
     rgba = t.array("rgba", (4,), default=False)
+    judge = {}
+    if "judge_threshold" in t.data:
+        judge["judge_threshold"] = t.positive("judge_threshold")
+    if "judge_max_pieces" in t.data:
+        judge["judge_max_pieces"] = t.get("judge_max_pieces", int)
     organ = OrganDef(
         name=t.get("name", str, required=True),
-        shape=_shape(t),
+        shape=_shape(t, folder),
         protected=t.get("protected", bool, True),
         rgba=None if rgba is False else tuple(float(x) for x in rgba),
         motion=_motion(t.table("motion"), folder) if "motion" in t.data else None,
+        **judge,
     )
     t.finish()
     return organ
@@ -137,6 +164,12 @@ def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
     if kwargs["min_coverage"] > 1.0:
         raise t.error("min_coverage", "a fraction in [0, 1]", kwargs["min_coverage"])
     kwargs["t_s"] = t.positive("t_s", zero_ok=True) if scheduled else None
+    if "split_radius_m" in t.data:
+        kwargs["split_radius_m"] = t.positive("split_radius_m")
+    if not 0.01 <= kwargs["threshold"] <= 1.0:
+        raise t.error("threshold", "CoACD's concavity threshold in [0.01, 1]", kwargs["threshold"])
+    if kwargs["max_pieces"] < 1 or kwargs["decomposition_seed"] < 0:
+        raise t.error("max_pieces", "max_pieces >= 1 and decomposition_seed >= 0")
     t.finish()
     try:
         return FixtureDef(**kwargs)

@@ -20,7 +20,7 @@ from vfix.robot import RobotDescription
 from vfix.scenarios.operator_spec import Goal, OperatorParams
 from vfix.scenarios.organ_motion import OrganMotionDef
 
-FIXTURE_SOURCES = ("marking", "surface", "points")
+FIXTURE_SOURCES = ("marking", "surface", "points", "mesh")
 ACTUATIONS = ("servo", "kinematic")
 
 
@@ -35,6 +35,11 @@ class OrganDef:
     protected: bool = True
     rgba: tuple[float, float, float, float] | None = None
     motion: OrganMotionDef | None = None
+    #: A mesh organ (:class:`~vfix.geometry.TriangleMesh`) is given to MuJoCo as the union
+    #: of a fine convex decomposition of its own (CoACD at this threshold, at most this
+    #: many pieces; :mod:`vfix.sim.scene_spec` says why); other shapes ignore them.
+    judge_threshold: float = 0.02
+    judge_max_pieces: int = 64
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,12 @@ class FixtureDef:
             (:func:`vfix.fixtures.coverage`), else the scenario stops before the task.
         points_m: (N,3) explicit points [m] (points source).
         t_s: Task time at which it is added [s]; None: before the task starts.
+        threshold, max_pieces, decomposition_seed: CoACD's concavity threshold, most
+            pieces and seed (``"mesh"``: the convex decomposition of ``organ``'s mesh, a
+            :class:`~vfix.fixtures.FixtureGroup`).
+        split_radius_m: Marking and surface sources: split the points into groups no
+            wider than this [m] (:func:`vfix.fixtures.split_marks`), one convex piece
+            each (a group); None: one hull.
     """
 
     name: str
@@ -74,6 +85,10 @@ class FixtureDef:
     min_coverage: float = 0.9
     points_m: np.ndarray | None = None
     t_s: float | None = None
+    threshold: float = 0.05
+    max_pieces: int = 32
+    decomposition_seed: int = 0
+    split_radius_m: float | None = None
 
     def __post_init__(self) -> None:
         if self.source not in FIXTURE_SOURCES:
@@ -191,6 +206,11 @@ class Scenario:
                 raise ScenarioError(
                     f"{self._where}: fixture {f.name!r} refers to organ {f.organ!r}; "
                     f"organs are {organ_names}"
+                )
+            if f.source == "mesh" and type(self.organ(f.organ).shape).__name__ != "TriangleMesh":
+                raise ScenarioError(
+                    f"{self._where}: fixture {f.name!r} has source 'mesh' but organ "
+                    f"{f.organ!r} is not a mesh organ (shape = \"mesh\", mesh_file = ...)"
                 )
             if f.t_s is not None and not 0.0 <= f.t_s < self.duration_s:
                 raise ScenarioError(

@@ -27,6 +27,7 @@ from vfix.geometry.shapes import (
     Sphere,
     quaternion_from_rotation,
 )
+from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.scenarios.operator_spec import OperatorParams
 from vfix.scenarios.organ_motion import OrganMotionDef
 from vfix.scenarios.schema import FixtureDef, Scenario, SimDef
@@ -73,6 +74,9 @@ def _shape_keys(shape: Shape) -> dict[str, Any]:
         }
     if isinstance(shape, ConvexMesh):
         return {"shape": "convex_mesh", **keys, "vertices_m": shape.vertices}
+    if isinstance(shape, TriangleMesh) and shape.source_file is not None:
+        return {"shape": "mesh", **keys, "mesh_file": str(Path(shape.source_file).resolve()),
+                "scale": shape.source_scale}  # fmt: skip
     raise InvalidInputError(f"cannot write a {type(shape).__name__} organ")
 
 
@@ -103,6 +107,10 @@ def _fixture_keys(f: FixtureDef) -> dict[str, Any]:
         "noise_m": f.noise_m,
         "min_coverage": f.min_coverage,
         "points_m": f.points_m,
+        "threshold": f.threshold,
+        "max_pieces": f.max_pieces,
+        "decomposition_seed": f.decomposition_seed,
+        "split_radius_m": f.split_radius_m,
     }
     return keys if f.t_s is None else {**keys, "t_s": f.t_s}
 
@@ -136,6 +144,9 @@ def scenario_to_toml(scenario: Scenario, *, robot_ref: str = "panda_lap") -> str
         lines += _table(f"[controller.{name}]", dict(sorted(overrides.items())))
     for organ in s.organs:
         keys = {"name": organ.name, **_shape_keys(organ.shape), "protected": organ.protected}
+        if isinstance(organ.shape, TriangleMesh):
+            keys |= {"judge_threshold": organ.judge_threshold,
+                     "judge_max_pieces": organ.judge_max_pieces}  # fmt: skip
         lines += _table("[[organs]]", {**keys, "rgba": organ.rgba})
         if organ.motion is not None:
             lines += _table("[organs.motion]", _motion_keys(organ.motion))

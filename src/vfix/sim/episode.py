@@ -22,7 +22,8 @@ from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
 from vfix.control.registry import CONTROLLER_NAMES, make_controller, params_fields
 from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
-from vfix.fixtures import FixtureSet
+from vfix.fixtures import Fixture, FixtureSet
+from vfix.fixtures.fixture_group import FixtureGroup
 from vfix.robot import RobotModel
 from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.marking_phase import BuiltFixture, build_fixture, fixture_seed, run_marking_phase
@@ -64,6 +65,11 @@ def attached_fixtures(scenario: Scenario) -> dict[str, str]:
     return {f.name: f.organ for f in scenario.fixtures if f.organ in moving}
 
 
+def fixture_pieces(fixture: Fixture | FixtureGroup) -> tuple[Fixture, ...]:
+    """The convex fixtures of a built fixture: itself, or a group's pieces."""
+    return fixture.pieces if isinstance(fixture, FixtureGroup) else (fixture,)
+
+
 def build_scene(
     scenario: Scenario, robot: RobotModel, seed: int
 ) -> tuple[Scene, dict[str, BuiltFixture]]:
@@ -81,8 +87,12 @@ def build_scene(
     config = SceneConfig(
         organs=scenario.organs,
         trocar_in_base=scenario.trocar_in_base,
-        fixtures=tuple(b.fixture for b in built.values()),
-        fixture_organs=tuple(attached_fixtures(scenario).items()),
+        fixtures=tuple(p for b in built.values() for p in fixture_pieces(b.fixture)),
+        fixture_organs=tuple(
+            (p.name, organ)
+            for name, organ in attached_fixtures(scenario).items()
+            for p in fixture_pieces(built[name].fixture)
+        ),
         actuation=sim.actuation,
         kp_nm_per_rad=sim.kp_nm_per_rad,
         kv_nms_per_rad=sim.kv_nms_per_rad,
@@ -120,11 +130,13 @@ class _Runner:
             self.scene, self.odometer, self.scene.protected_geom_ids, self.scene.protected_names,
             moving=[organs[n].motion is not None for n in self.scene.protected_names], **band,
         )  # fmt: skip
-        names = tuple(self.fixtures)
+        owner = {p.name: n for n, f in self.fixtures.items() for p in fixture_pieces(f)}
+        self._piece_index = {p: i for i, p in enumerate(owner)}  # the fixture judge's targets
+        names = tuple(owner)
         ids = np.array([self.scene.fixture_geom_ids[n] for n in names], dtype=int)
         self.fixture_judge = PairJudge(
-            self.scene, self.odometer, ids, names, moving=[n in self.attached for n in names],
-            **band,
+            self.scene, self.odometer, ids, names,
+            moving=[owner[n] in self.attached for n in names], **band,
         )  # fmt: skip
         self._tracking = np.random.default_rng([seed, 0x7E57])  # the pose tracker's noise
         self.fixture_judge.active[:] = False
@@ -158,7 +170,7 @@ class _Runner:
         """
         now = self.scene.move_organs(t)
         for name, organ in self.attached.items():
-            if name not in self.fixture_set:
+            if name not in self.fixture_set and name not in self.fixture_set.group_names:
                 continue
             motion = self._organ_motions[organ]
             seen = (
@@ -172,9 +184,14 @@ class _Runner:
             self.fixture_set.set_motion(name, seen)
 
     def add_fixture(self, name: str) -> None:
-        self.fixture_set.add(self.fixtures[name])
-        self.scene.show_fixture(name)
-        self.fixture_judge.set_active(list(self.fixtures).index(name))
+        fixture = self.fixtures[name]
+        if isinstance(fixture, FixtureGroup):
+            self.fixture_set.add_group(fixture)
+        else:
+            self.fixture_set.add(fixture)
+        for piece in fixture_pieces(fixture):
+            self.scene.show_fixture(piece.name)
+            self.fixture_judge.set_active(self._piece_index[piece.name])
 
     def check_start(self) -> None:
         """Raise InvalidStartError unless the task can start here: every joint within its
@@ -346,7 +363,7 @@ def run_episode(
         runner.add_fixture,
     )
     for f in scenario.initial_fixtures:  # not marked in the loop: present from the start
-        if f.name not in runner.fixture_set:
+        if f.name not in runner.fixture_set and f.name not in runner.fixture_set.group_names:
             runner.add_fixture(f.name)
     marking_wall = time.perf_counter() - start
     runner.check_start()

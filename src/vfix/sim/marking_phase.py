@@ -12,6 +12,7 @@ instrument touches the organ on purpose) are reported apart from the task's.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -19,7 +20,9 @@ import numpy as np
 
 from vfix._log import logger
 from vfix.errors import DegenerateHullError, MarkingError, ScenarioError
-from vfix.fixtures import Fixture, coverage
+from vfix.fixtures import CoverageReport, Fixture, coverage
+from vfix.fixtures.protection import protection_report
+from vfix.fixtures.fixture_group import FixtureGroup, split_marks
 from vfix.fixtures.marking import TIP_CONTACT_M, arm_contact, simulate_marking
 from vfix.robot import RobotModel, solve_tip_ik
 from vfix.sim.judge import CapsuleOdometer, PairJudge
@@ -45,13 +48,14 @@ class BuiltFixture:
     """A fixture of a scenario, built.
 
     Attributes:
-        fixture: The fixture.
+        fixture: The fixture, or the group of convex pieces (source ``"mesh"``, or marks
+            split by ``split_radius_m``).
         mark_qs: (N, nq) the mark configurations in visiting order (key position after
             key position) [rad], or None when it was not marked.
         skipped: What marking skipped (:meth:`MarkedPoints.skipped_summary`), or "".
     """
 
-    fixture: Fixture
+    fixture: Fixture | FixtureGroup
     mark_qs: np.ndarray | None
     skipped: str = ""
 
@@ -67,6 +71,15 @@ def build_fixture(
             ``fdef.min_coverage`` of its organ.
     """
     qs, marked = None, None
+    if fdef.source == "mesh":
+        mesh = scenario.organ(fdef.organ).shape
+        cache = () if mesh.source_file is None else (Path(mesh.source_file).parent / "cache",)
+        group = FixtureGroup.from_mesh(
+            mesh, name=fdef.name, inflation=fdef.inflation, margin=fdef.margin_m,
+            max_pieces=fdef.max_pieces, threshold=fdef.threshold,
+            seed=fdef.decomposition_seed, cache_dirs=cache,
+        )  # fmt: skip
+        return BuiltFixture(group, None)
     if fdef.source == "points":
         points = fdef.points_m
     else:
@@ -92,13 +105,20 @@ def build_fixture(
             owner = np.argmin(np.linalg.norm(offsets, axis=2), axis=1)
             qs = marked.qs[np.argsort(owner, kind="stable")]
     try:
-        fixture = Fixture.from_points(
-            points,
-            merge_radius=fdef.merge_radius_m,
-            inflation=fdef.inflation,
-            margin=fdef.margin_m,
-            name=fdef.name,
-        )
+        if fdef.split_radius_m is not None:
+            fixture = FixtureGroup.from_marks(
+                split_marks(points, max_radius_m=fdef.split_radius_m),
+                name=fdef.name, merge_radius=fdef.merge_radius_m,
+                inflation=fdef.inflation, margin=fdef.margin_m,
+            )  # fmt: skip
+        else:
+            fixture = Fixture.from_points(
+                points,
+                merge_radius=fdef.merge_radius_m,
+                inflation=fdef.inflation,
+                margin=fdef.margin_m,
+                name=fdef.name,
+            )
     except DegenerateHullError as e:
         if marked is not None and marked.skipped:
             raise MarkingError(
@@ -124,7 +144,12 @@ def _check_coverage(scenario, fdef, fixture, marked, seed: int) -> None:
     """
     if fdef.min_coverage <= 0.0:
         return
-    report = coverage(fixture, scenario.organ(fdef.organ).shape, n_samples=1000, seed=seed)
+    organ = scenario.organ(fdef.organ).shape
+    if isinstance(fixture, FixtureGroup):
+        report = protection_report(fixture, organ, n_surface=1000, n_volume=100, seed=seed)
+        report = CoverageReport(report.coverage, 1000, report.worst_outside_m)
+    else:
+        report = coverage(fixture, organ, n_samples=1000, seed=seed)
     if report.fraction_inside < fdef.min_coverage:
         skipped = marked.skipped_summary() or "every target was recorded"
         raise MarkingError(

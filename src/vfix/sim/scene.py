@@ -15,7 +15,7 @@ from vfix.errors import SimulationError
 from vfix.fixtures import FixtureMotion
 from vfix.robot import RobotDescription
 from vfix.scenarios.schema import OrganDef
-from vfix.sim.scene_spec import FIXTURE_RGBA, SceneConfig, build_spec
+from vfix.sim.scene_spec import FIXTURE_RGBA, SceneConfig, build_spec, organ_geom_names
 
 __all__ = ["OrganDef", "Scene", "SceneConfig"]
 
@@ -26,8 +26,9 @@ class Scene:
     Attributes:
         model, data: The MuJoCo model and its data.
         capsule_names: Robot capsule names in description order; ``capsule_geom_ids`` (S,).
-        organ_geom_ids: Organ name -> geom id; ``protected_names`` /
-            ``protected_geom_ids`` (P,) those the judge watches.
+        organ_geom_ids: Organ name -> geom id (a mesh organ's first piece);
+            ``organ_piece_ids`` organ name -> all its geom ids; ``protected_names`` /
+            ``protected_geom_ids`` (P,) the geoms the judge watches and their organs' names.
         fixture_geom_ids: Fixture name -> geom id (pre-allocated, see :meth:`show_fixture`).
         tip_body_id, shaft_body_id: Bodies of the tip and shaft-base frames.
         trocar_in_base: RCM point [m].
@@ -43,11 +44,15 @@ class Scene:
         m = self.model
         self.capsule_names = tuple(c.name for c in description.capsules)
         self.capsule_geom_ids = np.array([m.geom(f"capsule/{n}").id for n in self.capsule_names])
-        self.organ_geom_ids = {o.name: m.geom(f"organ/{o.name}").id for o in config.organs}
-        self.protected_names = tuple(o.name for o in config.organs if o.protected)
-        self.protected_geom_ids = np.array(
-            [self.organ_geom_ids[n] for n in self.protected_names], dtype=int
-        )
+        self.organ_piece_ids = {
+            o.name: tuple(m.geom(g).id for g in organ_geom_names(o)) for o in config.organs
+        }
+        self.organ_geom_ids = {name: ids[0] for name, ids in self.organ_piece_ids.items()}
+        # A mesh organ is several geoms (scene_spec): the judge watches each, by its organ's name.
+        protected = [(o.name, i) for o in config.organs if o.protected
+                     for i in self.organ_piece_ids[o.name]]  # fmt: skip
+        self.protected_names = tuple(name for name, _ in protected)
+        self.protected_geom_ids = np.array([i for _, i in protected], dtype=int)
         self.fixture_geom_ids = {f.name: m.geom(f"fixture/{f.name}").id for f in config.fixtures}
         self.tip_body_id = m.body(description.tip_frame).id
         self.shaft_body_id = m.body(description.shaft_base_frame).id

@@ -25,6 +25,19 @@ Choices, and why:
   start, invisible (alpha 0), and :meth:`Scene.show_fixture` makes it appear when the
   :class:`~vfix.fixtures.FixtureSet` gains it. They never collide and the judge measures
   them only for the fixture-distance log.
+- **A non-convex organ is the union of a fine convex decomposition**: MuJoCo collides a
+  mesh geom as its convex hull, so a C-shaped organ given as one mesh would be judged as
+  the hull that fills its curve: a tip inside the curve, clear of the organ, would count
+  as a collision, and a judge built that way would excuse fixtures that fill the curve
+  too. A :class:`~vfix.geometry.TriangleMesh` organ is therefore one body with a geom
+  ``organ/<name>/<k>`` per piece of its own CoACD decomposition
+  (``OrganDef.judge_threshold``, 0.02 by default, no margin, no vertex decimation),
+  independent of and finer than the fixtures' (0.05, decimated, inflated). CoACD's parts
+  partition the solid and each piece is its part's hull, so the union contains the
+  organ: the judge misses no contact, and it is conservative by the pieces' bulge out of
+  the true surface (measured against the exact mesh distance in ``tests/test_mesh_judge.py``:
+  under 1 mm on the shipped organs). Contacts are counted per piece (a crossing at a seam
+  of two pieces counts twice).
 - The body wall is visual only: a translucent slab with a square hole and a cannula marker
   at the RCM point.
 """
@@ -32,13 +45,16 @@ Choices, and why:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from vfix.errors import SimulationError
 from vfix.fixtures import Fixture
+from vfix.fixtures.convex_decomposition import DecompositionSettings, decompose
 from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Sphere
+from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.robot import RobotDescription
 from vfix.scenarios.schema import ACTUATIONS, OrganDef, SimDef
 
@@ -131,6 +147,26 @@ def _add_mesh_geom(spec, body, name: str, vertices: np.ndarray, faces=None) -> o
     return geom
 
 
+def judge_pieces(organ: OrganDef) -> tuple[np.ndarray, ...]:
+    """The convex pieces (vertices in the organ's frame [m]) MuJoCo holds for a mesh
+    organ (module docstring), from the cache beside its mesh file when there.
+    """
+    mesh = organ.shape
+    settings = DecompositionSettings(
+        threshold=organ.judge_threshold, max_pieces=organ.judge_max_pieces,
+        max_piece_vertices=256,
+    )  # fmt: skip
+    cache = () if mesh.source_file is None else (Path(mesh.source_file).parent / "cache",)
+    return decompose(mesh, settings, cache_dirs=cache)
+
+
+def organ_geom_names(organ: OrganDef) -> tuple[str, ...]:
+    """The MuJoCo geom names of an organ: ``organ/<name>``, or one per judge piece."""
+    if isinstance(organ.shape, TriangleMesh):
+        return tuple(f"organ/{organ.name}/{k}" for k in range(len(judge_pieces(organ))))
+    return (f"organ/{organ.name}",)
+
+
 def _add_organ(spec, organ: OrganDef) -> None:
     s = organ.shape
     body = spec.worldbody.add_body()
@@ -143,6 +179,12 @@ def _add_organ(spec, organ: OrganDef) -> None:
         geom = _add_mesh_geom(spec, body, name, _BOX_CORNERS * s.half_extents)
     elif isinstance(s, ConvexMesh):
         geom = _add_mesh_geom(spec, body, name, s.vertices, s.hull.triangles)
+    elif isinstance(s, TriangleMesh):
+        for k, vertices in enumerate(judge_pieces(organ)):
+            geom = _add_mesh_geom(spec, body, f"{name}/{k}", vertices)
+            geom.rgba = organ.rgba or (PROTECTED_RGBA if organ.protected else FREE_RGBA)
+            _no_contact(geom)
+        return
     else:
         geom = body.add_geom()
         geom.name = name
