@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vfix.fixtures.protection import protection_report
 from vfix.control.controller import ControlStatus
 from vfix.sim.results import STATUS_NAMES, EpisodeResult
 
@@ -75,6 +76,9 @@ class EpisodeMetrics:
     marking_contacts: int
     marking_max_rcm_error_m: float
     marking_skipped: dict[str, str]
+    #: Per fixture of an organ: its pieces, coverage and over-protection
+    #: (:func:`vfix.fixtures.protection.protection_report`).
+    fixture_protection: dict[str, dict[str, float]]
 
     def to_dict(self) -> dict:
         """JSON-ready dict (non-finite floats become None)."""
@@ -224,7 +228,21 @@ def compute_metrics(result: EpisodeResult) -> EpisodeMetrics:
         marking_contacts=0 if marking.judge is None else marking.judge.collisions,
         marking_max_rcm_error_m=marking.max_rcm_error_m,
         marking_skipped=dict(marking.skipped_marks),
+        fixture_protection=fixture_protection(result),
     )
+
+
+def fixture_protection(result: EpisodeResult) -> dict[str, dict[str, float]]:
+    """Pieces, coverage and over-protection of each live fixture (or group) of an organ."""
+    out = {}
+    for f in result.scenario.fixtures:
+        pieces = [p for p in result.fixtures if p.name == f.name or p.name.startswith(f.name + "/")]
+        if f.organ is None or not pieces:
+            continue
+        r = protection_report(pieces, result.scenario.organ(f.organ).shape, n_surface=2000)
+        out[f.name] = {"pieces": r.n_pieces, "coverage": r.coverage,
+                       "over_protection": r.over_protection}  # fmt: skip
+    return out
 
 
 def write_metrics(result: EpisodeResult, path: str | Path) -> dict:

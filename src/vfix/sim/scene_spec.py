@@ -34,9 +34,10 @@ Choices, and why:
   (``OrganDef.judge_threshold``, 0.02 by default, no margin, no vertex decimation),
   independent of and finer than the fixtures' (0.05, decimated, inflated). CoACD's parts
   partition the solid and each piece is its part's hull, so the union contains the
-  organ: the judge misses no contact, and it is conservative by the pieces' bulge out of
-  the true surface (measured against the exact mesh distance in ``tests/test_mesh_judge.py``:
-  under 1 mm on the shipped organs). Contacts are counted per piece (a crossing at a seam
+  organ (up to CoACD's round-off, 4-5 µm measured): the judge misses no contact deeper
+  than that, and it is conservative by the pieces' bulge out of the true surface (0.76-0.97
+  mm on the shipped organs; both checked against the exact mesh distance,
+  :meth:`~vfix.geometry.TriangleMesh.capsule_distance`, in ``tests/test_mesh_judge.py``). Contacts are counted per piece (a crossing at a seam
   of two pieces counts twice).
 - The body wall is visual only: a translucent slab with a square hole and a cannula marker
   at the RCM point.
