@@ -12,7 +12,9 @@ force, lateral RCM error from vfix's kinematics).
 
 Timed: the whole-arm QP filter (8 capsules x 5 fixtures, RCM, limits) with daqp (the
 default), the same with every fixture breathing (moved each step,
-:func:`breathing_motions`), with persistent proxsuite, and with the fastest other
+:func:`breathing_motions`), the same among 31 convex pieces of two non-convex organs
+(:mod:`vfix.bench.piece_fixtures`), without and with the broad phase
+(``QPFilterParams.broad_phase_m``), with persistent proxsuite, and with the fastest other
 qpsolvers backend (chosen by a short probe of the installed ones), the APF controller
 (repulsive, and repulsive + guiding), the placo controller (without and with its
 min-distance diagnostic, a second coal pass), and mink's ``solve_ik`` with
@@ -37,6 +39,7 @@ import numpy as np
 import qpsolvers
 from tqdm import tqdm
 
+from vfix.bench.piece_fixtures import bench_pieces
 from vfix.control.controller import ControlStatus
 from vfix.control.registry import make_controller
 from vfix.distance import DistanceEngine
@@ -44,6 +47,9 @@ from vfix.fixtures import AT_REST, Fixture, FixtureSet
 from vfix.robot import RobotModel, panda_lap_description
 
 DT_S = 1e-3
+#: The pieces case's broad phase [m]: pairs farther than this get no row (the bench path's
+#: tip moves at <= 0.15 m/s: a braking distance of 7.5 mm at the 1.5 m/s^2 budget).
+PIECES_BROAD_PHASE_M = 0.15
 _FIXTURES = (  # name, centre [m], semi-axes [m]
     ("organ_a", (0.51, 0.00, 0.11), (0.030, 0.030, 0.030)),
     ("organ_b", (0.40, 0.06, 0.08), (0.030, 0.025, 0.030)),
@@ -276,6 +282,15 @@ def run_controller_bench(
 
     details["qp (daqp)"] = run("qp")
     details["qp (moving fixtures)"] = run("qp", moving=True)
+    # Non-convex organs: 31 convex pieces (vfix.bench.piece_fixtures), its own judge.
+    pieces = bench_pieces(fixtures)
+    pieces_judge = _Judge(robot, pieces)
+    details[f"qp ({len(pieces)} pieces)"] = _time_controller(
+        "qp", robot, pieces, n_steps, n_warm, pieces_judge
+    )
+    details[f"qp ({len(pieces)} pieces, broad phase)"] = _time_controller(
+        "qp", robot, pieces, n_steps, n_warm, pieces_judge, broad_phase_m=PIECES_BROAD_PHASE_M
+    )
     details["qp (proxsuite)"] = run("qp", solver="proxsuite")
     others = [s for s in qpsolvers.available_solvers if s not in ("daqp", "proxqp")]
     probes = {s: run("qp", n_probe, solver=s)["median_us"] for s in others}
@@ -295,6 +310,8 @@ def run_controller_bench(
     runs = {
         "qp": "qp (daqp)",
         "qp_moving": "qp (moving fixtures)",
+        "qp_pieces": f"qp ({len(pieces)} pieces)",
+        "qp_pieces_broad_phase": f"qp ({len(pieces)} pieces, broad phase)",
         "qp_proxsuite": "qp (proxsuite)",
         "qp_qpsolvers": f"qp ({fastest}, qpsolvers)",
         "apf": "apf",

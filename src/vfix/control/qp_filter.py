@@ -115,7 +115,9 @@ class QPFilter(Controller):
             else RCMBand(p.rcm_gain_per_s, p.rcm_band_m, decel_per_m)
         )
         self.damper = FixtureDamper(
-            fixtures, DistanceEngine(fixtures, backend=distance_backend), caps, names,
+            fixtures,
+            DistanceEngine(fixtures, backend=distance_backend, cull_distance_m=p.broad_phase_m),
+            caps, names,
             robot.capsule_radii[caps], activation_distance_m=p.activation_distance_m,
             safety_distance_m=p.safety_distance_m, damper_speed_mps=p.damper_speed_mps,
             max_decel_mps2=p.max_approach_decel_mps2, decel_per_m=decel_per_m,

@@ -56,6 +56,13 @@ class QPFilterParams:
             deceleration budget may count on (the rest is left to the RCM and the other
             rows).
         max_distance_rows: Capacity of distance rows (the closest pairs win).
+        broad_phase_m: None (default): every capsule-fixture pair is measured exactly
+            each cycle. A distance [m] above ``activation_distance_m``: pairs provably
+            farther than it (bounding spheres, :mod:`vfix.distance.broad_phase`) are not
+            measured and get no row, which keeps the step short with tens of convex
+            pieces (non-convex organs). A pair can then only get a viability row once
+            within it: choose it above the braking distance
+            :math:`v^2 / (2\alpha)` of the fastest approach the arm will make.
         fixture_velocity: Account for the fixtures' own motion in the dampers (moving
             organs, :class:`~vfix.fixtures.FixtureMotion`); False is the static
             assumption, kept for comparison.
@@ -93,6 +100,7 @@ class QPFilterParams:
     haptic_leak_time_s: float = 0.5
     haptic_max_offset_m: float = 0.02
     solver_eps_abs: float = 1e-9
+    broad_phase_m: float | None = None
 
     def __post_init__(self) -> None:
         positive = (
@@ -149,6 +157,15 @@ class QPFilterParams:
             raise InvalidInputError(
                 "QPFilterParams.max_distance_rows must be an int >= 1, "
                 f"got {self.max_distance_rows!r}"
+            )
+        bp = self.broad_phase_m
+        if bp is not None and not (
+            isinstance(bp, int | float) and not isinstance(bp, bool) and np.isfinite(bp)
+            and bp > self.activation_distance_m
+        ):  # fmt: skip
+            raise InvalidInputError(
+                "QPFilterParams.broad_phase_m must be None or a finite number above "
+                f"activation_distance_m = {self.activation_distance_m} [m], got {bp!r}"
             )
         check_capsules(self.capsules, "QPFilterParams")
         check_flag(self.haptic, "QPFilterParams.haptic")

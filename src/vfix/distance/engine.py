@@ -46,6 +46,9 @@ class DistanceEngine:
             ``"brute"`` (the paper's traversal of every face) or ``"coal"`` (GJK/EPA).
         n_segments: Optional number of capsules to prepare buffers (and coal's model) for,
             so that the first query allocates nothing.
+        cull_distance_m: With the tracker, pairs provably farther than this [m] are not
+            measured (:mod:`vfix.distance.broad_phase`: their distance is a lower bound
+            > ``cull_distance_m``, feature type ``CULLED``); None: every pair exact.
 
     Raises:
         UnknownBackendError: ``backend`` is not one of :data:`BACKENDS`.
@@ -58,11 +61,25 @@ class DistanceEngine:
         last_fallback_count: The same for the last query only.
     """
 
-    def __init__(self, fixtures: Any, backend: str = "tracker", n_segments: int | None = None):
+    def __init__(
+        self,
+        fixtures: Any,
+        backend: str = "tracker",
+        n_segments: int | None = None,
+        cull_distance_m: float | None = None,
+    ):
         if not isinstance(backend, str) or backend not in BACKENDS:
             raise UnknownBackendError(
                 f"unknown distance backend {backend!r}; valid names: {list(BACKENDS)}."
             )
+        if cull_distance_m is not None:
+            ok = isinstance(cull_distance_m, int | float) and not isinstance(cull_distance_m, bool)
+            if backend != "tracker" or not (ok and 0.0 < cull_distance_m < np.inf):
+                raise InvalidInputError(
+                    "cull_distance_m must be a finite number > 0 [m], with the tracker "
+                    f"backend only; got {cull_distance_m!r} with {backend!r}."
+                )
+        self.cull_distance_m = cull_distance_m
         if not hasattr(fixtures, "version"):
             raise InvalidInputError(
                 f"fixtures must be a FixtureSet (with a version), got {type(fixtures).__name__}."
@@ -123,7 +140,10 @@ class DistanceEngine:
         """Fresh buffers (and tracker state) for ``n_seg`` capsules."""
         fout, ftype, iout = empty_outputs(n_seg, self._packed.n_fixtures)
         self._result = ClosestPairs.from_buffers(fout, ftype, iout, self._packed.names)
-        self._run = self._impl.bind(fout, ftype, iout)
+        if self.cull_distance_m is None:
+            self._run = self._impl.bind(fout, ftype, iout)
+        else:
+            self._run = self._impl.bind(fout, ftype, iout, self.cull_distance_m)
         self._n_seg = n_seg
 
     def _warm_up(self) -> None:
@@ -131,6 +151,8 @@ class DistanceEngine:
         seg = np.zeros((1, 2, 3))
         seg[0, 1, 2] = 1.0
         self._impl.bind(*empty_outputs(1, self._packed.n_fixtures))(seg, np.zeros(1))
+        if self.cull_distance_m is not None:
+            self._impl.bind(*empty_outputs(1, self._packed.n_fixtures), 1.0)(seg, np.zeros(1))
 
     def query(self, segments: ArrayLike, radii: ArrayLike) -> ClosestPairs:
         """Closest pairs between capsules and all fixtures, in fixture order.

@@ -45,6 +45,7 @@ from vfix.distance.brute import (
     triangle_distance,
     write_separated,
 )
+from vfix.distance.broad_phase import bounding_spheres, cull_pairs
 from vfix.distance.packed_fixtures import PackedFixtures, n_fixtures, point
 from vfix.geometry.closest_points import point_segment, segment_segment
 
@@ -147,28 +148,50 @@ def tracker_kernel(X, G, fout, ftype, iout, seg, radii):
     for i in range(seg.shape[0]):
         a = (seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2])
         b = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
-        r = radii[i]
         for m in range(n_fixtures(G)):
-            t = iout[i, m, 1]
-            g0 = iout[i, m, 2]
-            best = math.inf
-            s, x, f, feat = 0.0, a, -1, 0
-            if t in (VERTEX, EDGE):
-                d2, s1, x1, gtype, g = _feature_first(a, b, t, g0, X, G)
-                if _accept(i, m, a, b, r, d2, s1, x1, gtype, g, X, G, out):
-                    continue
-            if t in (FACE, EDGE, VERTEX):
-                best, s, x, f, feat = _local_best(a, b, t, g0, X, G)
-                gtype, g = global_feature(f, feat, G)
-                if _accept(i, m, a, b, r, best, s, x, gtype, g, X, G, out):
-                    continue
-                if best <= CONTACT_D2:
-                    best = math.inf  # contact: let the full search find the penetration
-            fallbacks += 1
-            gtype, g = solve_pair(i, m, a, b, r, X, G, out, True, best, s, x, f, feat)
-            iout[i, m, 1] = gtype if gtype != PENETRATING else UNKNOWN
-            iout[i, m, 2] = g
+            fallbacks += _track_pair(i, m, a, b, radii[i], X, G, out)
     return fallbacks
+
+
+@njit(cache=True)
+def live_tracker_kernel(X, G, live, fout, ftype, iout, seg, radii):
+    """:func:`tracker_kernel` on the pairs ``live`` (S, M) marks only (the broad phase,
+    :mod:`vfix.distance.broad_phase`, has written the others).
+    """
+    out = (fout, ftype, iout)
+    fallbacks = 0
+    for i in range(seg.shape[0]):
+        a = (seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2])
+        b = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
+        for m in range(n_fixtures(G)):
+            if live[i, m]:
+                fallbacks += _track_pair(i, m, a, b, radii[i], X, G, out)
+    return fallbacks
+
+
+@njit(cache=True)
+def _track_pair(i, m, a, b, r, X, G, out):
+    """Track pair (i, m) (see :func:`tracker_kernel`); 1 if it fell back to the full search."""
+    iout = out[2]
+    t = iout[i, m, 1]
+    g0 = iout[i, m, 2]
+    best = math.inf
+    s, x, f, feat = 0.0, a, -1, 0
+    if t in (VERTEX, EDGE):
+        d2, s1, x1, gtype, g = _feature_first(a, b, t, g0, X, G)
+        if _accept(i, m, a, b, r, d2, s1, x1, gtype, g, X, G, out):
+            return 0
+    if t in (FACE, EDGE, VERTEX):
+        best, s, x, f, feat = _local_best(a, b, t, g0, X, G)
+        gtype, g = global_feature(f, feat, G)
+        if _accept(i, m, a, b, r, best, s, x, gtype, g, X, G, out):
+            return 0
+        if best <= CONTACT_D2:
+            best = math.inf  # contact: let the full search find the penetration
+    gtype, g = solve_pair(i, m, a, b, r, X, G, out, True, best, s, x, f, feat)
+    iout[i, m, 1] = gtype if gtype != PENETRATING else UNKNOWN
+    iout[i, m, 2] = g
+    return 1
 
 
 class TrackerBackend:
@@ -183,7 +206,28 @@ class TrackerBackend:
 
     def __init__(self, packed: PackedFixtures) -> None:
         self.packed = packed
+        self.spheres = np.zeros((packed.n_fixtures, 4))  # the broad phase's, see place()
+        bounding_spheres(packed.X, packed.G, self.spheres)
 
-    def bind(self, fout: np.ndarray, ftype: np.ndarray, iout: np.ndarray):
-        """``run(seg, radii) -> fallbacks`` writing into these buffers (-1 on bad input)."""
-        return partial(tracker_kernel, self.packed.X, self.packed.G, fout, ftype, iout)
+    def bind(self, fout: np.ndarray, ftype: np.ndarray, iout: np.ndarray, cull_m=None):
+        """``run(seg, radii) -> fallbacks`` writing into these buffers (-1 on bad input);
+        with ``cull_m`` [m], pairs the broad phase proves farther are not measured.
+        """
+        X, G = self.packed.X, self.packed.G
+        if cull_m is None:
+            return partial(tracker_kernel, X, G, fout, ftype, iout)
+        spheres = self.spheres
+        live = np.zeros(ftype.shape, dtype=np.bool_)
+        cull = float(cull_m)
+
+        def run(seg, radii):
+            if not inputs_ok(seg, radii):
+                return -1
+            cull_pairs(seg, radii, spheres, cull, fout, ftype, iout, live)
+            return live_tracker_kernel(X, G, live, fout, ftype, iout, seg, radii)
+
+        return run
+
+    def place(self, rotations, translations) -> None:
+        """Recompute the bounding spheres from the (already placed) packed geometry."""
+        bounding_spheres(self.packed.X, self.packed.G, self.spheres)

@@ -17,6 +17,7 @@ KIND_SLIDE = 2  # the sliding speed around a fixture's edge or vertex
 KIND_PROFILE = 3  # the part of a braking profile beyond what the hard row asks
 KIND_NAMES = ("distance", "plane", "slide", "braking")
 _EDGE, _VERTEX = 1, 2  # FeatureType values (numba compiles plain ints)
+_CULLED = 4  # vfix.distance.broad_phase.CULLED
 NO_BOUND = 1e20
 #: The viability bound plans with this share of the deceleration the floor may use: the
 #: budget :math:`\alpha` shrinks when the witness point's lever does during a brake.
@@ -99,21 +100,38 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     d_min = np.inf
     # Every pair's closest-point row, to know how fast the last command approaches it.
     n = qdot_prev.size
-    pair_p, pair_n = np.empty((S * M, 3)), np.empty((S * M, 3))
-    pair_owner = np.empty(S * M, np.int64)
+    # Pairs the engine's broad phase culled (farther than its cull distance) get no row:
+    # their rows are not even computed.
+    n_live = 0
+    live = np.empty(S * M, np.int64)
     for s in range(S):
         for m in range(M):
-            pair_p[s * M + m], pair_n[s * M + m] = p_seg[s, m], normal[s, m]
-            pair_owner[s * M + m] = owner_of[s]
-    pair_rows = normal_velocity_rows(
-        J_world, support, pair_owner, pair_p, pair_n, np.empty((S * M, n))
+            if ftype[s, m] != _CULLED:
+                live[n_live] = s * M + m
+                n_live += 1
+    pair_p, pair_n = np.empty((n_live, 3)), np.empty((n_live, 3))
+    pair_owner = np.empty(n_live, np.int64)
+    for j in range(n_live):
+        s, m = live[j] // M, live[j] % M
+        pair_p[j], pair_n[j] = p_seg[s, m], normal[s, m]
+        pair_owner[j] = owner_of[s]
+    live_rows = normal_velocity_rows(
+        J_world, support, pair_owner, pair_p, pair_n, np.empty((n_live, n))
     )
+    pair_rows = np.empty((S * M, n))
+    for j in range(n_live):
+        pair_rows[live[j]] = live_rows[j]
     pair_rate, pair_reach = np.empty(S * M), np.empty(S * M)
     cand_w = np.zeros(3 * S * M)  # the fixture's own speed along each candidate's row
     for s in range(S):
         for m in range(M):
             d = distance[s, m]
             d_min = min(d_min, d)
+            if ftype[s, m] == _CULLED:  # no row, no memory: tracked afresh when it is back
+                n_cycles[s, m], n_feat[s, m] = 0, -1
+                n_kept[s, m] = kept[s, m]
+                n_plane[s, m] = plane[s, m]
+                continue
             feature = ftype[s, m] * 1_000_000 + fidx[s, m]
             row = pair_rows[s * M + m]
             # Rates relative to the fixture: its witness point moves at w along n.
