@@ -217,3 +217,18 @@ def test_moving_organs_shows_the_static_assumption_overrun(tmp_path):
         aware = rows[(scene, "qp")]
         assert aware["judge_collisions"] == 0 and aware["max_penetration_mm"] == 0.0
     assert rows[("organ_rises_into_instrument", "qp-static")]["max_penetration_mm"] > 0.5
+
+
+def test_nonconvex_organs_reach_the_concavity_that_the_hull_blocks(tmp_path):
+    module = load_comparison("nonconvex_organs")
+    result = module.main(tmp_path, quick=True)
+    _check_outputs(tmp_path, result)
+    rows = {(r["scenario"], r["variant"]): r for r in result["rows"]}
+    for scene in module.SCENES:
+        pieces, hull = rows[(scene, "pieces")], rows[(scene, "hull")]
+        assert pieces["goals_reached"] == pieces["episodes"] == 1  # the target, with qp
+        assert hull["goals_reached"] == 0 and hull["final_tip_error_mm_mean"] > 8.0
+        for r in (pieces, hull):
+            assert r["judge_collisions"] == 0 and r["max_penetration_mm"] == 0.0
+        assert pieces["coverage"] >= 0.995 and pieces["pieces"] >= 3
+        assert pieces["over_protection"] < 0.5 * hull["over_protection"]

@@ -20,6 +20,7 @@ COMPARISONS = (
     "paper_stomach",
     "controllers",
     "moving_organs",
+    "nonconvex_organs",
 )
 
 
