@@ -83,7 +83,11 @@ def series(result: EpisodeResult) -> dict:
     """Worker-side extract: the tip's path and its distance to the target."""
     log, goal = result.log, result.scenario.operator.goals[-1].position_m
     tip = log.tip[::STRIDE].copy()
-    return {"t": log.t[::STRIDE].copy(), "tip": tip, "to_target": np.linalg.norm(tip - goal, axis=1)}
+    return {
+        "t": log.t[::STRIDE].copy(),
+        "tip": tip,
+        "to_target": np.linalg.norm(tip - goal, axis=1),
+    }
 
 
 def make_jobs(seeds: tuple[int, ...]) -> list[EpisodeJob]:
@@ -119,9 +123,14 @@ def protection(name: str, tag: str) -> tuple[dict, tuple]:
 
 def aggregate(episodes: list[dict], shielding: dict) -> list[dict]:
     rows = []
+
+    def median(g, key):
+        return rounded(float(np.median([e[key] for e in g])), 1)
+
     for name in SCENES:
         for tag in VARIANTS:
             g = [e for e in episodes if e["scenario"] == name and e["variant"] == tag]
+            error = float(np.mean([e["final_tip_error_mm"] for e in g]))
             rows.append({
                 "scenario": name, "variant": tag, **shielding[(name, tag)],
                 "episodes": len(g),
@@ -129,9 +138,9 @@ def aggregate(episodes: list[dict], shielding: dict) -> list[dict]:
                 "judge_collisions": sum(e["judge_collisions"] for e in g),
                 "max_penetration_mm": max(e["max_penetration_mm"] for e in g),
                 "min_clearance_mm": min(e["min_clearance_mm"] for e in g),
-                "final_tip_error_mm_mean": rounded(float(np.mean([e["final_tip_error_mm"] for e in g])), 2),
-                "step_time_median_us": rounded(float(np.median([e["step_time_median_us"] for e in g])), 1),
-                "step_time_p99_us": rounded(float(np.median([e["step_time_p99_us"] for e in g])), 1),
+                "final_tip_error_mm_mean": rounded(error, 2),
+                "step_time_median_us": median(g, "step_time_median_us"),
+                "step_time_p99_us": median(g, "step_time_p99_us"),
             })  # fmt: skip
     return rows
 
@@ -147,14 +156,16 @@ def markdown(rows: list[dict], n_seeds: int, wall_s: float) -> str:
         f"| {r['scenario']} | {r['variant']} | {r['pieces']} ({r['faces']}) | "
         f"{100 * r['coverage']:.1f} % | {100 * r['over_protection']:.0f} +- "
         f"{100 * r['over_protection_stderr']:.0f} % | {r['goals_reached']}/{r['episodes']} | "
-        f"{r['judge_collisions']} | {r['max_penetration_mm']:.2f} | {r['min_clearance_mm']:.1f} | "
-        f"{r['final_tip_error_mm_mean']:.1f} | {r['step_time_median_us']} / {r['step_time_p99_us']} |"
+        f"{r['judge_collisions']} | {r['max_penetration_mm']:.2f} | "
+        f"{r['min_clearance_mm']:.1f} | {r['final_tip_error_mm_mean']:.1f} | "
+        f"{r['step_time_median_us']} / {r['step_time_p99_us']} |"
         for r in rows
     ]
     by = {(r["scenario"], r["variant"]): r for r in rows}
+    shares = [by[(n, "pieces")]["over_protection"] / by[(n, "hull")]["over_protection"]
+              for n in SCENES]  # fmt: skip
     ratio = ", ".join(
-        f"{n.removeprefix('nonconvex_')} {by[(n, 'pieces')]['over_protection'] / by[(n, 'hull')]['over_protection']:.2f}"
-        for n in SCENES
+        f"{n.removeprefix('nonconvex_')} {x:.2f}" for n, x in zip(SCENES, shares, strict=True)
     )
     reading = [
         "- Over-protection (volume forbidden outside the organ / the organ's volume): the "
@@ -229,11 +240,20 @@ def plot_trajectories(path: Path, outcomes: list[EpisodeOutcome]) -> Path:
         mesh = s.organ(s.fixtures[0].organ).shape
         v = mesh.to_base(mesh.vertices) * 1e3
         near = np.abs(v[:, 1]) < 4.0  # the organ's section in the plane y = 0
-        axes[0, col].plot(v[near, 0], v[near, 2], ".", color="0.6", ms=3, label="organ (|y| < 4 mm)")
+        axes[0, col].plot(
+            v[near, 0], v[near, 2], ".", color="0.6", ms=3, label="organ (|y| < 4 mm)"
+        )
         for o in (o for o in outcomes if o.scenario_name == name and o.job.seed == 0):
             x = o.extra
-            axes[0, col].plot(x["tip"][:, 0] * 1e3, x["tip"][:, 2] * 1e3, color=colours[o.job.tag], label=o.job.tag)
-            axes[1, col].plot(x["t"], x["to_target"] * 1e3, color=colours[o.job.tag], label=o.job.tag)
+            axes[0, col].plot(
+                x["tip"][:, 0] * 1e3,
+                x["tip"][:, 2] * 1e3,
+                color=colours[o.job.tag],
+                label=o.job.tag,
+            )
+            axes[1, col].plot(
+                x["t"], x["to_target"] * 1e3, color=colours[o.job.tag], label=o.job.tag
+            )
         goal = s.operator.goals[-1].position_m * 1e3
         axes[0, col].plot(goal[0], goal[2], "r*", ms=12, label="target")
         axes[0, col].set_xlim(v[:, 0].min() - 10.0, v[:, 0].max() + 10.0)
@@ -241,7 +261,9 @@ def plot_trajectories(path: Path, outcomes: list[EpisodeOutcome]) -> Path:
         axes[0, col].set_title(f"{name}: tip path, side view (seed 0)")
         axes[0, col].set_xlabel("x [mm]")
         axes[0, col].set_ylabel("z [mm]")
-        axes[1, col].axhline(s.operator.goal_tolerance_m * 1e3, color="k", lw=0.6, ls=":", label="goal tolerance")
+        axes[1, col].axhline(
+            s.operator.goal_tolerance_m * 1e3, color="k", lw=0.6, ls=":", label="goal tolerance"
+        )
         axes[1, col].set_xlabel("t [s]")
         axes[1, col].set_ylabel("tip to target [mm]")
         for ax in axes[:, col]:

@@ -49,10 +49,8 @@ def test_over_protection_estimate_matches_an_exact_box():
     from vfix.geometry import Box
 
     organ = Box(half_extents=[0.02, 0.02, 0.02])
-    bigger = Fixture.from_points(
-        organ.to_base(np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.025),
-        merge_radius=1e-6, inflation=1.0, name="b",
-    )  # fmt: skip
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    bigger = Fixture.from_points(corners * 0.025, merge_radius=1e-6, inflation=1.0, name="b")
     report = protection_report(bigger, organ, n_volume=40000, seed=2)
     exact = (0.05**3 - 0.04**3) / 0.04**3
     assert abs(report.over_protection - exact) < 4 * report.over_protection_stderr + 0.02
@@ -65,7 +63,9 @@ def test_groups_change_atomically(groups):
     fs.add_group(g)
     assert fs.version == 1 and fs.group_names == ("kidney",)
     assert fs.names == g.piece_names
-    clash = FixtureGroup("other", (Fixture(g.pieces[0].name, g.pieces[0].hull, g.pieces[0].key_points),))
+    clash = FixtureGroup(
+        "other", (Fixture(g.pieces[0].name, g.pieces[0].hull, g.pieces[0].key_points),)
+    )
     with pytest.raises(DuplicateFixtureError):
         fs.add_group(clash)
     with pytest.raises(InvalidInputError, match="piece of group"):
@@ -74,8 +74,13 @@ def test_groups_change_atomically(groups):
         fs.replace(g.pieces[1])
     assert fs.version == 1 and fs.names == g.piece_names  # nothing half-changed
     d = groups["duodenum"]
-    fs.replace_group(FixtureGroup("kidney", d.pieces[:0] or tuple(
-        Fixture(f"kidney/{k}", p.hull, p.key_points) for k, p in enumerate(d.pieces))))
+    fs.replace_group(
+        FixtureGroup(
+            "kidney",
+            d.pieces[:0]
+            or tuple(Fixture(f"kidney/{k}", p.hull, p.key_points) for k, p in enumerate(d.pieces)),
+        )
+    )
     assert fs.version == 2 and len(fs) == len(d)
     fs.remove_group("kidney")
     assert fs.version == 3 and len(fs) == 0 and fs.group_names == ()
@@ -90,7 +95,9 @@ def test_group_motion_moves_every_piece_and_the_engine_measures_it(groups):
     assert all(moving.motion(p).translation_m.tolist() == t.tolist() for p in g.piece_names)
     moved = [p.key_points @ R.T + t for p in g.pieces]
     placed = FixtureSet(groups=[FixtureGroup.from_pieces(moved, name="stomach_tube", margin=0.002)])
-    segments = np.array([[[0.47, 0.0, 0.2], [0.47, 0.0, 0.05]], [[0.52, 0.05, 0.2], [0.5, 0.02, 0.06]]])
+    segments = np.array(
+        [[[0.47, 0.0, 0.2], [0.47, 0.0, 0.05]], [[0.52, 0.05, 0.2], [0.5, 0.02, 0.06]]]
+    )
     radii = np.array([0.004, 0.004])
     a = DistanceEngine(moving).query(segments, radii).distance.copy()
     b = DistanceEngine(placed).query(segments, radii).distance.copy()

@@ -28,14 +28,18 @@ def _judge(robot, shape, q):
     organ = OrganDef("organ", shape)
     scene = Scene(robot.description, SceneConfig((organ,), robot.description.trocar_in_base))
     scene.set_q(q)
-    judge = PairJudge(scene, CapsuleOdometer(scene), scene.protected_geom_ids, scene.protected_names)
+    judge = PairJudge(
+        scene, CapsuleOdometer(scene), scene.protected_geom_ids, scene.protected_names
+    )
     return judge.measure(0.0)
 
 
 def _exact(robot, mesh, q):
     robot.update(q)
     seg = robot.capsule_segments()
-    return min(mesh.capsule_distance(a, b, r) for (a, b), r in zip(seg, robot.capsule_radii, strict=True))
+    return min(
+        mesh.capsule_distance(a, b, r) for (a, b), r in zip(seg, robot.capsule_radii, strict=True)
+    )
 
 
 @pytest.mark.parametrize("name", ["duodenum", "kidney", "stomach_tube"])
@@ -46,8 +50,12 @@ def test_judge_matches_the_true_mesh_where_the_hull_would_not(robot, name):
     rng = np.random.default_rng(0)
     # Tips at the concavity's centre, around it, on and inside the organ's wall.
     surface = mesh.sample_surface(4, rng)
-    normals_out = surface + 0.004 * (surface - CENTRE) / np.linalg.norm(surface - CENTRE, axis=1)[:, None]
-    tips = np.vstack([CENTRE, CENTRE + [0.004, 0.003, 0.0], CENTRE + [0, 0, 0.01], surface, normals_out])
+    normals_out = (
+        surface + 0.004 * (surface - CENTRE) / np.linalg.norm(surface - CENTRE, axis=1)[:, None]
+    )
+    tips = np.vstack(
+        [CENTRE, CENTRE + [0.004, 0.003, 0.0], CENTRE + [0, 0, 0.01], surface, normals_out]
+    )
     concavity_seen = 0
     for tip in tips:
         ik = solve_tip_ik(robot, tip, trocar, q0, tolerance_m=1e-9)

@@ -31,7 +31,10 @@ def _box_mesh(h, **pose):
 
 def test_signed_distance_equals_box_exactly():
     h = np.array([0.03, 0.02, 0.01])
-    pose = dict(center_in_base=[0.4, 0.1, 0.05], R_base_shape=rotation_from_quaternion([0.9, 0.1, 0.3, -0.2]))
+    pose = dict(
+        center_in_base=[0.4, 0.1, 0.05],
+        R_base_shape=rotation_from_quaternion([0.9, 0.1, 0.3, -0.2]),
+    )
     mesh, box = _box_mesh(h, **pose), Box(half_extents=h, **pose)
     p = np.random.default_rng(0).uniform(-0.06, 0.06, size=(3000, 3)) + pose["center_in_base"]
     np.testing.assert_allclose(mesh.signed_distance(p), box.signed_distance(p), atol=1e-12)
@@ -87,7 +90,8 @@ def test_mesh_errors_say_how_to_fix(tmp_path):
 
 
 def test_scenario_with_a_bad_mesh_file_is_a_scenario_error(tmp_path):
-    text = open("scenarios/nonconvex_kidney.toml").read()
+    with open("scenarios/nonconvex_kidney.toml") as fh:
+        text = fh.read()
     with pytest.raises(ScenarioError, match="does not exist"):
         loads_scenario(text, source=tmp_path / "s.toml")  # meshes/ is not beside it
 

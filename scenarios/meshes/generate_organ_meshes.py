@@ -48,8 +48,11 @@ def tube(curve: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]
         for k in range(1, N_CAP):
             theta = 0.5 * np.pi * k / N_CAP
             ring_list.append(
-                c + sign * r * np.sin(theta) * t
-                + r * np.cos(theta) * (np.cos(phi)[:, None] * side[end] + np.sin(phi)[:, None] * up[end])
+                c
+                + sign * r * np.sin(theta) * t
+                + r
+                * np.cos(theta)
+                * (np.cos(phi)[:, None] * side[end] + np.sin(phi)[:, None] * up[end])
             )
         caps.append((ring_list, c + sign * r * t))
     all_rings = caps[0][0][::-1] + rings + caps[1][0]

@@ -12,6 +12,7 @@ from vfix.errors import VfixError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_OUT = Path("out")
+DEFAULT_MARK_OUT = DEFAULT_OUT / "fixture_generation.png"
 #: The experiment scripts of ``comparisons/``, in the order ``vfix compare all`` runs them.
 COMPARISONS = (
     "fixture_generation",
@@ -25,8 +26,19 @@ COMPARISONS = (
 
 
 def _cmd_mark(args: argparse.Namespace) -> int:
-    """Simulated marking on a box organ, then the fixture picture."""
+    """Simulated marking on a box organ, then the fixture picture; with ``--mesh``, an
+    organ mesh's convex decomposition against its single hull.
+    """
     from vfix.fixtures.picture import box_organ_marking_picture
+
+    if args.mesh is not None:
+        from vfix.fixtures.mesh_picture import mesh_decomposition_picture
+
+        out = args.out if args.out != DEFAULT_MARK_OUT else DEFAULT_OUT / "mesh_pieces.png"
+        print(mesh_decomposition_picture(out, args.mesh, threshold=args.threshold,
+                                         max_pieces=args.max_pieces, margin_m=args.margin,
+                                         scale=args.scale, seed=args.seed))  # fmt: skip
+        return 0
 
     print(
         box_organ_marking_picture(
@@ -182,12 +194,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser("mark", help="simulated marking of a box organ and the fixture picture")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT / "fixture_generation.png")
+    p.add_argument("--out", type=Path, default=DEFAULT_MARK_OUT)
     p.add_argument("--points", type=int, default=60)
     p.add_argument("--noise", type=float, default=0.0005, help="marking noise [m]")
     p.add_argument("--merge-radius", type=float, default=0.008, help="[m]")
     p.add_argument("--inflation", type=float, default=1.15)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--mesh",
+        type=Path,
+        default=None,
+        help="an organ mesh (STL/OBJ/PLY/OFF): its convex decomposition vs one hull",
+    )
+    p.add_argument("--threshold", type=float, default=0.05, help="CoACD concavity (--mesh)")
+    p.add_argument("--max-pieces", type=int, default=32, help="most pieces (--mesh)")
+    p.add_argument("--margin", type=float, default=0.002, help="clearance [m] (--mesh)")
+    p.add_argument("--scale", type=float, default=1.0, help="file units to m (--mesh)")
     p.set_defaults(func=_cmd_mark)
 
     p = sub.add_parser("bench", help="benchmarks: medians and p99 with the peers in one run")

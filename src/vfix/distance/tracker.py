@@ -32,6 +32,7 @@ from functools import partial
 import numpy as np
 from numba import njit
 
+from vfix.distance.broad_phase import bounding_spheres, cull_pairs
 from vfix.distance.brute import (
     CONTACT_D2,
     EDGE,
@@ -45,7 +46,6 @@ from vfix.distance.brute import (
     triangle_distance,
     write_separated,
 )
-from vfix.distance.broad_phase import bounding_spheres, cull_pairs
 from vfix.distance.packed_fixtures import PackedFixtures, n_fixtures, point
 from vfix.geometry.closest_points import point_segment, segment_segment
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from vfix.geometry.convex_hull import ConvexHull
-from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.geometry.shapes import (
     Box,
     Capsule,
@@ -14,6 +13,7 @@ from vfix.geometry.shapes import (
     quaternion_from_rotation,
     rotation_from_quaternion,
 )
+from vfix.geometry.triangle_mesh import TriangleMesh
 
 __all__ = [
     "Box",

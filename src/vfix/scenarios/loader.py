@@ -16,7 +16,6 @@ import numpy as np
 from vfix._paths import shipped
 from vfix.control.registry import CONTROLLER_NAMES, check_overrides
 from vfix.errors import InvalidInputError, RobotModelError, ScenarioError, VfixError
-from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.geometry.shapes import (
     Box,
     Capsule,
@@ -26,6 +25,7 @@ from vfix.geometry.shapes import (
     Sphere,
     rotation_from_quaternion,
 )
+from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solve_tip_ik
 from vfix.scenarios.operator_spec import Goal, OperatorParams
 from vfix.scenarios.organ_motion import OrganMotionDef

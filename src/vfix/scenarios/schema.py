@@ -210,7 +210,7 @@ class Scenario:
             if f.source == "mesh" and type(self.organ(f.organ).shape).__name__ != "TriangleMesh":
                 raise ScenarioError(
                     f"{self._where}: fixture {f.name!r} has source 'mesh' but organ "
-                    f"{f.organ!r} is not a mesh organ (shape = \"mesh\", mesh_file = ...)"
+                    f'{f.organ!r} is not a mesh organ (shape = "mesh", mesh_file = ...)'
                 )
             if f.t_s is not None and not 0.0 <= f.t_s < self.duration_s:
                 raise ScenarioError(

@@ -12,8 +12,8 @@ instrument touches the organ on purpose) are reported apart from the task's.
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -21,9 +21,9 @@ import numpy as np
 from vfix._log import logger
 from vfix.errors import DegenerateHullError, MarkingError, ScenarioError
 from vfix.fixtures import CoverageReport, Fixture, coverage
-from vfix.fixtures.protection import protection_report
 from vfix.fixtures.fixture_group import FixtureGroup, split_marks
 from vfix.fixtures.marking import TIP_CONTACT_M, arm_contact, simulate_marking
+from vfix.fixtures.protection import protection_report
 from vfix.robot import RobotModel, solve_tip_ik
 from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.results import MarkingSummary

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vfix.fixtures.protection import protection_report
 from vfix.control.controller import ControlStatus
+from vfix.fixtures.protection import protection_report
 from vfix.sim.results import STATUS_NAMES, EpisodeResult
 
 #: The tip trajectory is resampled at this period before differentiating for the jerk and

@@ -37,8 +37,8 @@ Choices, and why:
   organ (up to CoACD's round-off, 4-5 µm measured): the judge misses no contact deeper
   than that, and it is conservative by the pieces' bulge out of the true surface (0.76-0.97
   mm on the shipped organs; both checked against the exact mesh distance,
-  :meth:`~vfix.geometry.TriangleMesh.capsule_distance`, in ``tests/test_mesh_judge.py``). Contacts are counted per piece (a crossing at a seam
-  of two pieces counts twice).
+  :meth:`~vfix.geometry.TriangleMesh.capsule_distance`, in ``tests/test_mesh_judge.py``).
+  Contacts are counted per piece (a crossing at a seam of two pieces counts twice).
 - The body wall is visual only: a translucent slab with a square hole and a cannula marker
   at the RCM point.
 """
