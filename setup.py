@@ -8,7 +8,10 @@ from setuptools import setup
 from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
-DATA = {"robots": ("*/*.urdf", "*/*.toml", "*/README.md"), "scenarios": ("*.toml", "README.md")}
+DATA = {
+    "robots": ("*/*.urdf", "*/*.toml", "*/README.md"),
+    "scenarios": ("*.toml", "README.md", "meshes/*.obj", "meshes/cache/*.json"),
+}
 
 
 class BuildPyWithData(build_py):
