@@ -41,3 +41,32 @@ def test_cull_distance_is_validated(pieces):
         DistanceEngine(pieces, backend="coal", cull_distance_m=0.1)
     with pytest.raises(InvalidInputError):
         DistanceEngine(pieces, cull_distance_m=-1.0)
+
+
+def test_the_filter_with_a_broad_phase_commands_what_the_exact_one_does(pieces):
+    # Along the bench path into the pieces: far pairs never made a row, so culling them
+    # must not change a bit of the command.
+    from vfix.bench.controller_bench import tip_path
+    from vfix.control import QPFilter, QPFilterParams
+    from vfix.robot import RobotModel, panda_lap_description
+
+    robot = RobotModel(panda_lap_description())
+    trocar = robot.description.trocar_in_base
+    commands = []
+    for broad_phase in (None, 0.08):
+        qp = QPFilter(robot, pieces, trocar, params=QPFilterParams(broad_phase_m=broad_phase))
+        q = robot.home_q.copy()
+        robot.update(q)
+        p0, out = robot.tip_position(), []
+        for k in range(1500):
+            goal, v_goal = tip_path(k * 1e-3, p0)
+            robot.update(q)
+            step = qp.step(q, v_goal + 20.0 * (goal - robot.tip_position()), 1e-3)
+            q = q + step.qdot * 1e-3
+            out.append(step.qdot.copy())
+        commands.append(np.array(out))
+        culled = qp.damper.engine.query(robot.capsule_segments(), robot.capsule_radii)
+    assert np.array_equal(commands[0], commands[1])
+    assert np.count_nonzero(culled.feature_type == CULLED) > 100  # the phase did cull
+    with pytest.raises(InvalidInputError):
+        QPFilterParams(broad_phase_m=0.01)  # below the activation distance
