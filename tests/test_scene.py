@@ -12,6 +12,7 @@ from vfix.geometry.shapes import Box, Capsule, Ellipsoid, Sphere, rotation_from_
 from vfix.robot import RobotModel, panda_lap_description
 from vfix.scenarios import load_scenario, shipped_scenarios
 from vfix.sim import CapsuleOdometer, OrganDef, PairJudge, Scene, SceneConfig, build_scene
+from vfix.sim.episode import fixture_pieces
 
 SHIPPED = shipped_scenarios()
 SHAFT_RADIUS = 0.004
@@ -41,8 +42,10 @@ def test_shipped_scene_compiles_and_steps_without_warnings(path):
     scenario = load_scenario(path)
     robot = RobotModel(scenario.robot)
     scene, built = build_scene(scenario, robot, scenario.seed)
-    fixtures = {name: b.fixture for name, b in built.items()}
-    assert set(scene.fixture_geom_ids) == {f.name for f in scenario.fixtures}
+    # A mesh fixture is a group: every convex piece is a geom of its own.
+    fixtures = {p.name for b in built.values() for p in fixture_pieces(b.fixture)}
+    assert set(scene.fixture_geom_ids) == fixtures
+    assert {n.split("/")[0] for n in fixtures} == {f.name for f in scenario.fixtures}
     assert scene.rcm_error() < 1e-9  # home puts the shaft through the trocar
     rng = np.random.default_rng(0)
     amplitude = rng.uniform(0.05, 0.2, size=scene.nq)
