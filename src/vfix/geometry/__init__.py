@@ -13,6 +13,7 @@ from vfix.geometry.shapes import (
     quaternion_from_rotation,
     rotation_from_quaternion,
 )
+from vfix.geometry.triangle_mesh import TriangleMesh
 
 __all__ = [
     "Box",
@@ -22,6 +23,7 @@ __all__ = [
     "Ellipsoid",
     "Shape",
     "Sphere",
+    "TriangleMesh",
     "quaternion_from_rotation",
     "rotation_from_quaternion",
 ]
