@@ -15,14 +15,19 @@ $(BIN)/python:
 
 # Reinstall when the dependency set changes.
 $(STAMP): pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev,cluster]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev,cluster,viewer]"
 	touch $(STAMP)
 
-# Offscreen rendering needs an EGL/Mesa library from Debian.
+# Offscreen rendering needs an EGL/Mesa library from Debian; the browser tests drive
+# Debian's Chromium (playwright's own browser download needs the internet).
 system-deps:
 	@if ! ldconfig -p | grep -q 'libEGL.so.1'; then \
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1 libgles2 libegl-mesa0 >/dev/null) \
 	  || echo "warning: could not install EGL libraries; rendering will be skipped"; \
+	fi
+	@if [ ! -x /usr/bin/chromium ]; then \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+	  || echo "warning: could not install chromium; the browser tests will fail"; \
 	fi
 
 install: $(STAMP) system-deps

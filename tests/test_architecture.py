@@ -1,5 +1,5 @@
 """The package's layers import one way: geometry / robot -> fixtures -> distance ->
-control -> scenarios -> sim -> experiments (stress, bench) -> cli."""
+control -> scenarios -> sim -> experiments (stress, bench, viewer) -> cli."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import vfix
 LAYER = {
     "errors": 0, "_log": 0, "_paths": 0, "task_pool": 0, "geometry": 1, "robot": 2,
     "fixtures": 3, "distance": 4, "control": 5, "scenarios": 6, "sim": 7, "stress": 8,
-    "bench": 8, "cli": 9, "__init__": 10,
+    "bench": 8, "viewer": 8, "cli": 9, "__init__": 10,
 }  # fmt: skip
 PACKAGE = Path(vfix.__file__).parent
 

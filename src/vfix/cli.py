@@ -1,4 +1,4 @@
-"""The ``vfix`` command: demo, run, check, list, mark, bench, stress, compare."""
+"""The ``vfix`` command: demo, run, check, list, mark, bench, stress, compare, view."""
 
 from __future__ import annotations
 
@@ -150,9 +150,27 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    import time
+
+    from vfix.viewer import open_viewer
+
+    viewer = open_viewer(
+        args.target, controller=args.controller, seed=args.seed, host=args.host, port=args.port
+    )
+    with viewer:
+        print(f"vfix view: open {viewer.url} (Ctrl-C to stop)", flush=True)
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            print("vfix view: stopping")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``vfix`` argument parser: one sub-command each (demo, run, check, list, mark,
-    bench, stress, compare), each bound to its handler as ``func``.
+    bench, stress, compare, view), each bound to its handler as ``func``.
     """
     parser = argparse.ArgumentParser(prog="vfix", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -216,6 +234,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="CPUs of a local Ray (with --ray)")
     add_ray_option(p)
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser(
+        "view", help="browser viewer: drive a scenario live, or replay a `vfix run` directory"
+    )
+    p.add_argument("target", type=Path, help="a scenario file (live) or a run directory (replay)")
+    p.add_argument("--controller", default="qp", help="live: the first controller")
+    p.add_argument("--seed", type=int, default=None, help="live: override the scenario's seed")
+    p.add_argument("--host", default="127.0.0.1", help="interface to listen on")
+    p.add_argument("--port", type=int, default=8080, help="0: any free port")
+    p.set_defaults(func=_cmd_view)
     return parser
 
 

@@ -80,3 +80,9 @@ class InvalidStartError(SimulationError):
 
 class WorkerLostError(VfixError):
     """A task's worker process died more often than the pool retries it."""
+
+
+class ViewerError(VfixError):
+    """The browser viewer cannot run (viser missing, a run directory incomplete), or a
+    page action failed with an error that is not a :class:`VfixError` (wrapped, typed).
+    """

@@ -22,12 +22,12 @@ from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
 from vfix.control.registry import CONTROLLER_NAMES, make_controller, params_fields
 from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
-from vfix.fixtures import FixtureSet
+from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel
 from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.marking_phase import BuiltFixture, build_fixture, fixture_seed, run_marking_phase
-from vfix.sim.operator import Operator
-from vfix.sim.results import EpisodeLog, EpisodeResult
+from vfix.sim.operator import Hand, Operator
+from vfix.sim.results import EpisodeLog, EpisodeResult, MarkingSummary
 from vfix.sim.scene import Scene, SceneConfig
 
 if TYPE_CHECKING:
@@ -64,6 +64,23 @@ def attached_fixtures(scenario: Scenario) -> dict[str, str]:
     return {f.name: f.organ for f in scenario.fixtures if f.organ in moving}
 
 
+def scene_config(scenario: Scenario, fixtures: tuple[Fixture, ...]) -> SceneConfig:
+    """The scene of ``scenario`` with ``fixtures`` pre-allocated (hidden until shown)."""
+    sim = scenario.sim
+    return SceneConfig(
+        organs=scenario.organs,
+        trocar_in_base=scenario.trocar_in_base,
+        fixtures=fixtures,
+        fixture_organs=tuple(attached_fixtures(scenario).items()),
+        actuation=sim.actuation,
+        kp_nm_per_rad=sim.kp_nm_per_rad,
+        kv_nms_per_rad=sim.kv_nms_per_rad,
+        armature_kgm2=sim.armature_kgm2,
+        timestep_s=scenario.dt_s,
+        body_wall=sim.body_wall,
+    )
+
+
 def build_scene(
     scenario: Scenario, robot: RobotModel, seed: int
 ) -> tuple[Scene, dict[str, BuiltFixture]]:
@@ -77,26 +94,18 @@ def build_scene(
         f.name: build_fixture(scenario, robot, f, fixture_seed(seed, i))
         for i, f in enumerate(scenario.fixtures)
     }
-    sim = scenario.sim
-    config = SceneConfig(
-        organs=scenario.organs,
-        trocar_in_base=scenario.trocar_in_base,
-        fixtures=tuple(b.fixture for b in built.values()),
-        fixture_organs=tuple(attached_fixtures(scenario).items()),
-        actuation=sim.actuation,
-        kp_nm_per_rad=sim.kp_nm_per_rad,
-        kv_nms_per_rad=sim.kv_nms_per_rad,
-        armature_kgm2=sim.armature_kgm2,
-        timestep_s=scenario.dt_s,
-        body_wall=sim.body_wall,
-    )
+    config = scene_config(scenario, tuple(b.fixture for b in built.values()))
     scene = Scene(scenario.robot, config)
     scene.set_q(scenario.home_q)
     return scene, built
 
 
-class _Runner:
-    """The state of one episode while it runs (scene, judges, live fixture set)."""
+class EpisodeRunner:
+    """The state of one episode while it runs (scene, judges, live fixture set).
+
+    :meth:`prepare` builds the fixtures (marking in the loop) and checks the start;
+    :meth:`start_task` then :meth:`cycle` per control cycle run the task.
+    """
 
     def __init__(self, scenario: Scenario, controller_name: str, seed: int) -> None:
         self.scenario, self.seed = scenario, seed
@@ -137,6 +146,25 @@ class _Runner:
         self.controller: Controller | None = None
         self.messages: dict[str, int] = {}
 
+    def prepare(self) -> tuple[MarkingSummary, float]:
+        """The marking phase in the loop, the fixtures present from the start, and the
+        start check (:meth:`check_start`).
+
+        Returns:
+            The marking summary (without skipped marks) and its wall time [s].
+        """
+        s, start = self.scenario, time.perf_counter()
+        marking = run_marking_phase(
+            s, self.robot, self.scene, self.odometer, self.organ_judge, self.marks,
+            self.add_fixture,
+        )  # fmt: skip
+        for f in s.initial_fixtures:  # not marked in the loop: present from the start
+            if f.name not in self.fixture_set:
+                self.add_fixture(f.name)
+        marking_wall = time.perf_counter() - start
+        self.check_start()
+        return marking, marking_wall
+
     def make_controller(self) -> Controller:
         """Build the controller on the live fixture set (after marking: the distance
         engine is built from the fixtures present).
@@ -172,6 +200,7 @@ class _Runner:
             self.fixture_set.set_motion(name, seen)
 
     def add_fixture(self, name: str) -> None:
+        """Add the scene's fixture ``name`` to the live set, show it, let MuJoCo judge it."""
         self.fixture_set.add(self.fixtures[name])
         self.scene.show_fixture(name)
         self.fixture_judge.set_active(list(self.fixtures).index(name))
@@ -215,22 +244,40 @@ class _Runner:
                 "the trocar position"
             )
 
-    def run_task(self, progress: bool) -> tuple[EpisodeLog, tuple[tuple[float, str], ...], float]:
-        """The task loop; returns the log, the fixture events and the loop's wall time [s]
-        (the controller's messages are counted in ``self.messages``).
+    def new_log(self, n: int) -> dict[str, np.ndarray]:
+        """Zeroed per-cycle arrays of ``n`` rows, the fields of :class:`EpisodeLog` but ``t``
+        (:meth:`cycle` writes one row of them).
         """
-        s, scene, controller = self.scenario, self.scene, self.make_controller()
-        n = round(s.duration_s / s.dt_s)
+        nq = self.scene.nq
         log = {k: np.zeros((n, 3)) for k in ("tip", "tip_reference", "v_des", "force")}
         for k in ("fixture_distance", "controller_distance", "clearance", "rcm_error"):
             log[k] = np.zeros(n)
-        log.update(q=np.zeros((n, scene.nq)), qdot=np.zeros((n, scene.nq)))
+        log.update(q=np.zeros((n, nq)), qdot=np.zeros((n, nq)))
         log.update(status=np.zeros(n, np.int8))
         log.update(step_time_us=np.zeros(n), step_cpu_us=np.zeros(n), cycle_time_us=np.zeros(n))
+        return log
+
+    def start_task(self) -> Controller:
+        """Build the controller and reset the judges and the controller to the current
+        state: the task's cycles can start.
+        """
+        scene, controller = self.scene, self.make_controller()
         scene.begin_cycle()
         for reset in (self.odometer.reset, self.organ_judge.reset, self.fixture_judge.reset):
             reset()
         controller.reset(scene.data.qpos.copy(), scene.data.qvel.copy())
+        self.pending = list(self.scenario.scheduled_fixtures)
+        self.events: list[tuple[float, str]] = []
+        return controller
+
+    def run_task(self, progress: bool) -> tuple[EpisodeLog, tuple[tuple[float, str], ...], float]:
+        """The task loop; returns the log, the fixture events and the loop's wall time [s]
+        (the controller's messages are counted in ``self.messages``).
+        """
+        s, scene = self.scenario, self.scene
+        n = round(s.duration_s / s.dt_s)
+        log = self.new_log(n)
+        controller = self.start_task()
         hand = Operator(s.operator.params, s.operator.goals, scene.tip_position(), seed=self.seed)
         steps = range(n)
         if progress:
@@ -242,58 +289,60 @@ class _Runner:
         gc_was_enabled = gc.isenabled()
         gc.disable()
         try:
-            events, wall = self._loop(steps, log, hand, controller)
+            start, dt = time.perf_counter_ns(), s.dt_s
+            for k in steps:
+                self.cycle(k, k * dt, hand, controller, log)
+            wall = (time.perf_counter_ns() - start) / 1e9
         finally:
             if gc_was_enabled:
                 gc.enable()
         scene.begin_cycle()  # the final state's kinematics, for rendering
-        return EpisodeLog(t=np.arange(n) * s.dt_s, **log), events, wall
+        return EpisodeLog(t=np.arange(n) * s.dt_s, **log), tuple(self.events), wall
 
-    def _loop(
-        self, steps, log: dict[str, np.ndarray], hand: Operator, controller: Controller
-    ) -> tuple[tuple[tuple[float, str], ...], float]:
-        scene, dt = self.scene, self.scenario.dt_s
-        pending = list(self.scenario.scheduled_fixtures)
-        events: list[tuple[float, str]] = []
-        data, tip_id, clock = scene.data, scene.tip_body_id, time.perf_counter_ns
-        cpu_clock = time.thread_time_ns
-        messages = self.messages
-        moving = scene.has_moving_organs
-        start = clock()
-        for k in steps:
-            t0 = clock()
-            t = k * dt
-            while pending and pending[0].t_s <= t:
-                name = pending.pop(0).name
-                self.add_fixture(name)
-                events.append((t, name))
-            if moving:
-                self.track_organs(t)
-            scene.begin_cycle()  # mj_step1: qpos, xpos and geom poses now agree
-            self.odometer.update()
-            clearance = self.organ_judge.measure(t)
-            fixture_d = self.fixture_judge.measure(t)
-            q = data.qpos.copy()
-            tip = data.xpos[tip_id].copy()
-            v_des = hand.command(t, tip)
-            c1, t1 = cpu_clock(), clock()
-            out = controller.step(q, v_des, dt)
-            t2, c2 = clock(), cpu_clock()
-            scene.end_cycle(out.qdot, dt)
-            hand.step(t, out.force, dt)
-            log["q"][k], log["tip"][k], log["v_des"][k], log["force"][k] = q, tip, v_des, out.force
-            log["qdot"][k] = out.qdot
-            log["tip_reference"][k] = hand.tip_reference(t)
-            log["clearance"][k], log["fixture_distance"][k] = clearance, fixture_d
-            log["controller_distance"][k] = out.diagnostics.min_distance_m
-            log["rcm_error"][k] = scene.rcm_error()
-            log["status"][k] = _STATUS_CODE[out.status]
-            if out.diagnostics.message:  # what each fallback did, e.g. "RCM dropped"
-                messages[out.diagnostics.message] = messages.get(out.diagnostics.message, 0) + 1
-            log["step_time_us"][k] = (t2 - t1) / 1e3
-            log["step_cpu_us"][k] = (c2 - c1) / 1e3
-            log["cycle_time_us"][k] = (clock() - t0) / 1e3
-        return tuple(events), (clock() - start) / 1e9
+    def cycle(
+        self, k: int, t: float, hand: Hand, controller: Controller, log: dict[str, np.ndarray]
+    ) -> None:
+        """One task cycle at task time ``t`` [s]: the scheduled fixtures due, the organs'
+        motion, kinematics, judges, the hand's command, ``Controller.step``, the servo
+        step and the hand's dynamics; writes row ``k`` of ``log`` (:meth:`new_log`).
+
+        The batch episode and the live viewer both run this, so they simulate alike.
+        """
+        scene, dt, data = self.scene, self.scenario.dt_s, self.scene.data
+        clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
+        t0 = clock()
+        pending = self.pending
+        while pending and pending[0].t_s <= t:
+            name = pending.pop(0).name
+            self.add_fixture(name)
+            self.events.append((t, name))
+        if scene.has_moving_organs:
+            self.track_organs(t)
+        scene.begin_cycle()  # mj_step1: qpos, xpos and geom poses now agree
+        self.odometer.update()
+        clearance = self.organ_judge.measure(t)
+        fixture_d = self.fixture_judge.measure(t)
+        q = data.qpos.copy()
+        tip = data.xpos[scene.tip_body_id].copy()
+        v_des = hand.command(t, tip)
+        c1, t1 = cpu_clock(), clock()
+        out = controller.step(q, v_des, dt)
+        t2, c2 = clock(), cpu_clock()
+        scene.end_cycle(out.qdot, dt)
+        hand.step(t, out.force, dt)
+        log["q"][k], log["tip"][k], log["v_des"][k], log["force"][k] = q, tip, v_des, out.force
+        log["qdot"][k] = out.qdot
+        log["tip_reference"][k] = hand.tip_reference(t)
+        log["clearance"][k], log["fixture_distance"][k] = clearance, fixture_d
+        log["controller_distance"][k] = out.diagnostics.min_distance_m
+        log["rcm_error"][k] = scene.rcm_error()
+        log["status"][k] = _STATUS_CODE[out.status]
+        if out.diagnostics.message:  # what each fallback did, e.g. "RCM dropped"
+            messages = self.messages
+            messages[out.diagnostics.message] = messages.get(out.diagnostics.message, 0) + 1
+        log["step_time_us"][k] = (t2 - t1) / 1e3
+        log["step_cpu_us"][k] = (c2 - c1) / 1e3
+        log["cycle_time_us"][k] = (clock() - t0) / 1e3
 
 
 def run_episode(
@@ -334,22 +383,8 @@ def run_episode(
     ):
         raise InvalidInputError(f"seed must be None or an int >= 0, got {seed!r}")
     seed = scenario.seed if seed is None else int(seed)
-    runner = _Runner(scenario, controller_name, seed)
-    start = time.perf_counter()
-    marking = run_marking_phase(
-        scenario,
-        runner.robot,
-        runner.scene,
-        runner.odometer,
-        runner.organ_judge,
-        runner.marks,
-        runner.add_fixture,
-    )
-    for f in scenario.initial_fixtures:  # not marked in the loop: present from the start
-        if f.name not in runner.fixture_set:
-            runner.add_fixture(f.name)
-    marking_wall = time.perf_counter() - start
-    runner.check_start()
+    runner = EpisodeRunner(scenario, controller_name, seed)
+    marking, marking_wall = runner.prepare()
     log, events, wall = runner.run_task(progress)
     result = EpisodeResult(
         scenario=scenario,

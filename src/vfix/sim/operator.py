@@ -25,6 +25,7 @@ hand back, the intent spring pulls it in again. Everything random comes from ``s
 from __future__ import annotations
 
 import itertools
+from typing import Protocol
 
 import numpy as np
 from numba import njit
@@ -32,7 +33,7 @@ from numba import njit
 from vfix.errors import InvalidInputError
 from vfix.scenarios.operator_spec import Goal, OperatorParams
 
-__all__ = ["Goal", "Operator", "OperatorParams"]  # the specs live with the scenario schema
+__all__ = ["Goal", "Hand", "Operator", "OperatorParams"]  # the specs live with the scenario schema
 
 
 _NO_NOISE = np.zeros(3)
@@ -55,6 +56,22 @@ def _hand_step(set_point, x, v, force_n, noise, gains, dt):  # pragma: no cover 
 def _min_jerk(tau: float) -> float:
     tau = min(max(tau, 0.0), 1.0)
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+
+
+class Hand(Protocol):
+    """What drives the tip goal: the scripted :class:`~vfix.sim.operator.Operator`, or a
+    live one (the viewer's handle). Called once per cycle: :meth:`command`, then
+    :meth:`step`.
+    """
+
+    def command(self, t: float, p_tip: np.ndarray) -> np.ndarray:
+        """Commanded tip velocity [m/s] (3,) for the measured tip ``p_tip`` [m] at ``t`` [s]."""
+
+    def step(self, t: float, force_n: np.ndarray, dt: float) -> None:
+        """Advance by ``dt`` [s] under the master force ``force_n`` [N] (3,)."""
+
+    def tip_reference(self, t: float) -> np.ndarray:
+        """Where the hand asks the tip to be at ``t`` [s] [m], (3,)."""
 
 
 class Operator:
