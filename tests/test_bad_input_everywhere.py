@@ -375,6 +375,8 @@ def _cli_cases():
         ["mark", "--noise", "-1"], ["mark", "--merge-radius", "0"], ["mark", "--inflation", "0.5"],
         ["mark", "--inflation", "inf"], ["mark", "--seed", "-3"], ["mark", "--points", "many"],
         ["stress", "--episodes", "-1"], ["stress", "--workers", "0", "--json", "OUT"],
+        ["view", "MISSING"], ["view", "DIR"], ["view", "GARBAGE"],
+        ["view", "BASE", "--controller", "teleport"], ["view", "BASE", "--port", "x"],
         ["frobnicate"], [],
     ]  # fmt: skip
 
