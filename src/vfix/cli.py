@@ -242,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="qp", help="live: the first controller")
     p.add_argument("--seed", type=int, default=None, help="live: override the scenario's seed")
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on")
-    p.add_argument("--port", type=int, default=8080, help="0: any free port")
+    p.add_argument("--port", type=int, default=8080, help="taken: the next free one; 0: any")
     p.set_defaults(func=_cmd_view)
     return parser
 
