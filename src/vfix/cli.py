@@ -159,8 +159,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
         args.target, controller=args.controller, seed=args.seed, host=args.host, port=args.port
     )
     with viewer:
-        print(f"vfix view: open {viewer.url} (Ctrl-C to stop)", flush=True)
-        try:
+        try:  # from the first line on: Ctrl-C may come as soon as the address is out
+            print(f"vfix view: open {viewer.url} (Ctrl-C to stop)", flush=True)
             while True:
                 time.sleep(1.0)
         except KeyboardInterrupt:
