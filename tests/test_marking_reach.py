@@ -23,7 +23,7 @@ from vfix.fixtures.marking import MAX_STANDOFF_M, arm_contact
 from vfix.geometry.convex_hull import ConvexHull
 from vfix.scenarios import load_scenario
 from vfix.sim import compute_metrics, run_episode
-from vfix.sim.episode import build_scene
+from vfix.sim.episode_scene import build_scene
 
 HEADER = """
 name = "{name}"

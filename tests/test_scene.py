@@ -12,7 +12,7 @@ from vfix.geometry.shapes import Box, Capsule, Ellipsoid, Sphere, rotation_from_
 from vfix.robot import RobotModel, panda_lap_description
 from vfix.scenarios import load_scenario, shipped_scenarios
 from vfix.sim import CapsuleOdometer, OrganDef, PairJudge, Scene, SceneConfig, build_scene
-from vfix.sim.episode import fixture_pieces
+from vfix.sim.episode_scene import fixture_pieces
 
 SHIPPED = shipped_scenarios()
 SHAFT_RADIUS = 0.004

@@ -5,7 +5,8 @@ controller; :func:`write_metrics`, :func:`plot_episode` and :func:`save_png` tur
 result into ``metrics.json``, plots and renders.
 """
 
-from vfix.sim.episode import build_scene, run_episode
+from vfix.sim.episode import run_episode
+from vfix.sim.episode_scene import build_scene
 from vfix.sim.judge import CapsuleOdometer, JudgeReport, PairJudge
 from vfix.sim.marking_phase import build_fixture, run_marking_phase
 from vfix.sim.metrics import EpisodeMetrics, compute_metrics, count_oscillations, write_metrics

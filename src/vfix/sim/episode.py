@@ -20,16 +20,21 @@ import numpy as np
 
 from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
-from vfix.control.registry import CONTROLLER_NAMES, make_controller, params_fields
+from vfix.control.registry import CONTROLLER_NAMES, make_controller
 from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
-from vfix.fixtures import Fixture, FixtureSet
+from vfix.fixtures import FixtureSet
 from vfix.fixtures.fixture_group import FixtureGroup
 from vfix.robot import RobotModel
+from vfix.sim.episode_scene import (
+    attached_fixtures,
+    build_scene,
+    controller_options,
+    fixture_pieces,
+)
 from vfix.sim.judge import CapsuleOdometer, PairJudge
-from vfix.sim.marking_phase import BuiltFixture, build_fixture, fixture_seed, run_marking_phase
+from vfix.sim.marking_phase import run_marking_phase
 from vfix.sim.operator import Hand, Operator
 from vfix.sim.results import EpisodeLog, EpisodeResult, MarkingSummary
-from vfix.sim.scene import Scene, SceneConfig
 
 if TYPE_CHECKING:
     from vfix.scenarios.schema import Scenario
@@ -37,81 +42,6 @@ if TYPE_CHECKING:
 _STATUS_CODE = {s: i for i, s in enumerate(ControlStatus)}
 #: The task starts only with the shaft this close (laterally) to the trocar [m].
 START_RCM_TOLERANCE_M = 1e-3
-#: Fields the scene's d_th is written to, in the first one a controller's params have.
-THRESHOLD_FIELDS = ("threshold_m", "activation_distance_m")
-
-
-def controller_options(scenario: Scenario, controller_name: str) -> dict:
-    """The options the scenario gives ``controller_name``: its overrides, plus the scene's
-    :math:`d_{th}` (``threshold_m``) in the field of :data:`THRESHOLD_FIELDS` the
-    controller's params have, unless an override sets it.
-
-    Raises:
-        UnknownBackendError: Unknown controller name.
-    """
-    options = scenario.overrides_for(controller_name)
-    fields = params_fields(controller_name)
-    key = next((k for k in THRESHOLD_FIELDS if k in fields), None)
-    if key is not None and key not in options:  # an explicit override wins
-        options[key] = scenario.threshold_m
-    return options
-
-
-def attached_fixtures(scenario: Scenario) -> dict[str, str]:
-    """Fixture name -> organ name, for the fixtures of organs that move (marked at rest,
-    so their rest frame is the base frame and they move as the organ does).
-    """
-    moving = {o.name for o in scenario.organs if o.motion is not None}
-    return {f.name: f.organ for f in scenario.fixtures if f.organ in moving}
-
-
-def fixture_pieces(fixture: Fixture | FixtureGroup) -> tuple[Fixture, ...]:
-    """The convex fixtures of a built fixture: itself, or a group's pieces."""
-    return fixture.pieces if isinstance(fixture, FixtureGroup) else (fixture,)
-
-
-def scene_config(scenario: Scenario, fixtures: tuple[Fixture | FixtureGroup, ...]) -> SceneConfig:
-    """The scene of ``scenario`` with ``fixtures`` (a group: its pieces) pre-allocated
-    (hidden until shown).
-    """
-    attached = attached_fixtures(scenario)
-    sim = scenario.sim
-    return SceneConfig(
-        organs=scenario.organs,
-        trocar_in_base=scenario.trocar_in_base,
-        fixtures=tuple(p for f in fixtures for p in fixture_pieces(f)),
-        fixture_organs=tuple(
-            (p.name, attached[f.name])
-            for f in fixtures
-            if f.name in attached
-            for p in fixture_pieces(f)
-        ),
-        actuation=sim.actuation,
-        kp_nm_per_rad=sim.kp_nm_per_rad,
-        kv_nms_per_rad=sim.kv_nms_per_rad,
-        armature_kgm2=sim.armature_kgm2,
-        timestep_s=scenario.dt_s,
-        body_wall=sim.body_wall,
-    )
-
-
-def build_scene(
-    scenario: Scenario, robot: RobotModel, seed: int
-) -> tuple[Scene, dict[str, BuiltFixture]]:
-    """Build every fixture of ``scenario`` and the scene that holds them all.
-
-    Returns:
-        The compiled scene (arm at rest at ``home_q``) and fixture name -> the built
-        fixture (every fixture, hidden until shown; its marks in visiting order).
-    """
-    built = {
-        f.name: build_fixture(scenario, robot, f, fixture_seed(seed, i))
-        for i, f in enumerate(scenario.fixtures)
-    }
-    config = scene_config(scenario, tuple(b.fixture for b in built.values()))
-    scene = Scene(scenario.robot, config)
-    scene.set_q(scenario.home_q)
-    return scene, built
 
 
 class EpisodeRunner:

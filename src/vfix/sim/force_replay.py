@@ -21,7 +21,7 @@ from vfix.control.registry import controller_class
 from vfix.errors import InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
-from vfix.sim.episode import controller_options
+from vfix.sim.episode_scene import controller_options
 from vfix.sim.results import EpisodeResult
 
 

@@ -7,8 +7,10 @@ hand and the episode's own cycle runs live at 1 kHz (:class:`LiveSession`,
 (``vfix[viewer]``), imported when a page starts.
 """
 
+from vfix.viewer.handle_hand import HandleHand
+from vfix.viewer.live_frame import LiveFrame
 from vfix.viewer.live_page import LiveViewer
-from vfix.viewer.live_session import HandleHand, LiveFrame, LiveSession
+from vfix.viewer.live_session import LiveSession
 from vfix.viewer.replay_page import ReplayViewer
 from vfix.viewer.run_recording import RunRecording, load_run
 from vfix.viewer.serve import open_viewer

@@ -25,7 +25,8 @@ import numpy as np
 from vfix._log import logger
 from vfix.control.registry import CONTROLLER_NAMES
 from vfix.errors import InvalidInputError, VfixError, ViewerError
-from vfix.viewer.live_session import LiveFrame, LiveSession
+from vfix.viewer.live_frame import LiveFrame
+from vfix.viewer.live_session import LiveSession
 from vfix.viewer.scene_view import SceneView, import_viser
 
 #: Refresh rate of the scene [Hz], and of the panel's text (re-laid out by the page:

@@ -25,7 +25,6 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +38,8 @@ from vfix.fixtures import Fixture
 from vfix.robot import RobotModel
 from vfix.sim.episode import EpisodeRunner
 from vfix.sim.results import STATUS_NAMES
+from vfix.viewer.handle_hand import HandleHand
+from vfix.viewer.live_frame import LiveFrame
 
 #: Behind the wall clock by more than this [s], the pacing clock restarts from now.
 MAX_LAG_S = 0.05
@@ -48,83 +49,6 @@ RATE_WINDOW_S = 1.0
 FRAME_RATE_HZ = 30.0
 #: How long a caller waits for the simulation thread to run its action [s].
 ACTION_TIMEOUT_S = 10.0
-
-
-class HandleHand:
-    r"""The viewer's handle as the surgeon's hand, in position mode: the commanded tip
-    velocity is :math:`v = \mathrm{clip}(k_t (g - p_{tip}), v_{max})` toward the handle's
-    position :math:`g` [m] (the scenario's ``tracking_gain_per_s`` and ``max_speed_m_s``).
-    The handle is held by a person, not simulated: the master force is shown, not applied.
-    """
-
-    def __init__(self, goal_m: np.ndarray, gain_per_s: float, max_speed_m_s: float) -> None:
-        self.goal_m = np.array(goal_m, dtype=float)
-        self.gain_per_s, self.max_speed_m_s = float(gain_per_s), float(max_speed_m_s)
-
-    def command(self, t: float, p_tip: np.ndarray) -> np.ndarray:
-        """Commanded tip velocity [m/s] (3,) toward the handle."""
-        v = self.gain_per_s * (self.goal_m - p_tip)
-        speed = float(np.sqrt(v @ v))
-        return v * (self.max_speed_m_s / speed) if speed > self.max_speed_m_s else v
-
-    def step(self, t: float, force_n: np.ndarray, dt: float) -> None:
-        """Nothing to integrate: the person holding the handle is the dynamics."""
-
-    def tip_reference(self, t: float) -> np.ndarray:
-        """The handle's position [m]."""
-        return self.goal_m
-
-
-@dataclass(frozen=True)
-class LiveFrame:
-    """What the page shows of one instant (copies; base frame, SI units).
-
-    Attributes:
-        t_s: Simulated time since the last reset [s]; ``cycles`` cycles run in total.
-        geom_xpos: (G, 3) geom positions [m]; ``geom_xmat`` (G, 9) their rotations.
-        tip_m: Tip position (MuJoCo) [m]; ``goal_m`` the handle's; ``force_n`` the master
-            force [N].
-        min_distance_m: The controller's smallest capsule-fixture distance [m].
-        fixture_distance_m: The MuJoCo judge's arm-to-fixture distance [m] (fixtures of
-            the scene file only); ``clearance_m`` arm-to-protected-organ [m].
-        rcm_error_m: MuJoCo's lateral shaft-trocar distance [m].
-        status: The controller's status; ``message`` its last fallback message.
-        controller: The controller's name; ``paused`` whether the simulation waits.
-        realtime_factor: Simulated seconds per wall second over the last second.
-        fixture_collisions: Judge collisions with fixtures since the reset;
-            ``organ_collisions`` with protected organs.
-        fixtures: Names of the live fixture set; ``active`` those within the scenario's
-            threshold of the arm (the controller acts on them); ``judged`` those MuJoCo
-            judges (in the scene file and unchanged).
-        fixture_version: The set's version (changes when a fixture is added/removed).
-        marks: Number of points marked for the next fixture.
-        error: The last exception of the simulation cycle, or "".
-    """
-
-    t_s: float
-    cycles: int
-    geom_xpos: np.ndarray
-    geom_xmat: np.ndarray
-    tip_m: np.ndarray
-    goal_m: np.ndarray
-    force_n: np.ndarray
-    min_distance_m: float
-    fixture_distance_m: float
-    clearance_m: float
-    rcm_error_m: float
-    status: str
-    message: str
-    controller: str
-    paused: bool
-    realtime_factor: float
-    fixture_collisions: int
-    organ_collisions: int
-    fixtures: tuple[str, ...]
-    active: tuple[str, ...]
-    judged: tuple[str, ...]
-    fixture_version: int
-    marks: int
-    error: str
 
 
 class LiveSession:

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from vfix._log import logger
-from vfix.sim.episode import attached_fixtures
+from vfix.sim.episode_scene import attached_fixtures
 from vfix.viewer.run_recording import RunRecording
 from vfix.viewer.scene_view import SceneView, import_viser
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from vfix.errors import VfixError, ViewerError
 from vfix.fixtures import Fixture, load_fixtures
-from vfix.sim.episode import scene_config
+from vfix.sim.episode_scene import scene_config
 from vfix.sim.outputs import FIXTURES_FILE, SCENARIO_FILE
 from vfix.sim.scene import Scene
 
