@@ -174,3 +174,28 @@ def judged_columns(outcome, label: str, value) -> dict:
         "goal_reached": m["goal_reached"],
         "final_tip_error_mm": mm(m["final_tip_error_m"]),
     }
+
+
+#: The judge's columns of :func:`judged_columns`, after scenario, its label and seed.
+JUDGED_FIELDS = (
+    "judge_collisions", "max_penetration_mm", "min_clearance_mm", "min_fixture_distance_mm",
+    "max_rcm_error_mm", "goal_reached", "final_tip_error_mm",
+)  # fmt: skip
+
+
+def timed_batch(
+    make_jobs: Callable, out_dir: Path | None, default_out: Path, quick: bool,
+    seeds: int | None, default_seeds: int, desc: str,
+) -> tuple[Path, tuple[int, ...], list, float]:  # fmt: skip
+    """The start of an episode experiment's ``main``: its output folder (created), the
+    seeds (one with ``quick``), the outcomes of ``run_batch(make_jobs(seeds))`` and the
+    batch's wall time [s].
+    """
+    from vfix.sim.batch import run_batch
+
+    out = Path(out_dir) if out_dir is not None else default_out
+    out.mkdir(parents=True, exist_ok=True)
+    chosen = tuple(range(1 if quick else (seeds or default_seeds)))
+    start = time.perf_counter()
+    outcomes = run_batch(make_jobs(chosen), desc=desc)
+    return out, chosen, outcomes, time.perf_counter() - start

@@ -20,22 +20,23 @@ Results go to ``comparisons/results/moving_organs/``.
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
 from _common import (
+    JUDGED_FIELDS,
     judged_columns,
     pyplot,
     rounded,
     run_as_script,
     save_figure,
     stats,
+    timed_batch,
     write_episode_tables,
 )
 
 from vfix.scenarios import load_scenario
-from vfix.sim.batch import EpisodeJob, EpisodeOutcome, run_batch
+from vfix.sim.batch import EpisodeJob, EpisodeOutcome
 from vfix.sim.results import EpisodeResult
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "moving_organs"
@@ -43,11 +44,7 @@ SCENES = ("organ_rises_into_instrument", "breathing_liver", "pulsing_vessel")
 VARIANTS = {"qp": ("qp", {}), "qp-static": ("qp", {"fixture_velocity": False}), "apf": ("apf", {})}
 SEEDS = 5
 STRIDE = 10  # the figure keeps every 10th cycle
-EPISODE_FIELDS = (
-    "scenario", "variant", "seed", "judge_collisions", "max_penetration_mm",
-    "min_clearance_mm", "min_fixture_distance_mm", "max_rcm_error_mm", "goal_reached",
-    "final_tip_error_mm", "step_time_median_us",
-)  # fmt: skip
+EPISODE_FIELDS = ("scenario", "variant", "seed", *JUDGED_FIELDS, "step_time_median_us")
 FIELDS = (
     "scenario", "variant", "episodes", "collision_episodes", "judge_collisions",
     "max_penetration_mm", "min_clearance_mm", "max_rcm_error_mm", "goals_reached",
@@ -193,12 +190,9 @@ def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = N
     Returns:
         ``{"rows", "episodes", "paths"}``.
     """
-    out = Path(out_dir) if out_dir is not None else DEFAULT_OUT
-    out.mkdir(parents=True, exist_ok=True)
-    chosen = tuple(range(1 if quick else (seeds or SEEDS)))
-    start = time.perf_counter()
-    outcomes = run_batch(make_jobs(chosen), desc="moving organs")
-    wall = time.perf_counter() - start
+    out, chosen, outcomes, wall = timed_batch(
+        make_jobs, out_dir, DEFAULT_OUT, quick, seeds, SEEDS, "moving organs"
+    )
     episodes = [episode_row(o) for o in outcomes]
     rows = aggregate(episodes)
     paths = write_episode_tables(out, rows, FIELDS, episodes, EPISODE_FIELDS)

@@ -25,17 +25,18 @@ Results go to ``comparisons/results/nonconvex_organs/``.
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
 from _common import (
+    JUDGED_FIELDS,
     judged_columns,
     outline,
     pyplot,
     rounded,
     run_as_script,
     save_figure,
+    timed_batch,
     write_episode_tables,
 )
 
@@ -43,7 +44,7 @@ from vfix.fixtures.protection import protection_report
 from vfix.robot import RobotModel
 from vfix.scenarios import load_scenario
 from vfix.scenarios.schema import FixtureDef
-from vfix.sim.batch import EpisodeJob, EpisodeOutcome, run_batch
+from vfix.sim.batch import EpisodeJob, EpisodeOutcome
 from vfix.sim.marking_phase import build_fixture
 from vfix.sim.results import EpisodeResult
 
@@ -53,9 +54,7 @@ VARIANTS = ("hull", "pieces")
 SEEDS = 3
 STRIDE = 10
 EPISODE_FIELDS = (
-    "scenario", "variant", "seed", "judge_collisions", "max_penetration_mm",
-    "min_clearance_mm", "min_fixture_distance_mm", "max_rcm_error_mm", "goal_reached",
-    "final_tip_error_mm", "step_time_median_us", "step_time_p99_us",
+    "scenario", "variant", "seed", *JUDGED_FIELDS, "step_time_median_us", "step_time_p99_us",
 )  # fmt: skip
 FIELDS = (
     "scenario", "variant", "pieces", "faces", "coverage", "over_protection",
@@ -277,12 +276,9 @@ def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = N
     Returns:
         ``{"rows", "episodes", "paths"}``.
     """
-    out = Path(out_dir) if out_dir is not None else DEFAULT_OUT
-    out.mkdir(parents=True, exist_ok=True)
-    chosen = tuple(range(1 if quick else (seeds or SEEDS)))
-    start = time.perf_counter()
-    outcomes = run_batch(make_jobs(chosen), desc="non-convex organs")
-    wall = time.perf_counter() - start
+    out, chosen, outcomes, wall = timed_batch(
+        make_jobs, out_dir, DEFAULT_OUT, quick, seeds, SEEDS, "non-convex organs"
+    )
     shielding, pieces = {}, {}
     for name in SCENES:
         for tag in VARIANTS:
