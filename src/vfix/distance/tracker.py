@@ -54,6 +54,7 @@ from vfix.geometry.closest_points import point_segment, segment_segment
 CERT_EPS = 1e-12
 #: State type of a pair that must be searched in full next time.
 UNKNOWN = -1
+_EVERY_PAIR = np.zeros((0, 0), dtype=np.bool_)  # _track_pairs' mask for every pair
 
 
 @njit(cache=True)
@@ -143,14 +144,7 @@ def tracker_kernel(X, G, fout, ftype, iout, seg, radii):
     """
     if not inputs_ok(seg, radii):
         return -1
-    out = (fout, ftype, iout)
-    fallbacks = 0
-    for i in range(seg.shape[0]):
-        a = (seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2])
-        b = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
-        for m in range(n_fixtures(G)):
-            fallbacks += _track_pair(i, m, a, b, radii[i], X, G, out)
-    return fallbacks
+    return _track_pairs(X, G, _EVERY_PAIR, (fout, ftype, iout), seg, radii)
 
 
 @njit(cache=True)
@@ -158,13 +152,21 @@ def live_tracker_kernel(X, G, live, fout, ftype, iout, seg, radii):
     """:func:`tracker_kernel` on the pairs ``live`` (S, M) marks only (the broad phase,
     :mod:`vfix.distance.broad_phase`, has written the others).
     """
-    out = (fout, ftype, iout)
+    return _track_pairs(X, G, live, (fout, ftype, iout), seg, radii)
+
+
+@njit(cache=True)
+def _track_pairs(X, G, live, out, seg, radii):
+    """Track the pairs ``live`` (S, M) marks, or every pair if it is empty; returns the
+    number of full-search fallbacks.
+    """
+    every = live.size == 0
     fallbacks = 0
     for i in range(seg.shape[0]):
         a = (seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2])
         b = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
         for m in range(n_fixtures(G)):
-            if live[i, m]:
+            if every or live[i, m]:
                 fallbacks += _track_pair(i, m, a, b, radii[i], X, G, out)
     return fallbacks
 

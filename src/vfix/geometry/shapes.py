@@ -30,6 +30,18 @@ ORTHONORMAL_TOL = 1e-9
 MAX_SURFACE_SAMPLES = 10_000_000
 
 
+def sample_triangles(triangles: FloatArray, n: int, rng: np.random.Generator) -> FloatArray:
+    """``n`` points uniform over the area of ``triangles`` (T, 3, 3) [m], (n, 3)."""
+    tri = triangles
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    f = rng.choice(len(tri), size=n, p=area / area.sum())
+    u, v = rng.uniform(size=(2, n))
+    flip = u + v > 1.0  # fold the unit square onto the triangle
+    u, v = np.where(flip, 1.0 - u, u), np.where(flip, 1.0 - v, v)
+    t = tri[f]
+    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+
+
 def _real_array(x: ArrayLike, what: str) -> FloatArray:
     """A float64 copy of ``x``; bool, complex and str arrays raise (they cast silently)."""
     try:
@@ -336,11 +348,4 @@ class ConvexMesh(Shape):
         return self.hull.signed_distance(p)
 
     def _sample(self, n: int, rng: np.random.Generator) -> FloatArray:
-        tri = self.hull.vertices[self.hull.triangles]
-        area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-        f = rng.choice(len(tri), size=n, p=area / area.sum())
-        u, v = rng.uniform(size=(2, n))
-        flip = u + v > 1.0  # fold the unit square onto the triangle
-        u, v = np.where(flip, 1.0 - u, u), np.where(flip, 1.0 - v, v)
-        t = tri[f]
-        return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+        return sample_triangles(self.hull.vertices[self.hull.triangles], n, rng)

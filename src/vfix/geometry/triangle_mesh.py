@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vfix.errors import DegenerateMeshError, MeshFileError, MeshNotWatertightError
-from vfix.geometry.shapes import Shape, _real_array
+from vfix.geometry.shapes import Shape, _real_array, sample_triangles
 
 FloatArray = NDArray[np.float64]
 
@@ -212,11 +212,4 @@ class TriangleMesh(Shape):
         return signed_distances(flat, self.vertices, self.faces).reshape(p.shape[:-1])
 
     def _sample(self, n: int, rng: np.random.Generator) -> FloatArray:
-        t = self.vertices[self.faces]
-        area = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
-        f = rng.choice(len(t), size=n, p=area / area.sum())
-        u, v = rng.uniform(size=(2, n))
-        flip = u + v > 1.0  # fold the unit square onto the triangle
-        u, v = np.where(flip, 1.0 - u, u), np.where(flip, 1.0 - v, v)
-        t = t[f]
-        return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+        return sample_triangles(self.vertices[self.faces], n, rng)

@@ -245,7 +245,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             n_last_u[s, m, kind] = profile
             # Hard: half the reach at most; the rest of the profile as a comfort row.
             upper[i] = max(u, rate - HARD_SHARE * reach * dt, profile)
-            if profile < upper[i] and extra < rows.shape[0]:
+            if profile < upper[i] and extra < cap:
                 rows[extra] = rows[i]
                 upper[extra], lower[extra] = profile + cand_w[c], -NO_BOUND
                 out_s[extra], out_m[extra], out_kind[extra] = s, m, KIND_PROFILE
