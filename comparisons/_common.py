@@ -176,6 +176,54 @@ def judged_columns(outcome, label: str, value) -> dict:
     }
 
 
+def judged_summary(group: list[dict]) -> dict:
+    """The judge's columns over a group of episode rows of :func:`judged_columns`:
+    episodes, collisions (and in how many episodes), the deepest fixture penetration, the
+    smallest clearance, the largest RCM error [mm], goals reached, the mean final tip
+    error [mm].
+    """
+    clearances = [e["min_clearance_mm"] for e in group if e["min_clearance_mm"] is not None]
+    return {
+        "episodes": len(group),
+        "collision_episodes": sum(e["judge_collisions"] > 0 for e in group),
+        "judge_collisions": sum(e["judge_collisions"] for e in group),
+        "max_penetration_mm": max(e["max_penetration_mm"] for e in group),
+        "min_clearance_mm": min(clearances) if clearances else None,
+        "max_rcm_error_mm": max(e["max_rcm_error_mm"] for e in group),
+        "goals_reached": sum(bool(e["goal_reached"]) for e in group),
+        "final_tip_error_mm_mean": rounded(stats(e["final_tip_error_mm"] for e in group)[0]),
+    }
+
+
+def median_of(group: list[dict], key: str, nd: int = 2) -> float | None:
+    """The median of ``key`` over a group of episode rows, rounded to ``nd`` digits."""
+    return rounded(float(np.median([e[key] for e in group])), nd)
+
+
+def variant_episode_row(outcome) -> dict:
+    """An episode row of an experiment over variants (the job's tag): the judge's columns
+    and the step time's median and p99 [µs].
+    """
+    t = outcome.metrics["step_time_us"]
+    return {
+        **judged_columns(outcome, "variant", outcome.job.tag),
+        "step_time_median_us": round(t["median"], 2),
+        "step_time_p99_us": round(t["p99"], 2),
+    }
+
+
+def variant_rows(episodes: list[dict], scenes, variants, summary: Callable) -> list[dict]:
+    """One row per scene and variant: both names, then ``summary(scene, variant, rows)``
+    of its episode rows (:func:`variant_episode_row`).
+    """
+    rows = []
+    for name in scenes:
+        for tag in variants:
+            g = [e for e in episodes if e["scenario"] == name and e["variant"] == tag]
+            rows.append({"scenario": name, "variant": tag, **summary(name, tag, g)})
+    return rows
+
+
 #: The judge's columns of :func:`judged_columns`, after scenario, its label and seed.
 JUDGED_FIELDS = (
     "judge_collisions", "max_penetration_mm", "min_clearance_mm", "min_fixture_distance_mm",

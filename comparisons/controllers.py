@@ -47,8 +47,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from vfix.control import CONTROLLER_NAMES
 from vfix.scenarios import shipped_scenarios
 from vfix.sim.batch import EpisodeJob, EpisodeOutcome, non_timing, run_batch, run_job
@@ -58,7 +56,15 @@ from vfix.sim.results import EpisodeResult
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import controllers_plots as plots
 import controllers_report as report
-from _common import judged_columns, rounded, run_as_script, stats, write_episode_tables
+from _common import (
+    judged_columns,
+    judged_summary,
+    median_of,
+    rounded,
+    run_as_script,
+    stats,
+    write_episode_tables,
+)
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "controllers"
 SEEDS = tuple(range(10))
@@ -93,7 +99,7 @@ EPISODE_FIELDS = (
 CSV_FIELDS = (
     "scenario",
     "controller",
-    "n_episodes",
+    "episodes",
     "collision_episodes",
     "judge_collisions",
     "max_penetration_mm",
@@ -165,27 +171,18 @@ def aggregate(group: list[dict], common: set[tuple[str, int]]) -> dict:
     """The aggregated numbers of some episodes (see the module docstring)."""
     reached = [e for e in group if e["goal_reached"]]
     in_common = [e for e in group if (e["scenario"], e["seed"]) in common]
-    clearances = [e["min_clearance_mm"] for e in group if e["min_clearance_mm"] is not None]
     return {
-        "n_episodes": len(group),
-        "collision_episodes": sum(e["judge_collisions"] > 0 for e in group),
-        "judge_collisions": sum(e["judge_collisions"] for e in group),
-        "max_penetration_mm": max(e["max_penetration_mm"] for e in group),
-        "min_clearance_mm": min(clearances) if clearances else None,
-        "max_rcm_error_mm": max(e["max_rcm_error_mm"] for e in group),
-        "goals_reached": len(reached),
+        **judged_summary(group),
         "time_to_goal_s_mean": rounded(stats(e["time_to_goal_s"] for e in reached)[0]),
         "time_to_goal_s_common_mean": rounded(stats(e["time_to_goal_s"] for e in in_common)[0]),
         "common_episodes": len(in_common),
         "path_length_m_mean": rounded(stats(e["path_length_m"] for e in group)[0]),
-        "jerk_rms_median": rounded(float(np.median([e["jerk_rms"] for e in group])), 3),
+        "jerk_rms_median": median_of(group, "jerk_rms", 3),
         "oscillations_mean": rounded(stats(e["distance_oscillations"] for e in group)[0], 3),
         "master_force_max_n_mean": rounded(stats(e["master_force_max_n"] for e in group)[0]),
         "master_force_rms_n_mean": rounded(stats(e["master_force_rms_n"] for e in group)[0]),
-        "step_time_median_us": rounded(
-            float(np.median([e["step_time_median_us"] for e in group])), 2
-        ),
-        "step_time_p99_us": rounded(float(np.median([e["step_time_p99_us"] for e in group])), 2),
+        "step_time_median_us": median_of(group, "step_time_median_us"),
+        "step_time_p99_us": median_of(group, "step_time_p99_us"),
         "step_time_p99_max_us": max(e["step_time_p99_us"] for e in group),
     }
 

@@ -36,7 +36,7 @@ def _cells(r: dict, headline: bool) -> list[str]:
         _f(r["max_penetration_mm"], ".2f"),
         _f(r["min_clearance_mm"], ".1f"),
         _f(r["max_rcm_error_mm"], ".3f"),
-        f"{r['goals_reached']}/{r['n_episodes']}",
+        f"{r['goals_reached']}/{r['episodes']}",
         _f(ttg, ".2f"),
         _f(r["path_length_m_mean"], ".3f"),
         _f(r["jerk_rms_median"], ".1f"),
@@ -169,7 +169,7 @@ def reading_of(rows: list[dict], checks: list[dict]) -> str:
             "Judge collisions happened only for "
             + "; ".join(
                 f"{r['controller']} on {r['scenario']} ({r['collision_episodes']}/"
-                f"{r['n_episodes']} episodes, {r['judge_collisions']} contacts)"
+                f"{r['episodes']} episodes, {r['judge_collisions']} contacts)"
                 for r in unsafe
             )
             + f"; {', '.join(safe) or 'no controller'} never touched a protected organ."
@@ -183,13 +183,13 @@ def reading_of(rows: list[dict], checks: list[dict]) -> str:
         + ", ".join(f"{c} {r['max_rcm_error_mm']:.2f} mm" for c, r in allr.items())
         + "."
     )
-    missed = [r for r in per if r["goals_reached"] < r["n_episodes"]]
+    missed = [r for r in per if r["goals_reached"] < r["episodes"]]
     if missed:
         s.append(
             "Goals missed: "
             + "; ".join(
-                f"{r['controller']} on {r['scenario']} ({r['n_episodes'] - r['goals_reached']}"
-                f"/{r['n_episodes']})"
+                f"{r['controller']} on {r['scenario']} ({r['episodes'] - r['goals_reached']}"
+                f"/{r['episodes']})"
                 for r in missed
             )
             + " (goal_inside_fixture is missed by design: its goal lies inside a fixture)."

@@ -25,13 +25,14 @@ from pathlib import Path
 import numpy as np
 from _common import (
     JUDGED_FIELDS,
-    judged_columns,
+    judged_summary,
+    median_of,
     pyplot,
-    rounded,
     run_as_script,
     save_figure,
-    stats,
     timed_batch,
+    variant_episode_row,
+    variant_rows,
     write_episode_tables,
 )
 
@@ -79,34 +80,11 @@ def make_jobs(seeds: tuple[int, ...]) -> list[EpisodeJob]:
     return jobs
 
 
-def episode_row(o: EpisodeOutcome) -> dict:
-    return {
-        **judged_columns(o, "variant", o.job.tag),
-        "step_time_median_us": round(o.metrics["step_time_us"]["median"], 2),
-    }
-
-
 def aggregate(episodes: list[dict]) -> list[dict]:
-    rows = []
-    for name in SCENES:
-        for tag in VARIANTS:
-            g = [e for e in episodes if e["scenario"] == name and e["variant"] == tag]
-            rows.append({
-                "scenario": name,
-                "variant": tag,
-                "episodes": len(g),
-                "collision_episodes": sum(e["judge_collisions"] > 0 for e in g),
-                "judge_collisions": sum(e["judge_collisions"] for e in g),
-                "max_penetration_mm": max(e["max_penetration_mm"] for e in g),
-                "min_clearance_mm": min(e["min_clearance_mm"] for e in g),
-                "max_rcm_error_mm": max(e["max_rcm_error_mm"] for e in g),
-                "goals_reached": sum(bool(e["goal_reached"]) for e in g),
-                "final_tip_error_mm_mean": rounded(stats(e["final_tip_error_mm"] for e in g)[0]),
-                "step_time_median_us": rounded(
-                    float(np.median([e["step_time_median_us"] for e in g])), 1
-                ),
-            })  # fmt: skip
-    return rows
+    def summary(name, tag, g):
+        return {**judged_summary(g), "step_time_median_us": median_of(g, "step_time_median_us", 1)}
+
+    return variant_rows(episodes, SCENES, VARIANTS, summary)
 
 
 def markdown(rows: list[dict], n_seeds: int, wall_s: float) -> str:
@@ -193,7 +171,7 @@ def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = N
     out, chosen, outcomes, wall = timed_batch(
         make_jobs, out_dir, DEFAULT_OUT, quick, seeds, SEEDS, "moving organs"
     )
-    episodes = [episode_row(o) for o in outcomes]
+    episodes = [variant_episode_row(o) for o in outcomes]
     rows = aggregate(episodes)
     paths = write_episode_tables(out, rows, FIELDS, episodes, EPISODE_FIELDS)
     paths["md"].write_text(markdown(rows, len(chosen), wall), encoding="utf-8")

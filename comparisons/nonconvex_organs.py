@@ -30,13 +30,15 @@ from pathlib import Path
 import numpy as np
 from _common import (
     JUDGED_FIELDS,
-    judged_columns,
+    judged_summary,
+    median_of,
     outline,
     pyplot,
-    rounded,
     run_as_script,
     save_figure,
     timed_batch,
+    variant_episode_row,
+    variant_rows,
     write_episode_tables,
 )
 
@@ -96,15 +98,6 @@ def make_jobs(seeds: tuple[int, ...]) -> list[EpisodeJob]:
     ]  # fmt: skip
 
 
-def episode_row(o: EpisodeOutcome) -> dict:
-    t = o.metrics["step_time_us"]
-    return {
-        **judged_columns(o, "variant", o.job.tag),
-        "step_time_median_us": round(t["median"], 2),
-        "step_time_p99_us": round(t["p99"], 2),
-    }
-
-
 def protection(name: str, tag: str) -> tuple[dict, tuple]:
     """Coverage / over-protection of the variant's fixture, and its pieces."""
     s = variant(name, tag)
@@ -121,27 +114,14 @@ def protection(name: str, tag: str) -> tuple[dict, tuple]:
 
 
 def aggregate(episodes: list[dict], shielding: dict) -> list[dict]:
-    rows = []
+    def summary(name, tag, g):
+        return {
+            **shielding[(name, tag)], **judged_summary(g),
+            "step_time_median_us": median_of(g, "step_time_median_us", 1),
+            "step_time_p99_us": median_of(g, "step_time_p99_us", 1),
+        }  # fmt: skip
 
-    def median(g, key):
-        return rounded(float(np.median([e[key] for e in g])), 1)
-
-    for name in SCENES:
-        for tag in VARIANTS:
-            g = [e for e in episodes if e["scenario"] == name and e["variant"] == tag]
-            error = float(np.mean([e["final_tip_error_mm"] for e in g]))
-            rows.append({
-                "scenario": name, "variant": tag, **shielding[(name, tag)],
-                "episodes": len(g),
-                "goals_reached": sum(bool(e["goal_reached"]) for e in g),
-                "judge_collisions": sum(e["judge_collisions"] for e in g),
-                "max_penetration_mm": max(e["max_penetration_mm"] for e in g),
-                "min_clearance_mm": min(e["min_clearance_mm"] for e in g),
-                "final_tip_error_mm_mean": rounded(error, 2),
-                "step_time_median_us": median(g, "step_time_median_us"),
-                "step_time_p99_us": median(g, "step_time_p99_us"),
-            })  # fmt: skip
-    return rows
+    return variant_rows(episodes, SCENES, VARIANTS, summary)
 
 
 def markdown(rows: list[dict], n_seeds: int, wall_s: float) -> str:
@@ -283,7 +263,7 @@ def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = N
     for name in SCENES:
         for tag in VARIANTS:
             shielding[(name, tag)], pieces[(name, tag)] = protection(name, tag)
-    episodes = [episode_row(o) for o in outcomes]
+    episodes = [variant_episode_row(o) for o in outcomes]
     rows = aggregate(episodes, shielding)
     paths = write_episode_tables(out, rows, FIELDS, episodes, EPISODE_FIELDS)
     paths["md"].write_text(markdown(rows, len(chosen), wall), encoding="utf-8")

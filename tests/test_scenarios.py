@@ -105,7 +105,7 @@ def test_shapes_and_poses_are_built(tmp_path):
         ('organ = "ball"', 'organ = "ball"\nn_points = 6.5', "n_points: expected an integer"),
         ("t_s = 0.5", "t_s = -0.5", "operator.goals[0].t_s"),
         ("[[operator.goals]]\nposition_m = [0.45, 0.0, 0.10]\nt_s = 0.5", "", "operator.goals"),
-        ("[operator]", "[operator]\nmass_kg = 0.0", "mass_kg must be > 0"),
+        ("[operator]", "[operator]\nmass_kg = 0.0", "operator.mass_kg must be a finite number > 0"),
         ("[operator]", "[operator]\nmode = 3", "operator.mode: expected a string"),
         ("[operator]", "[sim]\nactuation = true\n[operator]", "sim.actuation: expected a str"),
         ("[operator]", "[sim]\njudge_full_every = 2.5\n[operator]", "judge_full_every"),

@@ -16,25 +16,7 @@ import os
 from typing import Any
 
 from vfix import errors
-from vfix.errors import (
-    DegenerateHullError,
-    DegenerateMeshError,
-    DuplicateFixtureError,
-    FixtureError,
-    FixtureFileError,
-    InvalidInputError,
-    InvalidStartError,
-    MarkingError,
-    MeshError,
-    MeshFileError,
-    MeshNotWatertightError,
-    RobotModelError,
-    ScenarioError,
-    SimulationError,
-    UnknownBackendError,
-    UnknownFixtureError,
-    VfixError,
-)
+from vfix.errors import *  # noqa: F403  (the error hierarchy, vfix.errors.__all__)
 
 __version__ = "0.1.0"
 
@@ -44,50 +26,21 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 #: Public name -> the module that defines it, imported when the name is first used.
 _LAZY = {
-    **dict.fromkeys(
-        (
-            "CONTROLLER_NAMES",
-            "APFController",
-            "APFParams",
-            "ControlDiagnostics",
-            "Controller",
-            "ControlOutput",
-            "ControlStatus",
-            "PlacoController",
-            "PlacoParams",
-            "QPFilter",
-            "QPFilterParams",
-            "make_controller",
-        ),
-        "vfix.control",
-    ),
-    **dict.fromkeys(("ClosestPairs", "DistanceEngine"), "vfix.distance"),
-    **dict.fromkeys(
-        (
-            "CoverageReport",
-            "Fixture",
-            "FixtureGroup",
-            "FixtureMotion",
-            "FixtureSet",
-            "ProtectionReport",
-            "coverage",
-            "from_mesh",
-            "merge_points",
-            "protection_report",
-        ),
-        "vfix.fixtures",
-    ),
-    **dict.fromkeys(("MarkedPoints", "simulate_marking"), "vfix.fixtures.marking"),
-    **dict.fromkeys(
-        ("Box", "Capsule", "ConvexHull", "ConvexMesh", "Ellipsoid", "Sphere", "TriangleMesh"),
-        "vfix.geometry",
-    ),
-    **dict.fromkeys(
-        ("CapsuleSpec", "RobotDescription", "RobotModel", "panda_lap_description", "solve_tip_ik"),
-        "vfix.robot",
-    ),
-    **dict.fromkeys(("load_scenario", "shipped_scenarios"), "vfix.scenarios"),
-    **dict.fromkeys(("compute_metrics", "run_episode"), "vfix.sim"),
+    name: module
+    for module, names in {
+        "vfix.control": "CONTROLLER_NAMES APFController APFParams ControlDiagnostics Controller "
+        "ControlOutput ControlStatus PlacoController PlacoParams QPFilter QPFilterParams "
+        "make_controller",
+        "vfix.distance": "ClosestPairs DistanceEngine",
+        "vfix.fixtures": "CoverageReport Fixture FixtureGroup FixtureMotion FixtureSet "
+        "ProtectionReport coverage from_mesh merge_points protection_report",
+        "vfix.fixtures.marking": "MarkedPoints simulate_marking",
+        "vfix.geometry": "Box Capsule ConvexHull ConvexMesh Ellipsoid Sphere TriangleMesh",
+        "vfix.robot": "CapsuleSpec RobotDescription RobotModel panda_lap_description solve_tip_ik",
+        "vfix.scenarios": "load_scenario shipped_scenarios",
+        "vfix.sim": "compute_metrics run_episode",
+    }.items()
+    for name in names.split()
 }
 
 
@@ -104,66 +57,7 @@ def __dir__() -> list[str]:
     return sorted(__all__)
 
 
-__all__ = [  # constants first, then by name
-    "CONTROLLER_NAMES",
-    "APFController",
-    "APFParams",
-    "Box",
-    "Capsule",
-    "CapsuleSpec",
-    "ClosestPairs",
-    "ControlDiagnostics",
-    "ControlOutput",
-    "ControlStatus",
-    "Controller",
-    "ConvexHull",
-    "ConvexMesh",
-    "CoverageReport",
-    "DegenerateHullError",
-    "DegenerateMeshError",
-    "DistanceEngine",
-    "DuplicateFixtureError",
-    "Ellipsoid",
-    "Fixture",
-    "FixtureError",
-    "FixtureFileError",
-    "FixtureGroup",
-    "FixtureMotion",
-    "FixtureSet",
-    "InvalidInputError",
-    "InvalidStartError",
-    "MarkedPoints",
-    "MarkingError",
-    "MeshError",
-    "MeshFileError",
-    "MeshNotWatertightError",
-    "PlacoController",
-    "PlacoParams",
-    "ProtectionReport",
-    "QPFilter",
-    "QPFilterParams",
-    "RobotDescription",
-    "RobotModel",
-    "RobotModelError",
-    "ScenarioError",
-    "SimulationError",
-    "Sphere",
-    "TriangleMesh",
-    "UnknownBackendError",
-    "UnknownFixtureError",
-    "VfixError",
-    "__version__",
-    "compute_metrics",
-    "coverage",
-    "errors",
-    "from_mesh",
-    "load_scenario",
-    "make_controller",
-    "merge_points",
-    "panda_lap_description",
-    "protection_report",
-    "run_episode",
-    "shipped_scenarios",
-    "simulate_marking",
-    "solve_tip_ik",
-]
+__all__ = sorted(  # constants first, then by name
+    ["__version__", "errors", *errors.__all__, *_LAZY],
+    key=lambda n: (not n.isupper(), n),
+)

@@ -102,3 +102,29 @@ class ViewerError(VfixError):
     """The browser viewer cannot run (viser missing, a run directory incomplete), or a
     page action failed with an error that is not a :class:`VfixError` (wrapped, typed).
     """
+
+
+__all__ = [
+    "BackendNotInstalledError",
+    "ControllerError",
+    "DegenerateHullError",
+    "DegenerateMeshError",
+    "DistanceError",
+    "DuplicateFixtureError",
+    "FixtureError",
+    "FixtureFileError",
+    "InvalidInputError",
+    "InvalidStartError",
+    "MarkingError",
+    "MeshError",
+    "MeshFileError",
+    "MeshNotWatertightError",
+    "RobotModelError",
+    "ScenarioError",
+    "SimulationError",
+    "UnknownBackendError",
+    "UnknownFixtureError",
+    "VfixError",
+    "ViewerError",
+    "WorkerLostError",
+]

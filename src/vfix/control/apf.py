@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vfix._numbers import check_numbers
 from vfix.control.apf_forces import MIN_DISTANCE_M, MIN_LEVER_ARM_M, APFForces, _apf_forces
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.rcm_tracking import RCMTracker, RCMTrackingParams
@@ -81,22 +82,12 @@ class APFParams:
             raise InvalidInputError(
                 f"APFParams.aggregation must be one of {AGGREGATIONS}, got {self.aggregation!r}"
             )
-        for name, positive in (
-            ("threshold_m", True),
-            ("repulsive_gain", False),
-            ("guiding_gain", False),
-            ("admittance_gain", False),
-            ("max_force_n", True),
-            ("min_distance_m", True),
-            ("min_lever_arm_m", True),
-        ):
-            value = getattr(self, name)
-            ok = isinstance(value, int | float) and not isinstance(value, bool)
-            if not (ok and math.isfinite(value) and (value > 0 if positive else value >= 0)):
-                raise InvalidInputError(
-                    f"APFParams.{name} must be a finite number {'> 0' if positive else '>= 0'}, "
-                    f"got {value!r}"
-                )
+        check_numbers(
+            self,
+            "APFParams",
+            positive=("threshold_m", "max_force_n", "min_distance_m", "min_lever_arm_m"),
+            non_negative=("repulsive_gain", "guiding_gain", "admittance_gain"),
+        )
         if self.min_distance_m >= self.threshold_m:
             raise InvalidInputError(
                 f"APFParams.min_distance_m ({self.min_distance_m}) must be below threshold_m "

@@ -52,6 +52,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
+from vfix._numbers import check_numbers
 from vfix.control._validate import capsule_indices, check_capsules, check_flag
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.errors import ControllerError, InvalidInputError
@@ -89,20 +90,12 @@ class PlacoParams:
     compute_min_distance: bool = True
 
     def __post_init__(self) -> None:
-        for name, positive in (
-            ("activation_distance_m", True),
-            ("safety_distance_m", False),
-            ("rcm_band_m", True),
-            ("tracking_weight", True),
-            ("roll_weight", False),
-        ):
-            value = getattr(self, name)
-            ok = isinstance(value, int | float) and not isinstance(value, bool)
-            if not (ok and math.isfinite(value) and (value > 0 if positive else value >= 0)):
-                raise InvalidInputError(
-                    f"PlacoParams.{name} must be a finite number {'> 0' if positive else '>= 0'}"
-                    f", got {value!r}"
-                )
+        check_numbers(
+            self,
+            "PlacoParams",
+            positive=("activation_distance_m", "rcm_band_m", "tracking_weight"),
+            non_negative=("safety_distance_m", "roll_weight"),
+        )
         check_capsules(self.capsules, "PlacoParams")
         check_flag(self.compute_min_distance, "PlacoParams.compute_min_distance")
         if self.safety_distance_m >= self.activation_distance_m:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfix._numbers import check_numbers, is_real
 from vfix.control._validate import check_capsules, check_flag
 from vfix.errors import InvalidInputError
 
@@ -135,16 +136,7 @@ class QPFilterParams:
             "tip_filter_hz",
             "damper_onset_time_s",
         )
-        for name in positive + non_negative:
-            value = getattr(self, name)
-            ok = isinstance(value, int | float) and not isinstance(value, bool)
-            ok = ok and np.isfinite(value)
-            ok = ok and (value > 0 if name in positive else value >= 0)
-            if not ok:
-                sign = "> 0" if name in positive else ">= 0"
-                raise InvalidInputError(
-                    f"QPFilterParams.{name} must be a finite number {sign}, got {value!r}"
-                )
+        check_numbers(self, "QPFilterParams", positive=positive, non_negative=non_negative)
         if self.safety_distance_m >= self.activation_distance_m:
             raise InvalidInputError(
                 "QPFilterParams: safety_distance_m must be below activation_distance_m "
@@ -166,9 +158,8 @@ class QPFilterParams:
             )
         bp = self.broad_phase_m
         if bp is not None and not (
-            isinstance(bp, int | float) and not isinstance(bp, bool) and np.isfinite(bp)
-            and bp > self.activation_distance_m
-        ):  # fmt: skip
+            is_real(bp) and np.isfinite(bp) and bp > self.activation_distance_m
+        ):
             raise InvalidInputError(
                 "QPFilterParams.broad_phase_m must be None or a finite number above "
                 f"activation_distance_m = {self.activation_distance_m} [m], got {bp!r}"

@@ -16,36 +16,18 @@ import numpy as np
 from vfix._paths import shipped
 from vfix.control.registry import CONTROLLER_NAMES, check_overrides
 from vfix.errors import InvalidInputError, RobotModelError, ScenarioError, VfixError
-from vfix.geometry.shapes import (
-    Box,
-    Capsule,
-    ConvexMesh,
-    Ellipsoid,
-    Shape,
-    Sphere,
-    rotation_from_quaternion,
-)
+from vfix.geometry import Shape, rotation_from_quaternion
 from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solve_tip_ik
 from vfix.scenarios.operator_spec import Goal, OperatorParams
 from vfix.scenarios.organ_motion import OrganMotionDef
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
+from vfix.scenarios.shape_keys import SHAPE_CLASSES, SHAPE_KEYS
 from vfix.scenarios.toml_table import NUMBER, TomlTable
 
 #: The folder of the shipped scenario files (the checkout's, or the installed wheel's).
 SCENARIO_DIR = shipped("scenarios")
 
-#: Per shape: its size keys (TOML key -> shape constructor argument).
-SHAPE_KEYS: dict[str, dict[str, str]] = {
-    "box": {"half_extents_m": "half_extents"},
-    "sphere": {"radius_m": "radius"},
-    "ellipsoid": {"radii_m": "radii"},
-    "capsule": {"radius_m": "radius", "half_length_m": "half_length"},
-    "convex_mesh": {"vertices_m": "vertices"},
-    "mesh": {"mesh_file": "path"},  # a closed triangle mesh file, relative to the scenario
-}
-_SHAPE_CLASSES = {"box": Box, "sphere": Sphere, "ellipsoid": Ellipsoid, "capsule": Capsule}
-_SHAPE_CLASSES["convex_mesh"] = ConvexMesh
 _FIXTURE_KEYS = {
     "name": (str, None),
     "source": (str, "marking"),
@@ -95,7 +77,7 @@ def _shape(t: TomlTable, folder: Path = Path()) -> Shape:
             kwargs[arg] = t.array(key, (None, 3) if kind == "convex_mesh" else (3,))
     try:
         kwargs["R_base_shape"] = rotation_from_quaternion(quat)
-        return _SHAPE_CLASSES[kind](**kwargs)
+        return SHAPE_CLASSES[kind](**kwargs)
     except (InvalidInputError, ValueError) as e:
         raise ScenarioError(f"{t.file}: {t.where}: invalid {kind}: {e}") from e
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfix._numbers import check_numbers, is_real
 from vfix.errors import InvalidInputError
 
 MODES = ("position", "velocity")
@@ -34,7 +35,7 @@ class Goal:
             raise InvalidInputError(
                 f"goal position_m must be 3 finite numbers [m], got {self.position_m!r}"
             )
-        if not (_is_real(self.t_s) and np.isfinite(self.t_s) and self.t_s >= 0):
+        if not (is_real(self.t_s) and np.isfinite(self.t_s) and self.t_s >= 0):
             raise InvalidInputError(f"goal t_s must be >= 0 [s], got {self.t_s!r}")
         p.setflags(write=False)
         object.__setattr__(self, "position_m", p)
@@ -72,24 +73,12 @@ class OperatorParams:
     mode: str = "position"
 
     def __post_init__(self) -> None:
-        for name in (
-            "mass_kg",
-            "stiffness_n_per_m",
-            "motion_scale",
-            "tracking_gain_per_s",
-            "max_speed_m_s",
-            "tremor_frequency_hz",
-        ):
-            value = getattr(self, name)
-            if not (_is_real(value) and np.isfinite(value) and value > 0):
-                raise InvalidInputError(f"operator {name} must be > 0, got {value!r}")
-        for name in ("damping_ns_per_m", "force_gain", "tremor_amplitude_m", "noise_force_n"):
-            value = getattr(self, name)
-            if not (_is_real(value) and np.isfinite(value) and value >= 0):
-                raise InvalidInputError(f"operator {name} must be >= 0, got {value!r}")
+        positive = ("mass_kg", "stiffness_n_per_m", "motion_scale", "tracking_gain_per_s")
+        check_numbers(
+            self,
+            "operator",
+            positive=(*positive, "max_speed_m_s", "tremor_frequency_hz"),
+            non_negative=("damping_ns_per_m", "force_gain", "tremor_amplitude_m", "noise_force_n"),
+        )
         if self.mode not in MODES:
             raise InvalidInputError(f"operator mode must be one of {MODES}, got {self.mode!r}")
-
-
-def _is_real(value: object) -> bool:
-    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfix._numbers import check_numbers
 from vfix.errors import ScenarioError
 from vfix.fixtures import AT_REST, FixtureMotion
 
@@ -103,12 +104,8 @@ class OrganMotionDef:
         if pivot.shape != (3,) or not np.all(np.isfinite(pivot)):
             raise ScenarioError("organ motion: pivot_m must be 3 finite numbers [m]")
         object.__setattr__(self, "pivot_m", pivot)
-        for name, low in (("amplitude_m", 0.0), ("latency_s", 0.0), ("noise_m", 0.0)):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= low):
-                raise ScenarioError(
-                    f"organ motion: {name} must be a finite number >= 0, got {value!r}"
-                )
+        non_negative = ("amplitude_m", "latency_s", "noise_m")
+        check_numbers(self, "organ motion", non_negative=non_negative, error=ScenarioError)
         if not (isinstance(self.frequency_hz, int | float) and 0 < self.frequency_hz <= 50):
             raise ScenarioError(
                 f"organ motion: frequency_hz must be in (0, 50], got {self.frequency_hz!r}"

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from vfix._numbers import check_numbers
 from vfix.errors import ScenarioError
 from vfix.geometry.shapes import Shape
 from vfix.robot import RobotDescription
@@ -147,13 +148,13 @@ class SimDef:
     judge_full_every: int = 50
 
     def __post_init__(self) -> None:
-        positive = ("kp_nm_per_rad", "marking_transit_s", "marking_speed_m_s", "judge_band_m")
-        for name in (*positive, "kv_nms_per_rad", "armature_kgm2", "marking_lift_m"):
-            value = getattr(self, name)
-            ok = isinstance(value, int | float) and not isinstance(value, bool)
-            if not (ok and np.isfinite(value) and (value > 0 if name in positive else value >= 0)):
-                sign = "> 0" if name in positive else ">= 0"
-                raise ScenarioError(f"sim.{name} must be a finite number {sign}, got {value!r}")
+        check_numbers(
+            self,
+            "sim",
+            positive=("kp_nm_per_rad", "marking_transit_s", "marking_speed_m_s", "judge_band_m"),
+            non_negative=("kv_nms_per_rad", "armature_kgm2", "marking_lift_m"),
+            error=ScenarioError,
+        )
         every = self.judge_full_every
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ScenarioError(f"sim.judge_full_every must be an int >= 1, got {every!r}")

@@ -18,19 +18,12 @@ from typing import Any
 import numpy as np
 
 from vfix.errors import InvalidInputError
-from vfix.geometry.shapes import (
-    Box,
-    Capsule,
-    ConvexMesh,
-    Ellipsoid,
-    Shape,
-    Sphere,
-    quaternion_from_rotation,
-)
+from vfix.geometry import Shape, quaternion_from_rotation
 from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.scenarios.operator_spec import OperatorParams
 from vfix.scenarios.organ_motion import OrganMotionDef
 from vfix.scenarios.schema import FixtureDef, Scenario, SimDef
+from vfix.scenarios.shape_keys import SHAPE_CLASSES, SHAPE_KEYS
 
 
 def _value(x: Any) -> str:
@@ -59,21 +52,10 @@ def _table(header: str, items: dict[str, Any]) -> list[str]:
 def _shape_keys(shape: Shape) -> dict[str, Any]:
     quat = quaternion_from_rotation(shape.R_base_shape)
     keys: dict[str, Any] = {"center_m": shape.center_in_base, "quat_wxyz": quat}
-    if isinstance(shape, Box):
-        return {"shape": "box", **keys, "half_extents_m": shape.half_extents}
-    if isinstance(shape, Sphere):
-        return {"shape": "sphere", **keys, "radius_m": shape.radius}
-    if isinstance(shape, Ellipsoid):
-        return {"shape": "ellipsoid", **keys, "radii_m": shape.radii}
-    if isinstance(shape, Capsule):
-        return {
-            "shape": "capsule",
-            **keys,
-            "radius_m": shape.radius,
-            "half_length_m": shape.half_length,
-        }
-    if isinstance(shape, ConvexMesh):
-        return {"shape": "convex_mesh", **keys, "vertices_m": shape.vertices}
+    for kind, cls in SHAPE_CLASSES.items():
+        if isinstance(shape, cls):
+            sizes = {key: getattr(shape, attr) for key, attr in SHAPE_KEYS[kind].items()}
+            return {"shape": kind, **keys, **sizes}
     if isinstance(shape, TriangleMesh) and shape.source_file is not None:
         return {"shape": "mesh", **keys, "mesh_file": str(Path(shape.source_file).resolve()),
                 "scale": shape.source_scale}  # fmt: skip

@@ -1,0 +1,35 @@
+"""Checks that a parameter object's numeric fields are finite real numbers (one message)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import numpy as np
+
+from vfix.errors import InvalidInputError, VfixError
+
+
+def is_real(value: object) -> bool:
+    """A Python or NumPy int or float; ``bool`` is not a number here (``True`` is no gain)."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+
+
+def check_numbers(
+    obj: object,
+    owner: str,
+    *,
+    positive: Iterable[str] = (),
+    non_negative: Iterable[str] = (),
+    error: type[VfixError] = InvalidInputError,
+) -> None:
+    """Each field of ``obj`` named in ``positive`` must be a finite real > 0, each in
+    ``non_negative`` one >= 0; otherwise ``error`` naming ``owner.field`` and the value.
+    """
+    positive = tuple(positive)
+    for name in (*positive, *non_negative):
+        value = getattr(obj, name)
+        strict = name in positive
+        if not (is_real(value) and math.isfinite(value) and (value > 0 if strict else value >= 0)):
+            sign = "> 0" if strict else ">= 0"
+            raise error(f"{owner}.{name} must be a finite number {sign}, got {value!r}")
