@@ -92,6 +92,16 @@ def test_episode_runs_end_to_end(result, scenario):
     assert m.marking_points == 8 and m.marking_duration_s > 0
 
 
+def test_metrics_without_protection_leave_out_only_the_protection(result):
+    full = compute_metrics(result).to_dict()
+    fast = compute_metrics(result, protection=False).to_dict()
+    assert set(full["fixture_protection"]) == {"vf_box", "vf_ball"}
+    assert all(0.9 <= p["coverage"] <= 1.0 for p in full["fixture_protection"].values())
+    assert fast.pop("fixture_protection") is None
+    full.pop("fixture_protection")
+    assert fast == full
+
+
 def test_marked_fixture_is_present_and_scheduled_one_joins_on_time(result):
     assert [f.name for f in result.fixtures] == ["vf_box", "vf_ball"]
     assert result.fixture_events == ((0.5, "vf_ball"),)

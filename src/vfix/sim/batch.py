@@ -91,7 +91,7 @@ def run_job(job: EpisodeJob) -> EpisodeOutcome:
     """Run one job in this process."""
     start = time.perf_counter()
     result = run_episode(job.scenario, job.controller, seed=job.seed)
-    metrics = compute_metrics(result).to_dict()
+    metrics = compute_metrics(result, protection=False).to_dict()  # no experiment reads it
     extra = job.post(result) if job.post is not None else None
     return EpisodeOutcome(
         job=job,

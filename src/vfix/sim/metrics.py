@@ -77,8 +77,8 @@ class EpisodeMetrics:
     marking_max_rcm_error_m: float
     marking_skipped: dict[str, str]
     #: Per fixture of an organ: its pieces, coverage and over-protection
-    #: (:func:`vfix.fixtures.protection.protection_report`).
-    fixture_protection: dict[str, dict[str, float]]
+    #: (:func:`vfix.fixtures.protection.protection_report`); None if not computed.
+    fixture_protection: dict[str, dict[str, float]] | None
 
     def to_dict(self) -> dict:
         """JSON-ready dict (non-finite floats become None)."""
@@ -165,8 +165,11 @@ def joint_accel(qdot: np.ndarray, dt_s: float) -> np.ndarray:
     return np.abs(np.diff(qdot, axis=0)).max(axis=1) / dt_s
 
 
-def compute_metrics(result: EpisodeResult) -> EpisodeMetrics:
-    """The metrics of one episode."""
+def compute_metrics(result: EpisodeResult, *, protection: bool = True) -> EpisodeMetrics:
+    """The metrics of one episode; without ``protection`` its ``fixture_protection`` is
+    None (the Monte Carlo coverage of every fixture: ~0.1 s an episode, which a campaign
+    that does not report it need not pay).
+    """
     s, log = result.scenario, result.log
     goal, tolerance = s.operator.goals[-1].position_m, s.operator.goal_tolerance_m
     error = np.linalg.norm(log.tip - goal, axis=1)
@@ -228,7 +231,7 @@ def compute_metrics(result: EpisodeResult) -> EpisodeMetrics:
         marking_contacts=0 if marking.judge is None else marking.judge.collisions,
         marking_max_rcm_error_m=marking.max_rcm_error_m,
         marking_skipped=dict(marking.skipped_marks),
-        fixture_protection=fixture_protection(result),
+        fixture_protection=fixture_protection(result) if protection else None,
     )
 
 

@@ -36,7 +36,7 @@ def episode_record(
     result: EpisodeResult, scenario: Scenario, coverage: dict[str, float]
 ) -> dict[str, Any]:
     """The JSON-ready record of one controller's episode."""
-    m = compute_metrics(result)
+    m = compute_metrics(result, protection=False)  # not part of the record
     log = result.log
     organ = m.min_clearance_pair[1] if m.judge_collisions and m.min_clearance_pair else None
     fixture = next((f.name for f in scenario.fixtures if f.organ == organ), None)
