@@ -156,6 +156,42 @@ def test_started_inside_a_fixture_the_command_increases_the_distance(robot) -> N
     assert out.diagnostics.min_distance_m > d0
 
 
+def test_a_fixture_added_onto_the_shaft_is_left_and_every_cycle_inside_is_reported(robot):
+    """As in the paper's workflow, a fixture closed around the instrument's last mark: the
+    operator keeps pushing in at 5 cm/s, the filter moves the shaft out to the safety
+    distance within the rate limit, and each cycle inside it is ``RECOVERING``."""
+    robot.update(robot.home_q)
+    tip = robot.tip_position()
+    fixtures = FixtureSet()
+    qp = QPFilter(robot, fixtures, robot.description.trocar_in_base)
+    judge = DistanceEngine(fixtures, backend="coal")
+    d_s, limit = qp.params.safety_distance_m, qp.params.max_joint_accel_rad_s2 * DT + 1e-9
+    q, prev, inside, reported, out_at = robot.home_q.copy(), np.zeros(robot.nq), 0, 0, None
+    for k in range(1500):
+        if k == 100:
+            fixtures.add(box_fixture("onto", tip + [-0.03, -0.03, -0.03], tip + [0.03, 0.03, 0.0]))
+        robot.update(q)
+        d = (
+            judge.query(robot.capsule_segments(), robot.capsule_radii).distance.min()
+            if k > 100
+            else 1.0
+        )
+        out = qp.step(q, np.array([0.0, 0.0, -0.05]), DT)
+        assert np.max(np.abs(out.qdot - prev)) <= limit
+        if d < d_s - 2e-4:  # clearly inside by the independent distance
+            inside += 1
+            reported += (
+                out.status is ControlStatus.RECOVERING and "'onto'" in out.diagnostics.message
+            )
+        elif d > d_s - 1e-4 and out_at is None and k > 100:  # out (converges from below)
+            out_at = k
+        q, prev = q + out.qdot * DT, out.qdot
+    assert inside > 100 and reported == inside
+    assert out_at is not None and out_at < 1100, out_at  # out within a second
+    assert out.status is ControlStatus.CONSTRAINED and not out.diagnostics.message
+    assert out.diagnostics.min_distance_m > d_s - 1e-4
+
+
 def test_a_forced_infeasible_case_stops_and_names_every_row_of_its_problem(robot) -> None:
     robot.update(robot.home_q)
     tip = robot.tip_position()

@@ -26,6 +26,9 @@ QP infeasible                   ``COMFORT_RELAXED``  the QP filter's own fallbac
                                 ``HOLD_INFEASIBLE``  cost within the rate limit; else stop,
                                                      naming the rows
 QP solver did not converge      ``HOLD_SOLVER``      stop (iterations are bounded)
+a capsule inside a fixture's     ``RECOVERING``       the QP filter's command, which moves it
+safety distance (a fixture                           out within the rate limit; the message
+added onto the arm)                                  names the pair
 step slower than ``budget_s``   unchanged            the (late but valid) command is used and
                                                      ``diagnostics.overrun`` set; after
                                                      ``max_consecutive_overruns`` in a row:

@@ -39,6 +39,12 @@ in order, and every command still within the rate limit:
    its bounded iterations, or its answer broke a row): the controlled stop of
    :mod:`vfix.control.controller`, naming the rows.
 
+Within a fixture's safety distance (a fixture added or moved onto the arm, or one that
+came nearer than the arm could stop within the rate limit): the dampers ask the capsule
+to move out, at most at the rate limit, and the cycle's status is ``RECOVERING`` with a
+message naming the pair (below :math:`d_s` by more than ``BREACH_TOLERANCE_M``; a
+fallback of the world, not of the solver, and reported like one).
+
 :meth:`QPFilter.build` returns the problem without solving and without changing the
 filter's state; :meth:`~vfix.control.Controller.step` builds, solves, and only then lets
 the families take their new state.
@@ -66,6 +72,9 @@ from vfix.robot import RobotModel
 
 _FEASIBILITY_TOL = 1e-6  # accepted constraint violation of a solver's answer
 _SOFT_RCM_WEIGHT = 1e4  # the soft-RCM fallback's weight, against a tracking weight ~1
+#: A capsule this far below the safety distance [m] makes the cycle ``RECOVERING``: the
+#: dampers converge to d_s from above, and a discrete step may undershoot it by microns.
+BREACH_TOLERANCE_M = 1e-4
 
 
 class QPFilter(Controller):
@@ -99,6 +108,7 @@ class QPFilter(Controller):
     ) -> None:
         super().__init__(robot, fixtures, trocar_in_base)
         self.params = p = params or QPFilterParams()
+        self._breach_below_m = p.safety_distance_m - BREACH_TOLERANCE_M
         names = robot.capsule_names
         caps = np.array(capsule_indices(names, p.capsules), dtype=np.int64)
         n, a = robot.nq, p.max_joint_accel_rad_s2
@@ -267,6 +277,13 @@ class QPFilter(Controller):
                 status, conflicting = ControlStatus.RCM_RELAXED, ("rcm_x", "rcm_y")
                 message = f"{message}: RCM softened, fixtures kept"
         qp.n_in, qp.n_soft = full, soft
+        if x is not None and self.damper.min_distance_m < self._breach_below_m:
+            capsule, fixture, d = self.damper.closest_pair()
+            status = ControlStatus.RECOVERING if not status.is_fallback else status
+            message = "; ".join(filter(None, (message, (
+                f"{capsule} {d * 1e3:.2f} mm from fixture {fixture!r}, inside its safety "
+                f"distance {self.params.safety_distance_m * 1e3:.2f} mm: moving it out"
+            ))))  # fmt: skip
         self._advance()  # the command is final either way: the families take their state
         if x is None:
             conflicting = self.row_labels + self.rcm.labels(2 if self._equalities else 0)

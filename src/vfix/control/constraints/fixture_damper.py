@@ -255,6 +255,12 @@ class FixtureDamper(ConstraintFamily):
         )
         return k
 
+    def closest_pair(self) -> tuple[str, str, float]:
+        """(capsule, fixture, distance [m]) of the closest pair of the last write."""
+        d = self._bound.distance
+        s, m = np.unravel_index(int(np.argmin(d)), d.shape)
+        return self._names[self._caps[s]], self._fixture_names[m], float(d[s, m])
+
     def labels(self, count: int) -> tuple[str, ...]:
         """``kind[capsule,fixture]`` of each row, kind one of :data:`KIND_NAMES`."""
         return tuple(
