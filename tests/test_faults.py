@@ -356,3 +356,19 @@ def test_a_qp_episode_is_bit_identical_across_processes(name) -> None:
     with multiprocessing.get_context("spawn").Pool(1) as pool:
         other = pool.apply(_log_digest, (name,))
     assert other == _log_digest(name)
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_a_fixture_around_the_trocar_is_refused_and_reported_when_added_live(robot, name):
+    trocar = robot.description.trocar_in_base
+    wall = box("wall", trocar - 0.02, trocar + 0.02)
+    with pytest.raises(InvalidInputError, match="'wall' contains the trocar"):
+        make_controller(name, robot, FixtureSet([wall]), trocar)
+    if name != "qp":
+        return
+    fixtures = FixtureSet()
+    qp = make_controller(name, robot, fixtures, trocar)
+    fixtures.add(wall)  # live: the loop may not raise, so it reports
+    out = qp.step(robot.home_q, np.zeros(3), 1e-3)
+    assert out.status is ControlStatus.RECOVERING
+    assert "'wall'" in out.diagnostics.message and "contains the trocar" in out.diagnostics.message

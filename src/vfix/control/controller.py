@@ -141,6 +141,12 @@ class Controller(ABC):
             )
         if not isinstance(fixtures, FixtureSet):
             raise InvalidInputError(f"fixtures must be a FixtureSet, got {type(fixtures).__name__}")
+        around = [f.name for f in fixtures if f.contains(trocar[None])[0]]
+        if around:
+            raise InvalidInputError(
+                f"fixture {around[0]!r} contains the trocar {trocar.tolist()} m: the instrument "
+                "could never leave it; mark it again, or lower its inflation or margin"
+            )
         self.robot = robot
         self.fixtures = fixtures
         self.trocar_in_base = trocar

@@ -278,12 +278,8 @@ class QPFilter(Controller):
                 message = f"{message}: RCM softened, fixtures kept"
         qp.n_in, qp.n_soft = full, soft
         if x is not None and self.damper.min_distance_m < self._breach_below_m:
-            capsule, fixture, d = self.damper.closest_pair()
             status = ControlStatus.RECOVERING if not status.is_fallback else status
-            message = "; ".join(filter(None, (message, (
-                f"{capsule} {d * 1e3:.2f} mm from fixture {fixture!r}, inside its safety "
-                f"distance {self.params.safety_distance_m * 1e3:.2f} mm: moving it out"
-            ))))  # fmt: skip
+            message = "; ".join(filter(None, (message, self._breach_message())))
         self._advance()  # the command is final either way: the families take their state
         if x is None:
             conflicting = self.row_labels + self.rcm.labels(2 if self._equalities else 0)
@@ -309,6 +305,19 @@ class QPFilter(Controller):
             message=message,
         )
         return ControlOutput(x, force, status, diagnostics)
+
+    def _breach_message(self) -> str:
+        capsule, fixture, d = self.damper.closest_pair()
+        text = (
+            f"{capsule} {d * 1e3:.2f} mm from fixture {fixture!r}, inside its safety "
+            f"distance {self.params.safety_distance_m * 1e3:.2f} mm: moving it out"
+        )
+        if (
+            fixture in self.fixtures
+            and self.fixtures[fixture].contains(self.trocar_in_base[None])[0]
+        ):
+            text += " (it cannot: the fixture contains the trocar; remove it or mark it again)"
+        return text
 
     def _advance(self) -> None:
         for family in self._inequalities:
