@@ -45,6 +45,7 @@ from vfix.control.registry import make_controller
 from vfix.distance import DistanceEngine
 from vfix.fixtures import AT_REST, Fixture, FixtureSet
 from vfix.robot import RobotModel, panda_lap_description
+from vfix.sim.scene_spec import robot_spec
 
 DT_S = 1e-3
 #: The pieces case's broad phase [m]: pairs farther than this get no row (the bench path's
@@ -206,7 +207,7 @@ def _summary(times_ns: np.ndarray, judge: _Judge, counts: dict | None = None) ->
 def mink_model(robot: RobotModel, fixtures: FixtureSet) -> mujoco.MjModel:
     """The URDF in MuJoCo with the description's capsules and the fixtures as meshes."""
     desc = robot.description
-    spec = mujoco.MjSpec.from_file(str(desc.urdf_path))  # fusestatic="false" in the URDF
+    spec = robot_spec(desc)
     for c in desc.capsules:
         spec.body(c.frame).add_geom(
             name=f"capsule_{c.name}",

@@ -271,11 +271,26 @@ def _add_environment(spec, config: SceneConfig) -> None:
     light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
 
 
-def build_spec(description: RobotDescription, config: SceneConfig) -> mujoco.MjSpec:
-    """The uncompiled scene: the URDF (``fusestatic="false"`` keeps the tool frames as
-    bodies), its capsules and servos, the environment, the organs and the fixtures.
+def robot_spec(description: RobotDescription) -> mujoco.MjSpec:
+    """The robot's URDF as an uncompiled MuJoCo model that keeps what vfix adds: the
+    fixed-joint tool frames stay bodies (``fusestatic``) and geoms without contacts stay
+    (``discardvisual``: MuJoCo's URDF import drops them by default, and a user's URDF
+    carries no ``<mujoco>`` tag that says otherwise).
     """
-    spec = mujoco.MjSpec.from_file(str(description.urdf_path))
+    try:
+        spec = mujoco.MjSpec.from_file(str(description.urdf_path))
+    except Exception as e:  # mujoco raises ValueError with the parser's message
+        raise SimulationError(f"MuJoCo could not read {description.urdf_path}: {e}") from e
+    spec.compiler.fusestatic = False
+    spec.compiler.discardvisual = False
+    return spec
+
+
+def build_spec(description: RobotDescription, config: SceneConfig) -> mujoco.MjSpec:
+    """The uncompiled scene: the URDF (:func:`robot_spec`), its capsules and servos, the
+    environment, the organs and the fixtures.
+    """
+    spec = robot_spec(description)
     spec.option.timestep = config.timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
