@@ -1,4 +1,6 @@
-"""Checks that a parameter object's numeric fields are finite real numbers (one message)."""
+"""Checks of numbers given by a caller: a parameter object's numeric fields, 3-vectors
+(one message each).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +8,7 @@ import math
 from collections.abc import Iterable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from vfix.errors import InvalidInputError, VfixError
 
@@ -33,3 +36,19 @@ def check_numbers(
         if not (is_real(value) and math.isfinite(value) and (value > 0 if strict else value >= 0)):
             sign = "> 0" if strict else ">= 0"
             raise error(f"{owner}.{name} must be a finite number {sign}, got {value!r}")
+
+
+def finite_vector(
+    value: object, what: str, unit: str = "m", *, error: type[VfixError] = InvalidInputError
+) -> NDArray[np.float64]:
+    """``value`` as a new float (3,) array, or ``error`` saying ``what`` must be 3 finite
+    numbers [``unit``].
+    """
+    try:
+        v = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        v = np.empty(0)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        units = f" [{unit}]" if unit else ""
+        raise error(f"{what} must be 3 finite numbers{units}, got {value!r}")
+    return v

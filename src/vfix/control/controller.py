@@ -54,6 +54,7 @@ import numpy as np
 from numba import njit
 
 from vfix._log import logger
+from vfix._numbers import finite_vector
 from vfix.control.constraints.braking import stop_command
 from vfix.control.control_output import ControlDiagnostics, ControlOutput, ControlStatus
 from vfix.errors import InvalidInputError
@@ -131,14 +132,7 @@ class Controller(ABC):
     def __init__(self, robot: RobotModel, fixtures: FixtureSet, trocar_in_base: np.ndarray) -> None:
         if not isinstance(robot, RobotModel):
             raise InvalidInputError(f"robot must be a RobotModel, got {type(robot).__name__}")
-        try:
-            trocar = np.asarray(trocar_in_base, dtype=float)
-        except (TypeError, ValueError):
-            trocar = np.full(1, np.nan)
-        if trocar.shape != (3,) or not np.all(np.isfinite(trocar)):
-            raise InvalidInputError(
-                f"trocar_in_base must be 3 finite numbers [m], got {trocar_in_base!r}"
-            )
+        trocar = finite_vector(trocar_in_base, "trocar_in_base")
         if not isinstance(fixtures, FixtureSet):
             raise InvalidInputError(f"fixtures must be a FixtureSet, got {type(fixtures).__name__}")
         around = [f.name for f in fixtures if f.contains(trocar[None])[0]]

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfix._numbers import finite_vector
 from vfix.errors import RobotModelError
 
 SHAFT_CAPSULE_NAME = "shaft"
@@ -31,11 +32,8 @@ class CapsuleSpec:
 
     def __post_init__(self) -> None:
         for label in ("p_from_in_frame", "p_to_in_frame"):
-            value = np.asarray(getattr(self, label), dtype=float)
-            if value.shape != (3,) or not np.all(np.isfinite(value)):
-                raise RobotModelError(
-                    f"capsule {self.name!r}: {label} must be 3 finite numbers [m], got {value!r}"
-                )
+            what = f"capsule {self.name!r}: {label}"
+            value = finite_vector(getattr(self, label), what, error=RobotModelError)
             value.setflags(write=False)
             object.__setattr__(self, label, value)
         if not (np.isfinite(self.radius) and self.radius > 0.0):

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vfix._numbers import check_numbers, is_real
+from vfix._numbers import check_numbers, finite_vector, is_real
 from vfix.errors import InvalidInputError
 
 MODES = ("position", "velocity")
@@ -27,14 +27,7 @@ class Goal:
     t_s: float
 
     def __post_init__(self) -> None:
-        try:
-            p = np.array(self.position_m, dtype=float)
-        except (TypeError, ValueError):
-            p = np.empty(0)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise InvalidInputError(
-                f"goal position_m must be 3 finite numbers [m], got {self.position_m!r}"
-            )
+        p = finite_vector(self.position_m, "goal position_m")
         if not (is_real(self.t_s) and np.isfinite(self.t_s) and self.t_s >= 0):
             raise InvalidInputError(f"goal t_s must be >= 0 [s], got {self.t_s!r}")
         p.setflags(write=False)

@@ -30,6 +30,7 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
+from vfix._numbers import finite_vector
 from vfix.errors import InvalidInputError
 from vfix.scenarios.operator_spec import Goal, OperatorParams
 
@@ -103,12 +104,7 @@ class Operator:
         if any(b < a for a, b in itertools.pairwise(times)):
             raise InvalidInputError(f"goal times must be non-decreasing [s], got {times}")
         self.params, self.goals = params, goals
-        try:
-            self.p0 = np.array(p_tip_start, dtype=float)
-        except (TypeError, ValueError):
-            self.p0 = np.empty(0)
-        if self.p0.shape != (3,) or not np.all(np.isfinite(self.p0)):
-            raise InvalidInputError(f"p_tip_start must be 3 finite numbers [m], got {self.p0!r}")
+        self.p0 = finite_vector(p_tip_start, "p_tip_start")
         # Set points in hand coordinates: the hand displacement that puts the tip at a goal.
         self._waypoints = np.array(
             [np.zeros(3)] + [(g.position_m - self.p0) / params.motion_scale for g in goals]

@@ -31,9 +31,10 @@ from typing import Any
 import numpy as np
 
 from vfix._log import logger
+from vfix._numbers import finite_vector
 from vfix.control.registry import CONTROLLER_NAMES
 from vfix.distance import DistanceEngine
-from vfix.errors import InvalidInputError, UnknownBackendError, UnknownFixtureError
+from vfix.errors import UnknownBackendError, UnknownFixtureError
 from vfix.fixtures import Fixture
 from vfix.robot import RobotModel
 from vfix.sim.episode import EpisodeRunner
@@ -229,13 +230,8 @@ class LiveSession:
         Raises:
             InvalidInputError: Not 3 finite numbers.
         """
-        try:
-            g = np.array(goal_m, dtype=float)
-        except (TypeError, ValueError) as e:
-            raise InvalidInputError(f"the handle position must be 3 numbers [m]: {e}") from e
-        if g.shape != (3,) or not np.all(np.isfinite(g)):
-            raise InvalidInputError(f"the handle position must be 3 finite numbers [m], got {g}")
-        self.hand.goal_m = g  # one assignment: the cycle reads either the old or the new
+        # One assignment: the cycle reads either the old goal or the new one.
+        self.hand.goal_m = finite_vector(goal_m, "the handle position")
 
     def set_paused(self, paused: bool) -> None:
         """Pause or resume the simulation."""
