@@ -46,7 +46,7 @@ def test_cull_distance_is_validated(pieces):
 def test_the_filter_with_a_broad_phase_commands_what_the_exact_one_does(pieces):
     # Along the bench path into the pieces: far pairs never made a row, so culling them
     # must not change a bit of the command.
-    from vfix.bench.controller_bench import tip_path
+    from vfix.bench.closed_loop import tip_path
     from vfix.control import QPFilter, QPFilterParams
     from vfix.robot import RobotModel, panda_lap_description
 

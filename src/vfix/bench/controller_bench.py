@@ -3,12 +3,13 @@ r"""Per-cycle cost of every controller on one scene, with mink as an external pe
 The scene: the shipped Panda with its laparoscopic instrument at ``home_q`` (trocar at
 ``description.trocar_in_base``, tip 0.18 m below it), 5 convex fixtures of 100 faces
 (:func:`bench_fixtures`), 4 around the instrument's workspace below the trocar and one
-beside the forearm. Every controller runs its own closed loop
-(:math:`q \leftarrow q + \dot q\,dt`, dt = 1 ms) along the same smooth tip path that
-runs into the fixtures, and each ``step`` is timed with ``perf_counter_ns`` with the
-garbage collector disabled, after a warm-up pass (JIT compilation, solver set-up); a
-third, untimed pass judges every step (minimum distance of every capsule by brute
-force, lateral RCM error from vfix's kinematics).
+beside the forearm. Every controller runs its own closed loop along the same smooth tip
+path that runs into the fixtures (:mod:`vfix.bench.closed_loop`), each ``step`` timed
+with ``perf_counter_ns`` with the garbage collector disabled, after a warm-up pass (JIT
+compilation, solver set-up). The timed steps run in :data:`ROUNDS` round-robin chunks
+over all the peers, so that a slow spell of the host falls on every one of them; a last,
+untimed pass judges every step (minimum distance of every capsule by brute force,
+lateral RCM error from vfix's kinematics).
 
 Timed: the whole-arm QP filter (8 capsules x 5 fixtures, RCM, limits) with daqp (the
 default), the same with every fixture breathing (moved each step,
@@ -28,29 +29,26 @@ Run ``python -m vfix.bench.controller_bench [--quick] [--json PATH]``.
 from __future__ import annotations
 
 import argparse
-import gc
 import json
-import time
-from collections.abc import Callable
 
 import mink
 import mujoco
 import numpy as np
 import qpsolvers
-from tqdm import tqdm
 
+from vfix.bench.closed_loop import DT_S, ClosedLoop, Judge, time_in_rounds
 from vfix.bench.piece_fixtures import bench_pieces
 from vfix.control.controller import ControlStatus
 from vfix.control.registry import make_controller
-from vfix.distance import DistanceEngine
 from vfix.fixtures import AT_REST, Fixture, FixtureSet
 from vfix.robot import RobotModel, panda_lap_description
 from vfix.sim.scene_spec import robot_spec
 
-DT_S = 1e-3
 #: The pieces case's broad phase [m]: pairs farther than this get no row (the bench path's
 #: tip moves at <= 0.15 m/s: a braking distance of 7.5 mm at the 1.5 m/s^2 budget).
 PIECES_BROAD_PHASE_M = 0.15
+#: The timed steps run in this many round-robin chunks (:mod:`vfix.bench.closed_loop`).
+ROUNDS = 8
 _FIXTURES = (  # name, centre [m], semi-axes [m]
     ("organ_a", (0.51, 0.00, 0.11), (0.030, 0.030, 0.030)),
     ("organ_b", (0.40, 0.06, 0.08), (0.030, 0.025, 0.030)),
@@ -75,82 +73,6 @@ def bench_fixtures(n_points: int = 52) -> FixtureSet:
     )
 
 
-def tip_path(t: float, p0: np.ndarray, period_s: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
-    """Tip goal [m] and its velocity [m/s] at time ``t`` [s]: a figure-eight dipping
-    down, starting at ``p0`` toward +x (into ``organ_a``).
-    """
-    w = 2 * np.pi / period_s
-    a = np.array([0.04, 0.035, 0.03])
-    p = p0 + a * np.array([np.sin(w * t), np.sin(2 * w * t) / 2, -(1 - np.cos(w * t)) / 2])
-    v = a * w * np.array([np.cos(w * t), np.cos(2 * w * t), -np.sin(w * t) / 2])
-    return p, v
-
-
-class _Judge:
-    """Independent of every controller: exhaustive distances of all capsules (the
-    ``"brute"`` backend) and the RCM error from vfix's kinematics, after each step.
-    """
-
-    def __init__(self, robot: RobotModel, fixtures: FixtureSet) -> None:
-        self.robot, self.engine = robot, DistanceEngine(fixtures, backend="brute")
-        self.trocar = robot.description.trocar_in_base
-        self.reset()
-
-    def reset(self) -> None:
-        self.min_distance_m, self.max_rcm_error_m = np.inf, 0.0
-
-    def __call__(self) -> None:  # at the configuration of the last robot.update
-        res = self.engine.query(self.robot.capsule_segments(), self.robot.capsule_radii)
-        r = self.robot.rcm(self.trocar)[0]
-        self.min_distance_m = min(self.min_distance_m, float(res.distance.min()))
-        self.max_rcm_error_m = max(self.max_rcm_error_m, float(np.hypot(r[0], r[1])))
-
-
-def _loop(
-    step: Callable[[np.ndarray, np.ndarray], np.ndarray],
-    robot: RobotModel,
-    n_steps: int,
-    label: str,
-    judge: _Judge | None = None,
-) -> np.ndarray:
-    """Closed loop along :func:`tip_path` from ``home_q``; per-step times [ns] of
-    ``step`` only, gc off. With a ``judge`` the pass is for judging, not for timing: its
-    queries between the steps would evict the controller's data from the caches.
-    """
-    q, times = robot.home_q.copy(), np.zeros(n_steps, dtype=np.int64)
-    robot.update(q)
-    p0 = robot.tip_position()
-    was_enabled, _ = gc.isenabled(), gc.collect()
-    gc.disable()
-    try:
-        for k in tqdm(range(n_steps), desc=label, leave=False):
-            goal, v_goal = tip_path(k * DT_S, p0)
-            robot.update(q)
-            v_des = v_goal + 20.0 * (goal - robot.tip_position())  # correct drift
-            t0 = time.perf_counter_ns()
-            qdot = step(q, v_des)
-            times[k] = time.perf_counter_ns() - t0
-            q = q + qdot * DT_S
-            if judge is not None:
-                robot.update(q)
-                judge()
-    finally:
-        if was_enabled:
-            gc.enable()
-    return times
-
-
-def _passes(step, reset, robot, n_steps, n_warm, label, judge) -> np.ndarray:
-    """Warm-up, timed pass, judged pass (the loop is deterministic: same trajectory)."""
-    _loop(step, robot, n_warm, f"{label} warm-up")
-    reset()
-    times = _loop(step, robot, n_steps, label)
-    reset()
-    judge.reset()
-    _loop(step, robot, n_steps, f"{label} judged", judge)
-    return times
-
-
 def breathing_motions(fixtures: FixtureSet, n_steps: int) -> list[list]:
     """Per step, a (name, FixtureMotion) list moving every fixture as if breathing: 10 mm
     along z at 0.25 Hz on Lujan's profile, rocking 3 degrees about x through its centroid.
@@ -165,15 +87,16 @@ def breathing_motions(fixtures: FixtureSet, n_steps: int) -> list[list]:
     return [[(name, m.motion_at(k * DT_S)) for name, m in models] for k in range(n_steps)]
 
 
-def _time_controller(
-    name, robot, fixtures, n_steps, n_warm, judge, moving=False, **overrides
-) -> dict:
+def _controller_case(label, name, robot, fixtures, judge, n_steps, moving=False, **overrides):
+    """A :class:`ClosedLoop` of controller ``name`` on ``fixtures``, counting its
+    constrained and fallback steps.
+    """
     trocar = robot.description.trocar_in_base
     controller = make_controller(name, robot, fixtures, trocar, **overrides)
     counts = {"constrained_steps": 0, "fallback_steps": 0}
     # Moving fixtures: each step first moves them (FixtureSet.set_motion, timed too: a
     # loop that moves organs pays it), then the controller re-places its geometry.
-    motions = breathing_motions(fixtures, max(n_steps, n_warm)) if moving else None
+    motions = breathing_motions(fixtures, n_steps) if moving else None
     cycle = [0]
 
     def step(q, v):
@@ -193,14 +116,13 @@ def _time_controller(
         for f in fixtures if motions is not None else ():  # every pass starts at rest
             fixtures.set_motion(f.name, AT_REST)
 
-    times = _passes(step, reset, robot, n_steps, n_warm, name, judge)
-    return _summary(times, judge, counts)
+    return ClosedLoop(label, robot, step, reset, judge, counts)
 
 
-def _summary(times_ns: np.ndarray, judge: _Judge, counts: dict | None = None) -> dict:
+def _summary(times_ns: np.ndarray, loop: ClosedLoop) -> dict:
     us = times_ns / 1e3
-    out = {"median_us": np.median(us), "p99_us": np.percentile(us, 99), **(counts or {})}
-    out.update(min_distance_m=judge.min_distance_m, max_rcm_error_m=judge.max_rcm_error_m)
+    out = {"median_us": np.median(us), "p99_us": np.percentile(us, 99), **loop.counts}
+    out.update(min_distance_m=loop.min_distance_m, max_rcm_error_m=loop.max_rcm_error_m)
     return {k: float(v) if np.isfinite(v) else None for k, v in out.items()}  # strict JSON
 
 
@@ -226,7 +148,7 @@ def mink_model(robot: RobotModel, fixtures: FixtureSet) -> mujoco.MjModel:
     return spec.compile()
 
 
-def _time_mink(robot, fixtures, n_steps, n_warm, judge, solver: str) -> dict:
+def _mink_case(label, robot, fixtures, judge, solver: str) -> ClosedLoop:
     model = mink_model(robot, fixtures)
     configuration = mink.Configuration(model)
     tip = robot.description.tip_frame  # a body: fusestatic="false" keeps tool frames
@@ -248,8 +170,7 @@ def _time_mink(robot, fixtures, n_steps, n_warm, judge, solver: str) -> dict:
         task.set_target(mink.SE3.from_matrix(target))
         return mink.solve_ik(configuration, [task], DT_S, solver, damping=1e-6, limits=limits)
 
-    times = _passes(step, lambda: None, robot, n_steps, n_warm, f"mink ({solver})", judge)
-    return _summary(times, judge)
+    return ClosedLoop(label, robot, step, lambda: None, judge)
 
 
 def run_controller_bench(
@@ -275,37 +196,40 @@ def run_controller_bench(
     robot = RobotModel(panda_lap_description())
     fixtures = bench_fixtures()
     n_steps, n_warm, n_probe = (800, 50, 150) if quick else (4000, 100, 400)
-    details: dict[str, dict] = {}
-    judge = _Judge(robot, fixtures)
-
-    def run(name: str, n: int = n_steps, **overrides) -> dict:
-        return _time_controller(name, robot, fixtures, n, n_warm, judge, **overrides)
-
-    details["qp (daqp)"] = run("qp")
-    details["qp (moving fixtures)"] = run("qp", moving=True)
-    # Non-convex organs: 31 convex pieces (vfix.bench.piece_fixtures), its own judge.
+    judge = Judge(robot, fixtures)
+    # Moving fixtures on their own set (the others stay at rest whatever the order).
+    moving = bench_fixtures()
+    # Non-convex organs: 31 convex pieces (vfix.bench.piece_fixtures), their own judge.
     pieces = bench_pieces(fixtures)
-    pieces_judge = _Judge(robot, pieces)
-    details[f"qp ({len(pieces)} pieces)"] = _time_controller(
-        "qp", robot, pieces, n_steps, n_warm, pieces_judge
-    )
-    details[f"qp ({len(pieces)} pieces, broad phase)"] = _time_controller(
-        "qp", robot, pieces, n_steps, n_warm, pieces_judge, broad_phase_m=PIECES_BROAD_PHASE_M
-    )
-    details["qp (proxsuite)"] = run("qp", solver="proxsuite")
+    pieces_judge = Judge(robot, pieces)
+
+    def case(label, name, on=fixtures, by=judge, **overrides) -> ClosedLoop:
+        return _controller_case(label, name, robot, on, by, n_steps, **overrides)
+
     others = [s for s in qpsolvers.available_solvers if s not in ("daqp", "proxqp")]
-    probes = {s: run("qp", n_probe, solver=s)["median_us"] for s in others}
+    probes = {}
+    for s in others:  # a short probe picks the fastest other backend, timed on its own
+        times = time_in_rounds([case(s, "qp", solver=s)], n_probe, n_warm, 1, judged=False)
+        probes[s] = float(np.median(times[0])) / 1e3
     fastest = min(probes, key=probes.get)
-    details[f"qp ({fastest}, qpsolvers)"] = run("qp", solver=fastest)
-    details["apf"] = run("apf")
-    details["apf-guided"] = run("apf-guided")
-    # placo's min-distance diagnostic is a second coal pass over every pair: timed apart.
-    details["placo"] = run("placo", compute_min_distance=False)
-    details["placo (+diagnostics)"] = run("placo")
     mink_solver = "daqp" if "daqp" in qpsolvers.available_solvers else fastest
-    details[f"mink ({mink_solver})"] = _time_mink(
-        robot, fixtures, n_steps, n_warm, judge, mink_solver
-    )
+    loops = [
+        case("qp (daqp)", "qp"),
+        case("qp (moving fixtures)", "qp", moving, Judge(robot, moving), moving=True),
+        case(f"qp ({len(pieces)} pieces)", "qp", pieces, pieces_judge),
+        case(f"qp ({len(pieces)} pieces, broad phase)", "qp", pieces, pieces_judge,
+             broad_phase_m=PIECES_BROAD_PHASE_M),
+        case("qp (proxsuite)", "qp", solver="proxsuite"),
+        case(f"qp ({fastest}, qpsolvers)", "qp", solver=fastest),
+        case("apf", "apf"),
+        case("apf-guided", "apf-guided"),
+        # placo's min-distance diagnostic is a second coal pass over every pair: apart.
+        case("placo", "placo", compute_min_distance=False),
+        case("placo (+diagnostics)", "placo"),
+        _mink_case(f"mink ({mink_solver})", robot, fixtures, judge, mink_solver),
+    ]  # fmt: skip
+    times = time_in_rounds(loops, n_steps, n_warm, ROUNDS)
+    details = {loop.label: _summary(t, loop) for loop, t in zip(loops, times, strict=True)}
 
     stats = ("median", "p99")
     runs = {

@@ -37,7 +37,7 @@ def profile_qp_step(robot: RobotModel, fixtures, n_steps: int, n_warm: int) -> d
     bench loop (after ``n_warm`` untimed ones), with the derived ``rest_of_assembly`` and
     ``base_class``.
     """
-    from vfix.bench.controller_bench import DT_S, tip_path
+    from vfix.bench.closed_loop import DT_S, tip_path
 
     qp = make_controller("qp", robot, fixtures, robot.description.trocar_in_base)
     damper = qp.damper
