@@ -99,8 +99,8 @@ def chain_update(q, chain, frames, oMi, H, J_world):  # pragma: no cover  (compi
 
 
 class ChainKinematics:
-    """The constants of a Pinocchio model's chain and frames, and buffers for
-    :func:`chain_update`; build with :meth:`from_model`.
+    """The constants of a Pinocchio model's chain and frames, and the joint placements'
+    buffer, as :func:`chain_update` takes them; build with :meth:`from_model`.
     """
 
     def __init__(self, chain: tuple, frames: tuple) -> None:
@@ -133,7 +133,3 @@ class ChainKinematics:
         frame_joint = np.array([model.frames[f].parentJoint for f in frame_ids], dtype=np.int64)
         frame_placement = np.array([model.frames[f].placement.homogeneous for f in frame_ids])
         return cls((parent, placement, prismatic, axis, idx_v), (frame_joint, frame_placement))
-
-    def update(self, q: np.ndarray, H: np.ndarray, J_world: np.ndarray) -> None:
-        """Frame placements into ``H`` and Jacobians into ``J_world`` at ``q``."""
-        chain_update(q, self.chain, self.frames, self.oMi, H, J_world)

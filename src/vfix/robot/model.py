@@ -14,10 +14,11 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from vfix.errors import InvalidInputError, RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
-from vfix.robot.chain_kinematics import ChainKinematics
+from vfix.robot.chain_kinematics import ChainKinematics, chain_update
 from vfix.robot.description import RobotDescription
 from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, tip_rows, warm_up
 from vfix.robot.rcm import rcm_kernel
@@ -81,7 +82,12 @@ class RobotModel:
         self._J_world = np.zeros((6, self.nq))
         self._segments = np.zeros((s, 2, 3))
         self._J_tip_v, self._roll_row = np.zeros((3, self.nq)), np.zeros(self.nq)
-        self._chain = ChainKinematics.from_model(self.model, self._frames)
+        chain = ChainKinematics.from_model(self.model, self._frames)
+        self._kinematics = (  # _update's arguments, bound once
+            (chain.chain, chain.frames, chain.oMi, self._H, self._J_world),
+            (self._capsule_slot, self._p_from, self._p_to, self._segments),
+            (self._tip_slot, self._instrument_support[0], self._J_tip_v, self._roll_row),
+        )
         warm_up()
         self.update(np.zeros(self.nq))  # compiles (or loads) the chain kernel now
         home = description.home_q
@@ -142,12 +148,7 @@ class RobotModel:
 
     def update(self, q: np.ndarray) -> None:
         """Compute placements and Jacobians of every frame vfix uses at ``q`` [rad]."""
-        self._chain.update(q, self._H, self._J_world)  # Pinocchio's model, compiled
-        capsule_axes(self._H, self._capsule_slot, self._p_from, self._p_to, self._segments)
-        tip_rows(
-            self._H[self._tip_slot], self._J_world, self._instrument_support[0],
-            self._J_tip_v, self._roll_row,
-        )  # fmt: skip
+        _update(q, *self._kinematics)  # Pinocchio's model, compiled
 
     # --- queries on the last update -------------------------------------------------
     def tip_position(self) -> np.ndarray:
@@ -248,3 +249,14 @@ class RobotModel:
         out = seg.copy()
         out[0] += min(max(u, 0.0), 1.0) * axis  # scalar clamp: np.clip costs ~5 µs
         return out
+
+
+@njit(cache=True)
+def _update(q, chain, capsules, tip):  # pragma: no cover  (compiled)
+    """Frame placements, WORLD Jacobians, capsule axes and the tip's rows at ``q`` in one
+    call (three calls and their Python cost ~3 µs a cycle).
+    """
+    chain_update(q, *chain)
+    capsule_axes(chain[3], *capsules)
+    tip_slot, support, linear, roll = tip
+    tip_rows(chain[3][tip_slot], chain[4], support, linear, roll)
