@@ -52,6 +52,7 @@ the families take their new state.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -63,7 +64,7 @@ from vfix.control.constraints.reach import rcm_corrected
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.haptic_proxy import HapticProxy
 from vfix.control.qp_backends import NO_BOUND, SolveOutcome, StackedQP, make_backend
-from vfix.control.qp_kernels import COST_WEIGHTS, assemble_cost, clip_to_box, max_violation
+from vfix.control.qp_kernels import COST_WEIGHTS, assemble_cost, check_and_clip
 from vfix.control.qp_params import QPFilterParams
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError
@@ -149,6 +150,17 @@ class QPFilter(Controller):
             np.zeros((n, n)), np.zeros(n), np.zeros((n_eq + n_in, n)),
             np.full(n + n_eq + n_in, -NO_BOUND), np.full(n + n_eq + n_in, NO_BOUND), n_eq, 0,
         )  # fmt: skip
+        # Every family but the last (the damper) fills its capacity, so each one's slice of
+        # the stacked problem is fixed: views taken once (slicing them per cycle cost ~2 µs).
+        qp, row, slices = self._qp, 0, []
+        for family in (*self._equalities, *self._inequalities):
+            end = row + family.capacity
+            rows = slice(n + row, n + end)
+            slices.append((family, qp.M[row:end], qp.lo[rows], qp.hi[rows]))
+            row = end
+        self._equality_slices = slices[: len(self._equalities)]
+        self._inequality_slices = slices[len(self._equalities) :]
+        self._rcm_targets, self._box_lo, self._box_hi = qp.lo[n : n + n_eq], qp.lo[:n], qp.hi[:n]
         self.backend = make_backend(solver, n, n_eq, n_in, p.solver_eps_abs)
         self.solver = solver
         self._weights = np.array([getattr(p, name) for name in COST_WEIGHTS], dtype=float)
@@ -222,25 +234,19 @@ class QPFilter(Controller):
             (v_des, roll_rate, cycle.r2, q, self._home, self.qdot_prev, dt),
             self._weights, qp.H, qp.g,
         )  # fmt: skip
-        n, row = q.size, 0
-        for family in self._equalities:
-            end = row + family.capacity
-            family.write(cycle, qp.M[row:end], qp.lo[n + row : n + end], qp.hi[n + row : n + end])
-            row = end
+        for family, rows, lower, upper in self._equality_slices:
+            family.write(cycle, rows, lower, upper)
         if qp.n_eq:
-            rcm_corrected(cycle.J_r2, qp.lo[n : n + qp.n_eq], self.qdot_prev, cycle.qdot_base)
+            rcm_corrected(cycle.J_r2, self._rcm_targets, self.qdot_prev, cycle.qdot_base)
         else:
             cycle.qdot_base[:] = self.qdot_prev
-        for i, family in enumerate(self._inequalities):
-            end = row + family.capacity
-            k = family.write(
-                cycle, qp.M[row:end], qp.lo[n + row : n + end], qp.hi[n + row : n + end]
-            )
-            self._counts[i] = k
-            row += k
-        qp.n_in = row - qp.n_eq
+        n_in = 0
+        for i, (family, rows, lower, upper) in enumerate(self._inequality_slices):
+            self._counts[i] = k = family.write(cycle, rows, lower, upper)
+            n_in += k
+        qp.n_in = n_in
         qp.n_soft = self._counts[-1] - self.damper.safety_rows  # the comfort rows, last
-        self.box.write(q, self.qdot_prev, dt, qp.lo[:n], qp.hi[:n])
+        self.box.write(q, self.qdot_prev, dt, self._box_lo, self._box_hi)
         return qp
 
     # --- solve --------------------------------------------------------------------------
@@ -248,14 +254,14 @@ class QPFilter(Controller):
         x, outcome = self.backend.solve(qp)
         if x is None:
             return None, outcome, f"QP {outcome.value} ({self.backend.name})"
-        violation = max_violation(x, qp.M, qp.lo, qp.hi, qp.n_hard)
+        violation = check_and_clip(x, qp.M, qp.lo, qp.hi, qp.n_hard, _FEASIBILITY_TOL)
         if violation > _FEASIBILITY_TOL:
             return (
                 None,
                 SolveOutcome.NOT_CONVERGED,
                 (f"QP answer of {self.backend.name} breaks a constraint by {violation:.2e}"),
             )
-        return clip_to_box(x, qp.lo, qp.hi), outcome, ""
+        return x, outcome, ""
 
     def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
         qp = self._assemble(q, v_des, dt, roll_rate)
@@ -296,10 +302,11 @@ class QPFilter(Controller):
             J, tau = self.robot.tip_linear_jacobian, self.params.tip_filter_time_s
             v_ref = (dt * v_des + tau * (J @ self.qdot_prev)) / (dt + tau)
             force = self.haptic.force(J @ x, v_ref, dt)
+        r2 = self._cycle.r2
         diagnostics = ControlDiagnostics(
             active_constraints=n_rows,
             min_distance_m=self.damper.min_distance_m,
-            rcm_error_m=float(np.hypot(*self._cycle.r2)),
+            rcm_error_m=math.hypot(r2[0], r2[1]),
             step_time_us=(time.perf_counter_ns() - t0) / 1e3,
             conflicting_rows=conflicting,
             message=message,

@@ -73,9 +73,11 @@ def assemble_cost(jacobians, targets, weights, H, g):  # pragma: no cover  (comp
 
 
 @njit(cache=True)
-def max_violation(x, M, lo, hi, n_rows):  # pragma: no cover  (compiled)
+def check_and_clip(x, M, lo, hi, n_rows, tolerance):  # pragma: no cover  (compiled)
     r"""Largest violation of the stacked constraints :math:`lo \le [I; M] x \le hi`
-    over the box and the first ``n_rows`` rows of M (inf if x is not finite).
+    over the box and the first ``n_rows`` rows of M (inf if x is not finite); within
+    ``tolerance``, ``x`` is then clipped into the box in place (a solver's tolerance must
+    not leak past the rate limit).
     """
     n = x.size
     worst = 0.0
@@ -88,17 +90,10 @@ def max_violation(x, M, lo, hi, n_rows):  # pragma: no cover  (compiled)
         for j in range(n):
             c += M[i, j] * x[j]
         worst = max(worst, c - hi[n + i], lo[n + i] - c)
+    if worst <= tolerance:
+        for j in range(n):
+            x[j] = min(max(x[j], lo[j]), hi[j])
     return worst
-
-
-@njit(cache=True)
-def clip_to_box(x, lo, hi):  # pragma: no cover  (compiled)
-    """Clip ``x`` into the box ``lo[:n] <= x <= hi[:n]`` in place (a solver's tolerance
-    must not leak past the rate limit).
-    """
-    for j in range(x.size):
-        x[j] = min(max(x[j], lo[j]), hi[j])
-    return x
 
 
 def warm_up() -> None:
@@ -109,5 +104,4 @@ def warm_up() -> None:
         (np.zeros((3, n)), e, np.zeros((2, n))), (np.zeros(3), 0.0, np.zeros(2), e, e, e, 1e-3),
         np.ones(len(COST_WEIGHTS)), np.zeros((n, n)), np.zeros(n),
     )  # fmt: skip
-    max_violation(e, np.zeros((1, n)), np.zeros(n + 1), np.zeros(n + 1), 1)
-    clip_to_box(e, e, e)
+    check_and_clip(e, np.zeros((1, n)), np.zeros(n + 1), np.zeros(n + 1), 1, 1e-6)

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from vfix.control.constraints.braking import braked_upper, braking_speed
-from vfix.control.constraints.reach import null_space_reach
+from vfix.control.constraints.reach import null_space_reach, rcm_null_projector
 from vfix.robot.point_rows import normal_velocity_rows, point_velocity
 
 KIND_CLOSEST = 0  # the pair's closest points this cycle
@@ -65,7 +65,8 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         settings: (d_i, d_s, xi, plane lifetime [s], alpha_max, beta a, max_rows,
             the rate limit a [rad/s^2], the onset time tau_o [s]).
         kinematics: (J_world (6,n), capsule support (L,n), owner link of each capsule (S,),
-            the RCM rows' null-space projector (n,n)).
+            the lateral RCM rows J_r2 (2,n), the buffer of their null-space projector (n,n),
+            written).
         twists: (M, 9) each fixture's (v [m/s], omega [rad/s], t [m]) in the base frame
             (:class:`~vfix.fixtures.FixtureMotion`; zeros: at rest).
         qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
@@ -88,7 +89,8 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     memory_cycles = int(np.ceil(settings[3] / dt))
     max_rows, accel = int(settings[6]), settings[7]
     onset_pole = settings[8] / (settings[8] + dt)
-    J_world, support, owner_of, rcm_null = kinematics
+    J_world, support, owner_of, J_r2, rcm_null = kinematics
+    rcm_null_projector(J_r2, rcm_null)
     rows, lower, upper, out_s, out_m, out_kind = out
     cap = rows.shape[0]
     S, M = distance.shape

@@ -118,7 +118,6 @@ import numpy as np
 
 from vfix.control.constraints.base import ConstraintFamily, Cycle
 from vfix.control.constraints.damper_rows import KIND_NAMES, fixture_damper_rows
-from vfix.control.constraints.reach import rcm_null_projector
 
 
 class PairMemory:
@@ -182,6 +181,8 @@ class FixtureDamper(ConstraintFamily):
         self._motion_version = -1
         self.capacity = 3 * int(max_rows)  # each closest-point row may add two comfort rows
         self._caps = np.asarray(capsule_indices, dtype=np.int64)
+        # Not every capsule, or not in the robot's order: gathered each cycle.
+        self._subset = not np.array_equal(self._caps, np.arange(len(capsule_names)))
         self._names = capsule_names
         self._radii = np.asarray(radii, dtype=float)
         self._settings = np.array(
@@ -200,7 +201,7 @@ class FixtureDamper(ConstraintFamily):
         self.min_distance_m = np.inf
         self.safety_rows = 0  # the first rows of the last write: closest points
 
-    def _bind(self, res, robot) -> None:
+    def _bind(self, res, robot, J_r2) -> None:
         """The kernel's argument tuples over the engine's result buffers and the robot's,
         taken once per result object (the engine reuses its buffers until the fixture
         set changes): building them each cycle cost ~4 µs.
@@ -212,7 +213,9 @@ class FixtureDamper(ConstraintFamily):
             self._rcm_null = np.eye(robot.nq)
         self._pairs = (res.distance, res.point_on_segment, res.normal, res.point_on_fixture)
         self._features = (res.feature_type, res.feature_index)
-        self._kinematics = (robot.J_world, robot.capsule_support, self._caps, self._rcm_null)
+        self._kinematics = (
+            robot.J_world, robot.capsule_support, self._caps, J_r2, self._rcm_null,
+        )  # fmt: skip
         self._twists = np.zeros((len(self._fixture_names), 9))
         self._motion_version = -1
 
@@ -233,13 +236,14 @@ class FixtureDamper(ConstraintFamily):
         if len(self.fixtures) == 0:
             return 0
         robot = cycle.robot
-        segments = robot.capsule_segments()[self._caps]
+        segments = robot.capsule_segments()
+        if self._subset:
+            segments = segments[self._caps]
         res = self.engine.query(segments, self._radii)
         if res is not self._bound:
-            self._bind(res, robot)
+            self._bind(res, robot, cycle.J_r2)
         if self.fixture_velocity and self.fixtures.motion_version != self._motion_version:
             self._read_twists()
-        rcm_null_projector(cycle.J_r2, self._rcm_null)
         k, self.safety_rows, self.min_distance_m = fixture_damper_rows(
             self._pairs,
             self._features,
