@@ -125,23 +125,26 @@ class DaqpBackend(QPBackend):
 
     def __init__(self, n: int, n_eq: int, max_rows: int) -> None:
         self._sense = np.zeros(n + n_eq + max_rows, dtype=c_int)
-        self._layout: tuple[int, int, int] | None = None
+        self._layout: tuple[int, ...] = ()
+        self._views: tuple[np.ndarray, ...] = ()
 
     def solve(self, qp: StackedQP) -> tuple[np.ndarray | None, SolveOutcome]:
-        """Solve with daqp in place (sense flags rewritten only when the row layout
-        changes); daqp's flag -1 is INFEASIBLE, any other failure NOT_CONVERGED.
+        """Solve with daqp in place (sense flags and views rewritten only when the row
+        layout changes); daqp's flag -1 is INFEASIBLE, any other failure NOT_CONVERGED.
         """
         n, m = qp.n, qp.n_eq + qp.n_in
-        sense = self._sense[: n + m]
-        if self._layout != (qp.n_eq, qp.n_hard, m):  # rewritten only when rows change
-            self._layout = (qp.n_eq, qp.n_hard, m)
+        layout = (qp.n_eq, qp.n_hard, m, id(qp.M), id(qp.lo), id(qp.hi))
+        # The views keep the buffers alive, so an id seen here is still theirs.
+        if self._layout != layout:  # other row counts, or another problem's buffers
+            self._layout = layout
+            sense = self._sense[: n + m]
             sense[:] = 0
             sense[n : n + qp.n_eq] = _EQUALITY
             sense[n + qp.n_hard : n + m] = _SOFT
+            self._views = (qp.M[:m], qp.hi[: n + m], qp.lo[: n + m], sense)
         x, _, flag, _ = daqp.solve(
-            qp.H, qp.g, qp.M[:m], qp.hi[: n + m], qp.lo[: n + m], sense,
-            iter_limit=DAQP_ITER_LIMIT, rho_soft=DAQP_RHO_SOFT,
-        )  # fmt: skip
+            qp.H, qp.g, *self._views, iter_limit=DAQP_ITER_LIMIT, rho_soft=DAQP_RHO_SOFT
+        )
         if flag > 0:
             return x, SolveOutcome.SOLVED
         if flag == -1:
