@@ -232,6 +232,20 @@ def test_bad_input_holds_and_bad_construction_raises(robot, below_tip) -> None:
         )
 
 
+@pytest.mark.parametrize(
+    ("capsules", "shaft_held"), [(("shaft", "link7"), True), (("link1", "link2"), False)]
+)
+def test_a_subset_of_capsules_constrains_exactly_those(robot, below_tip, capsules, shaft_held):
+    # Out of the robot's order on purpose: each row must belong to the capsule it names.
+    params = QPFilterParams(capsules=capsules)
+    q, _, _ = _tip_descends_into(robot, below_tip, 900, params=params)
+    robot.update(q)
+    shaft = robot.capsule_names.index("shaft")
+    judge = DistanceEngine(below_tip, backend="brute")
+    d = judge.query(robot.capsule_segments()[[shaft]], robot.capsule_radii[[shaft]]).distance
+    assert (float(d.min()) > 0.5e-3) is shaft_held
+
+
 def test_band_mode_keeps_the_rcm_inside_its_band(robot, below_tip) -> None:
     params = QPFilterParams(rcm_mode="band", rcm_band_m=0.5e-3)
     _, worst_rcm, d = _tip_descends_into(robot, below_tip, 800, params=params)
