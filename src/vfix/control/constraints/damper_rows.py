@@ -94,18 +94,6 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     rows, lower, upper, out_s, out_m, out_kind = out
     cap = rows.shape[0]
     S, M = distance.shape
-    cand_d = np.empty(3 * S * M)
-    cand_s = np.empty(3 * S * M, np.int64)
-    cand_m = np.empty(3 * S * M, np.int64)
-    cand_kind = np.empty(3 * S * M, np.int64)
-    cand_p = np.empty((3 * S * M, 3))
-    cand_n = np.empty((3 * S * M, 3))
-    cand_age = np.zeros(3 * S * M)
-    cand_rho = np.zeros(3 * S * M)
-    cand_pair = np.full(3 * S * M, -1, np.int64)  # closest-point rows: their pair_rows row
-    n_cand = 0
-    d_min = np.inf
-    # Every pair's closest-point row, to know how fast the last command approaches it.
     n = qdot_prev.size
     # Pairs the engine's broad phase culled (farther than its cull distance) get no row:
     # their rows are not even computed.
@@ -116,31 +104,44 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             if ftype[s, m] != _CULLED:
                 live[n_live] = s * M + m
                 n_live += 1
+    # At most three candidates a live pair (closest points, sliding speed, plane); each
+    # field is written before it is read, for the candidate kinds that read it.
+    cand_d = np.empty(3 * n_live)
+    cand_s = np.empty(3 * n_live, np.int64)
+    cand_m = np.empty(3 * n_live, np.int64)
+    cand_kind = np.empty(3 * n_live, np.int64)
+    cand_p = np.empty((3 * n_live, 3))
+    cand_n = np.empty((3 * n_live, 3))
+    cand_age = np.empty(3 * n_live)  # planes
+    cand_rho = np.empty(3 * n_live)  # sliding speeds
+    cand_pair = np.empty(3 * n_live, np.int64)  # closest points: their live pair
+    cand_w = np.empty(3 * n_live)  # the fixture's own speed along each candidate's row
+    n_cand = 0
+    d_min = np.inf
+    # Every live pair's closest-point row, to know how fast the last command approaches it.
     pair_p, pair_n = np.empty((n_live, 3)), np.empty((n_live, 3))
     pair_owner = np.empty(n_live, np.int64)
     for j in range(n_live):
         s, m = live[j] // M, live[j] % M
         pair_p[j], pair_n[j] = p_seg[s, m], normal[s, m]
         pair_owner[j] = owner_of[s]
-    live_rows = normal_velocity_rows(
+    pair_rows = normal_velocity_rows(
         J_world, support, pair_owner, pair_p, pair_n, np.empty((n_live, n))
     )
-    pair_rows = np.empty((S * M, n))
-    for j in range(n_live):
-        pair_rows[live[j]] = live_rows[j]
-    pair_rate, pair_reach = np.empty(S * M), np.empty(S * M)
-    cand_w = np.zeros(3 * S * M)  # the fixture's own speed along each candidate's row
+    pair_rate, pair_reach = np.empty(n_live), np.empty(n_live)
+    lp = -1  # the live pair's index, in the same (s, m) order as ``live``
     for s in range(S):
         for m in range(M):
             d = distance[s, m]
             d_min = min(d_min, d)
             if ftype[s, m] == _CULLED:  # no row, no memory: tracked afresh when it is back
+                # Without a feature or a plane's cycles, the planes are never read again
+                # (a pair's plane is kept only when its known feature switches).
                 n_cycles[s, m], n_feat[s, m] = 0, -1
-                n_kept[s, m] = kept[s, m]
-                n_plane[s, m] = plane[s, m]
                 continue
+            lp += 1
             feature = ftype[s, m] * 1_000_000 + fidx[s, m]
-            row = pair_rows[s * M + m]
+            row = pair_rows[lp]
             # Rates relative to the fixture: its witness point moves at w along n.
             w = _fixture_speed(twists[m], p_fix[s, m], normal[s, m])
             rate, grow = -w, 0.0
@@ -148,7 +149,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
                 rate += row[j] * qdot_prev[j]
                 grow += abs(row[j])
             reach = null_space_reach(row, rcm_null, beta_a)
-            pair_rate[s * M + m], pair_reach[s * M + m] = rate, reach
+            pair_rate[lp], pair_reach[lp] = rate, reach
             decel = max(min(alpha_max, PROFILE_SHARE * reach), 1e-9)
             # Two cycles at the full rate limit: how fast the pair may approach by then.
             soon = rate + 2.0 * accel * dt * grow
@@ -171,7 +172,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             if active:
                 cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = d, s, m
                 cand_kind[n_cand] = KIND_CLOSEST
-                cand_pair[n_cand] = s * M + m
+                cand_pair[n_cand] = lp
                 cand_w[n_cand] = w
                 n_cand += 1
             if active and (ftype[s, m] == _EDGE or ftype[s, m] == _VERTEX) and d > 0.0:
