@@ -148,10 +148,14 @@ def tracker_kernel(X, G, fout, ftype, iout, seg, radii):
 
 
 @njit(cache=True)
-def live_tracker_kernel(X, G, live, fout, ftype, iout, seg, radii):
-    """:func:`tracker_kernel` on the pairs ``live`` (S, M) marks only (the broad phase,
-    :mod:`vfix.distance.broad_phase`, has written the others).
+def culled_tracker_kernel(X, G, spheres, cull_m, live, fout, ftype, iout, seg, radii):
+    """:func:`tracker_kernel` behind the broad phase (:mod:`vfix.distance.broad_phase`):
+    the pairs farther than ``cull_m`` [m] are written as culled, the others (marked in
+    ``live`` (S, M)) tracked; -1 (nothing computed) on NaN/inf or a negative radius.
     """
+    if not inputs_ok(seg, radii):
+        return -1
+    cull_pairs(seg, radii, spheres, cull_m, fout, ftype, iout, live)
     return _track_pairs(X, G, live, (fout, ftype, iout), seg, radii)
 
 
@@ -218,17 +222,10 @@ class TrackerBackend:
         X, G = self.packed.X, self.packed.G
         if cull_m is None:
             return partial(tracker_kernel, X, G, fout, ftype, iout)
-        spheres = self.spheres
         live = np.zeros(ftype.shape, dtype=np.bool_)
-        cull = float(cull_m)
-
-        def run(seg, radii):
-            if not inputs_ok(seg, radii):
-                return -1
-            cull_pairs(seg, radii, spheres, cull, fout, ftype, iout, live)
-            return live_tracker_kernel(X, G, live, fout, ftype, iout, seg, radii)
-
-        return run
+        return partial(
+            culled_tracker_kernel, X, G, self.spheres, float(cull_m), live, fout, ftype, iout
+        )
 
     def place(self, rotations, translations) -> None:
         """Recompute the bounding spheres from the (already placed) packed geometry."""
