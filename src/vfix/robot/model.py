@@ -82,6 +82,8 @@ class RobotModel:
         self._J_world = np.zeros((6, self.nq))
         self._segments = np.zeros((s, 2, 3))
         self._J_tip_v, self._roll_row = np.zeros((3, self.nq)), np.zeros(self.nq)
+        H_shaft = self._H[self._shaft_slot]  # rcm()'s arguments, bound once
+        self._shaft = (H_shaft[:3, :3], H_shaft[:3, 3], self._J_world, self._instrument_support[0])
         chain = ChainKinematics.from_model(self.model, self._frames)
         self._kinematics = (  # _update's arguments, bound once
             (chain.chain, chain.frames, chain.oMi, self._H, self._J_world),
@@ -232,11 +234,8 @@ class RobotModel:
         :mod:`vfix.robot.rcm`. Fresh arrays, or written into ``out`` (float64,
         C-contiguous).
         """
-        H = self._H[self._shaft_slot]
         r, J_r = (np.empty(3), np.empty((3, self.nq))) if out is None else out
-        rcm_kernel(
-            H[:3, :3], H[:3, 3], self._J_world, self._instrument_support[0], trocar_in_base, r, J_r
-        )
+        rcm_kernel(*self._shaft, trocar_in_base, r, J_r)
         return r, J_r
 
     def shaft_inside_segment(self, trocar_in_base: np.ndarray) -> np.ndarray:
