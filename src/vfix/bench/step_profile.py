@@ -10,7 +10,8 @@ called again on that cycle's state and timed on its own (``perf_counter_ns``, gc
   the cost, the rows of every family, the joint box), so ``assembly - kinematics -
   distances`` is the rest of the build;
 - ``solve``: the solver alone (daqp by default) on the built problem;
-- ``check``: the feasibility check of its answer and the clip to the box;
+- ``check``: the feasibility check of its answer and the clip to the box (one compiled
+  call);
 - ``step``: the whole :meth:`Controller.step`; ``step - assembly - solve - check`` is the
   base class (input check, status, diagnostics, the families' state).
 
@@ -26,6 +27,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from vfix.control.qp_kernels import check_and_clip
 from vfix.control.registry import make_controller
 from vfix.robot import RobotModel
 
@@ -66,8 +68,9 @@ def profile_qp_step(robot: RobotModel, fixtures, n_steps: int, n_warm: int) -> d
                 row["kinematics"] = timed(robot.update, q)[0]
                 row["distances"] = timed(damper.engine.query, segments, radii)[0]
                 row["assembly"], built = timed(qp._assemble, q, v_des, DT_S, 0.0)
-                row["solve"] = timed(qp.backend.solve, built)[0]
-                row["check"] = timed(qp._solve, built)[0] - row["solve"]
+                row["solve"], (x, _) = timed(qp.backend.solve, built)
+                answer = (x, built.M, built.lo, built.hi, built.n_hard, np.inf)
+                row["check"] = 0.0 if x is None else timed(check_and_clip, *answer)[0]
                 for part, value in row.items():
                     times[part][k] = value
             q = q + out.qdot * DT_S
