@@ -58,6 +58,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from vfix.bench.distance_bench import run_distance_bench as run
     elif args.what == "episode":
         from vfix.bench.episode_bench import run_episode_bench as run
+    elif args.what == "instructions":
+        from vfix.bench.instruction_bench import run_instruction_bench as run
     else:
         from vfix.bench.controller_bench import run_controller_bench as run
     options = {"profile": True} if args.profile else {}
@@ -231,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_mark)
 
     p = sub.add_parser("bench", help="benchmarks: medians and p99 with the peers in one run")
-    p.add_argument("what", choices=["distance", "controller", "episode"])
+    p.add_argument("what", choices=["distance", "controller", "episode", "instructions"])
     p.add_argument("--json", default=None, help="write the results to this JSON file")
     p.add_argument("--quick", action="store_true", help="a short smoke run")
     p.add_argument("--profile", action="store_true", help="controller: the QP step part by part")
