@@ -26,8 +26,8 @@ from pathlib import Path
 
 from vfix.errors import BackendNotInstalledError, VfixError
 
-#: Case -> (fixtures, QPFilterParams overrides); ``loop`` has no controller.
-CASES = {"qp": ("hulls", {}), "qp_pieces_broad_phase": ("pieces", {"broad_phase_m": 0.15})}
+#: The controller bench's cases counted here (``loop``: no controller, subtracted).
+CASES = ("qp", "qp_pieces_broad_phase")
 WARM_STEPS = 300
 _WAIT_S = 600.0
 
@@ -120,14 +120,15 @@ def _child(case: str, steps: int, tmp: str) -> None:
     import numpy as np
 
     from vfix.bench.closed_loop import ClosedLoop, Judge
-    from vfix.bench.controller_bench import bench_fixtures
+    from vfix.bench.controller_bench import PIECES_BROAD_PHASE_M, bench_fixtures
     from vfix.bench.piece_fixtures import bench_pieces
     from vfix.control.registry import make_controller
     from vfix.robot import RobotModel, panda_lap_description
 
     robot = RobotModel(panda_lap_description())
-    fixtures, overrides = CASES.get(case, ("hulls", {}))
-    fixtures = bench_fixtures() if fixtures == "hulls" else bench_pieces(bench_fixtures())
+    pieces = case == "qp_pieces_broad_phase"
+    fixtures = bench_pieces(bench_fixtures()) if pieces else bench_fixtures()
+    overrides = {"broad_phase_m": PIECES_BROAD_PHASE_M} if pieces else {}
     if case == "loop":
         zero = np.zeros(robot.nq)
         loop = ClosedLoop(case, robot, lambda q, v: zero, lambda: None, Judge(robot, fixtures))
