@@ -94,7 +94,7 @@ def _count(tools: dict[str, str], case: str, steps: int) -> int:
             int(line.split()[1])
             for dump in Path(tmp).glob("callgrind.out*")
             for line in dump.read_text().splitlines()
-            if line.startswith(("summary:", "totals:"))
+            if line.startswith("totals:")  # one a dump part
         ]
         return sum(totals)
 
@@ -129,14 +129,14 @@ def _child(case: str, steps: int, tmp: str) -> None:
     pieces = case == "qp_pieces_broad_phase"
     fixtures = bench_pieces(bench_fixtures()) if pieces else bench_fixtures()
     overrides = {"broad_phase_m": PIECES_BROAD_PHASE_M} if pieces else {}
+    judge = Judge(robot, fixtures)
     if case == "loop":
         zero = np.zeros(robot.nq)
-        loop = ClosedLoop(case, robot, lambda q, v: zero, lambda: None, Judge(robot, fixtures))
-    else:
-        trocar = robot.description.trocar_in_base
-        qp = make_controller("qp", robot, fixtures, trocar, **overrides)
+        loop = ClosedLoop(case, robot, lambda q, v: zero, lambda: None, judge)
+    else:  # the controller's step alone (the wall-time bench also counts statuses)
+        qp = make_controller("qp", robot, fixtures, robot.description.trocar_in_base, **overrides)
         step = lambda q, v: qp.step(q, v, 1e-3).qdot  # noqa: E731
-        loop = ClosedLoop(case, robot, step, lambda: qp.reset(robot.home_q), Judge(robot, fixtures))
+        loop = ClosedLoop(case, robot, step, lambda: qp.reset(robot.home_q), judge)
     loop.run(WARM_STEPS)
     Path(tmp, "ready").touch()
     sys.stdin.readline()  # "go": counting from here
