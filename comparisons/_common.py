@@ -48,6 +48,18 @@ def write_episode_tables(
     return paths
 
 
+def results_page(
+    title: str, intro: str, table: list[str], reading: list[str], figures: tuple[str, ...] = ()
+) -> str:
+    """A ``results.md``: the title, the intro, the table's lines, the reading and the
+    figures (file names beside it).
+    """
+    shown = [line for name in figures for line in (f"![{Path(name).stem}]({name})", "")]
+    return "\n".join(
+        [f"# {title}", "", intro, "", *table, "", "## Reading", "", *reading, "", *shown]
+    )
+
+
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend (files only, no display)."""
     import matplotlib
@@ -212,16 +224,28 @@ def variant_episode_row(outcome) -> dict:
     }
 
 
-def variant_rows(episodes: list[dict], scenes, variants, summary: Callable) -> list[dict]:
-    """One row per scene and variant: both names, then ``summary(scene, variant, rows)``
-    of its episode rows (:func:`variant_episode_row`).
+def variant_tables(
+    out: Path, outcomes: list, scenes, variants, summary: Callable,
+    fields: tuple[str, ...], episode_fields: tuple[str, ...],
+) -> tuple[list[dict], list[dict], dict[str, Path]]:  # fmt: skip
+    """The tables of an experiment over variants (the jobs' tags), written as by
+    :func:`write_episode_tables`: an episode row per outcome
+    (:func:`variant_episode_row`), and a row per scene and variant: both names, the
+    judge's :func:`judged_summary` of its episodes, then ``summary(scene, variant,
+    episodes)`` (the experiment's own columns).
+
+    Returns:
+        ``(rows, episodes, paths)``.
     """
+    episodes = [variant_episode_row(o) for o in outcomes]
     rows = []
     for name in scenes:
         for tag in variants:
             g = [e for e in episodes if e["scenario"] == name and e["variant"] == tag]
-            rows.append({"scenario": name, "variant": tag, **summary(name, tag, g)})
-    return rows
+            rows.append(
+                {"scenario": name, "variant": tag, **judged_summary(g), **summary(name, tag, g)}
+            )
+    return rows, episodes, write_episode_tables(out, rows, fields, episodes, episode_fields)
 
 
 #: The judge's columns of :func:`judged_columns`, after scenario, its label and seed.

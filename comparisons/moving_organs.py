@@ -22,19 +22,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import _common as common
 import numpy as np
-from _common import (
-    JUDGED_FIELDS,
-    judged_summary,
-    median_of,
-    pyplot,
-    run_as_script,
-    save_figure,
-    timed_batch,
-    variant_episode_row,
-    variant_rows,
-    write_episode_tables,
-)
 
 from vfix.scenarios import load_scenario
 from vfix.sim.batch import EpisodeJob, EpisodeOutcome
@@ -45,7 +34,7 @@ SCENES = ("organ_rises_into_instrument", "breathing_liver", "pulsing_vessel")
 VARIANTS = {"qp": ("qp", {}), "qp-static": ("qp", {"fixture_velocity": False}), "apf": ("apf", {})}
 SEEDS = 5
 STRIDE = 10  # the figure keeps every 10th cycle
-EPISODE_FIELDS = ("scenario", "variant", "seed", *JUDGED_FIELDS, "step_time_median_us")
+EPISODE_FIELDS = ("scenario", "variant", "seed", *common.JUDGED_FIELDS, "step_time_median_us")
 FIELDS = (
     "scenario", "variant", "episodes", "collision_episodes", "judge_collisions",
     "max_penetration_mm", "min_clearance_mm", "max_rcm_error_mm", "goals_reached",
@@ -80,11 +69,8 @@ def make_jobs(seeds: tuple[int, ...]) -> list[EpisodeJob]:
     return jobs
 
 
-def aggregate(episodes: list[dict]) -> list[dict]:
-    def summary(name, tag, g):
-        return {**judged_summary(g), "step_time_median_us": median_of(g, "step_time_median_us", 1)}
-
-    return variant_rows(episodes, SCENES, VARIANTS, summary)
+def step_median(name: str, tag: str, episodes: list[dict]) -> dict:
+    return {"step_time_median_us": common.median_of(episodes, "step_time_median_us", 1)}
 
 
 def markdown(rows: list[dict], n_seeds: int, wall_s: float) -> str:
@@ -120,27 +106,16 @@ def markdown(rows: list[dict], n_seeds: int, wall_s: float) -> str:
         + ". Its force pushes the hand back from where the fixture is now; it has no term "
         "for how fast the fixture comes, and the hand, not the robot, decides.",
     ]
-    return "\n".join(
-        [
-            "# Moving organs",
-            "",
-            f"Written by `comparisons/moving_organs.py` (its docstring has the design). "
-            f"{len(SCENES)} scenes x {len(VARIANTS)} variants x {n_seeds} seeds in "
-            f"{wall_s:.0f} s on 2 processes. Judged by MuJoCo on the moving geometry.",
-            "",
-            head,
-            *lines,
-            "",
-            "## Reading",
-            "",
-            *reading,
-            "",
-        ]
+    intro = (
+        f"Written by `comparisons/moving_organs.py` (its docstring has the design). "
+        f"{len(SCENES)} scenes x {len(VARIANTS)} variants x {n_seeds} seeds in "
+        f"{wall_s:.0f} s on 2 processes. Judged by MuJoCo on the moving geometry."
     )
+    return common.results_page("Moving organs", intro, [head, *lines], reading)
 
 
 def plot(path: Path, outcomes: list[EpisodeOutcome]) -> Path:
-    plt = pyplot()
+    plt = common.pyplot()
     fig, axes = plt.subplots(1, len(SCENES), figsize=(5.2 * len(SCENES), 3.8), squeeze=False)
     colours = {"qp": "tab:blue", "qp-static": "tab:orange", "apf": "tab:red"}
     for ax, name in zip(axes[0], SCENES, strict=True):
@@ -159,25 +134,25 @@ def plot(path: Path, outcomes: list[EpisodeOutcome]) -> Path:
         lo = min(float(np.min(1e3 * o.extra["fixture_distance"])) for o in first)
         ax.set_ylim(min(lo * 1.1, -0.5), None)
         ax.legend(loc="upper right", fontsize=8)
-    return save_figure(fig, path)
+    return common.save_figure(fig, path)
 
 
 def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = None) -> dict:
-    """Run the comparison; write results.md, results.csv, episodes.csv and the figure.
+    """Run the comparison; write results.md, results.csv, episodes.csv and distance.png.
 
     Returns:
         ``{"rows", "episodes", "paths"}``.
     """
-    out, chosen, outcomes, wall = timed_batch(
+    out, chosen, outcomes, wall = common.timed_batch(
         make_jobs, out_dir, DEFAULT_OUT, quick, seeds, SEEDS, "moving organs"
     )
-    episodes = [variant_episode_row(o) for o in outcomes]
-    rows = aggregate(episodes)
-    paths = write_episode_tables(out, rows, FIELDS, episodes, EPISODE_FIELDS)
+    rows, episodes, paths = common.variant_tables(
+        out, outcomes, SCENES, VARIANTS, step_median, FIELDS, EPISODE_FIELDS
+    )
     paths["md"].write_text(markdown(rows, len(chosen), wall), encoding="utf-8")
     paths["distance_png"] = plot(out / "distance.png", outcomes)
     return {"rows": rows, "episodes": episodes, "paths": paths}
 
 
 if __name__ == "__main__":
-    run_as_script(main, __doc__, DEFAULT_OUT, "one seed", seeds=SEEDS)
+    common.run_as_script(main, __doc__, DEFAULT_OUT, "one seed", seeds=SEEDS)

@@ -27,20 +27,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import _common as common
 import numpy as np
-from _common import (
-    JUDGED_FIELDS,
-    judged_summary,
-    median_of,
-    outline,
-    pyplot,
-    run_as_script,
-    save_figure,
-    timed_batch,
-    variant_episode_row,
-    variant_rows,
-    write_episode_tables,
-)
 
 from vfix.fixtures.protection import protection_report
 from vfix.robot import RobotModel
@@ -56,7 +44,7 @@ VARIANTS = ("hull", "pieces")
 SEEDS = 3
 STRIDE = 10
 EPISODE_FIELDS = (
-    "scenario", "variant", "seed", *JUDGED_FIELDS, "step_time_median_us", "step_time_p99_us",
+    "scenario", "variant", "seed", *common.JUDGED_FIELDS, "step_time_median_us", "step_time_p99_us",
 )  # fmt: skip
 FIELDS = (
     "scenario", "variant", "pieces", "faces", "coverage", "over_protection",
@@ -113,17 +101,6 @@ def protection(name: str, tag: str) -> tuple[dict, tuple]:
     }, pieces  # fmt: skip
 
 
-def aggregate(episodes: list[dict], shielding: dict) -> list[dict]:
-    def summary(name, tag, g):
-        return {
-            **shielding[(name, tag)], **judged_summary(g),
-            "step_time_median_us": median_of(g, "step_time_median_us", 1),
-            "step_time_p99_us": median_of(g, "step_time_p99_us", 1),
-        }  # fmt: skip
-
-    return variant_rows(episodes, SCENES, VARIANTS, summary)
-
-
 def markdown(rows: list[dict], n_seeds: int, wall_s: float) -> str:
     head = (
         "| scene | fixture | pieces (faces) | coverage | over-protection | target reached | "
@@ -162,31 +139,19 @@ def markdown(rows: list[dict], n_seeds: int, wall_s: float) -> str:
         "- Step times are this machine's with other work running (2 cores shared); the "
         "pieces variant has more fixtures (rows over more pairs) than the hull.",
     ]
-    return "\n".join(
-        [
-            "# Non-convex organs: one hull vs a convex decomposition",
-            "",
-            f"Written by `comparisons/nonconvex_organs.py` (its docstring has the design). "
-            f"{len(SCENES)} scenes x {len(VARIANTS)} fixtures x {n_seeds} seeds with `qp` "
-            f"in {wall_s:.0f} s on 2 processes. Judged by MuJoCo.",
-            "",
-            head,
-            *lines,
-            "",
-            "## Reading",
-            "",
-            *reading,
-            "",
-            "![pieces](pieces.png)",
-            "",
-            "![trajectories](trajectories.png)",
-            "",
-        ]
+    intro = (
+        f"Written by `comparisons/nonconvex_organs.py` (its docstring has the design). "
+        f"{len(SCENES)} scenes x {len(VARIANTS)} fixtures x {n_seeds} seeds with `qp` "
+        f"in {wall_s:.0f} s on 2 processes. Judged by MuJoCo."
+    )
+    title = "Non-convex organs: one hull vs a convex decomposition"
+    return common.results_page(
+        title, intro, [head, *lines], reading, ("pieces.png", "trajectories.png")
     )
 
 
 def plot_pieces(path: Path, pieces: dict) -> Path:
-    plt = pyplot()
+    plt = common.pyplot()
     fig, axes = plt.subplots(1, len(SCENES), figsize=(5.0 * len(SCENES), 4.6), squeeze=False)
     colours = plt.get_cmap("tab10")
     for ax, name in zip(axes[0], SCENES, strict=True):
@@ -196,9 +161,9 @@ def plot_pieces(path: Path, pieces: dict) -> Path:
         for t in tri:
             ax.fill(t[:, 0], t[:, 1], color="0.6", alpha=0.08, lw=0)
         for k, p in enumerate(pieces[(name, "pieces")]):
-            o = outline(p.vertices[:, :2]) * 1e3
+            o = common.outline(p.vertices[:, :2]) * 1e3
             ax.plot(o[:, 0], o[:, 1], color=colours(k % 10), lw=1.2)
-        h = outline(pieces[(name, "hull")][0].vertices[:, :2]) * 1e3
+        h = common.outline(pieces[(name, "hull")][0].vertices[:, :2]) * 1e3
         ax.plot(h[:, 0], h[:, 1], "k--", lw=1.2, label="single hull (+2 mm)")
         goal = s.operator.goals[-1].position_m * 1e3
         ax.plot(goal[0], goal[1], "r*", ms=12, label="target")
@@ -207,11 +172,11 @@ def plot_pieces(path: Path, pieces: dict) -> Path:
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.legend(loc="lower right", fontsize=8)
-    return save_figure(fig, path)
+    return common.save_figure(fig, path)
 
 
 def plot_trajectories(path: Path, outcomes: list[EpisodeOutcome]) -> Path:
-    plt = pyplot()
+    plt = common.pyplot()
     fig, axes = plt.subplots(2, len(SCENES), figsize=(5.0 * len(SCENES), 7.5), squeeze=False)
     colours = {"hull": "tab:orange", "pieces": "tab:blue"}
     for col, name in enumerate(SCENES):
@@ -247,25 +212,34 @@ def plot_trajectories(path: Path, outcomes: list[EpisodeOutcome]) -> Path:
         axes[1, col].set_ylabel("tip to target [mm]")
         for ax in axes[:, col]:
             ax.legend(fontsize=8)
-    return save_figure(fig, path)
+    return common.save_figure(fig, path)
 
 
 def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = None) -> dict:
-    """Run the comparison; write results.md, results.csv, episodes.csv and the figures.
+    """Measure each variant's protection, run its episodes; write results.md,
+    results.csv, episodes.csv, pieces.png and trajectories.png.
 
     Returns:
         ``{"rows", "episodes", "paths"}``.
     """
-    out, chosen, outcomes, wall = timed_batch(
-        make_jobs, out_dir, DEFAULT_OUT, quick, seeds, SEEDS, "non-convex organs"
-    )
     shielding, pieces = {}, {}
     for name in SCENES:
         for tag in VARIANTS:
             shielding[(name, tag)], pieces[(name, tag)] = protection(name, tag)
-    episodes = [variant_episode_row(o) for o in outcomes]
-    rows = aggregate(episodes, shielding)
-    paths = write_episode_tables(out, rows, FIELDS, episodes, EPISODE_FIELDS)
+    out, chosen, outcomes, wall = common.timed_batch(
+        make_jobs, out_dir, DEFAULT_OUT, quick, seeds, SEEDS, "non-convex organs"
+    )
+
+    def summary(name: str, tag: str, g: list[dict]) -> dict:
+        return {
+            **shielding[(name, tag)],
+            "step_time_median_us": common.median_of(g, "step_time_median_us", 1),
+            "step_time_p99_us": common.median_of(g, "step_time_p99_us", 1),
+        }
+
+    rows, episodes, paths = common.variant_tables(
+        out, outcomes, SCENES, VARIANTS, summary, FIELDS, EPISODE_FIELDS
+    )
     paths["md"].write_text(markdown(rows, len(chosen), wall), encoding="utf-8")
     paths["pieces_png"] = plot_pieces(out / "pieces.png", pieces)
     paths["trajectories_png"] = plot_trajectories(out / "trajectories.png", outcomes)
@@ -273,4 +247,4 @@ def main(out_dir: Path | None = None, quick: bool = False, seeds: int | None = N
 
 
 if __name__ == "__main__":
-    run_as_script(main, __doc__, DEFAULT_OUT, "one seed", seeds=SEEDS)
+    common.run_as_script(main, __doc__, DEFAULT_OUT, "one seed", seeds=SEEDS)

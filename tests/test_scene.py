@@ -11,6 +11,7 @@ from vfix.errors import SimulationError
 from vfix.geometry.shapes import Box, Capsule, Ellipsoid, Sphere, rotation_from_quaternion
 from vfix.robot import RobotModel, panda_lap_description
 from vfix.scenarios import load_scenario, shipped_scenarios
+from vfix.scenarios.schema import SimDef
 from vfix.sim import CapsuleOdometer, OrganDef, PairJudge, Scene, SceneConfig, build_scene
 from vfix.sim.episode_scene import fixture_pieces
 
@@ -110,7 +111,8 @@ def test_judge_distances_match_analytic_values(description):
 
 def test_pair_judge_counts_a_contact_event_and_its_time(description):
     organs = (OrganDef("ball", Sphere(radius=0.01, center_in_base=[0.45, 0.0, 0.09])),)
-    scene = _scene(description, organs, actuation="kinematic")  # exact joint integration
+    # exact joint integration
+    scene = _scene(description, organs, sim=SimDef(actuation="kinematic"))
     robot = RobotModel(description)
     odometer = CapsuleOdometer(scene)
     judge = PairJudge(scene, odometer, scene.protected_geom_ids, ("ball",), band_m=0.005)
@@ -161,7 +163,7 @@ def test_sparse_judge_matches_brute_force(description, moving):
         )
         for i in range(4)
     )
-    scene = _scene(description, organs, actuation="kinematic")
+    scene = _scene(description, organs, sim=SimDef(actuation="kinematic"))
     odometer = CapsuleOdometer(scene)
     judge = PairJudge(
         scene, odometer, scene.protected_geom_ids, scene.protected_names, band_m=0.01,
@@ -197,7 +199,7 @@ def test_sparse_judge_matches_brute_force(description, moving):
 
 def test_scene_rejects_bad_config(description):
     with pytest.raises(SimulationError, match="actuation"):
-        SceneConfig(organs=(), trocar_in_base=np.zeros(3), actuation="teleport")
+        SceneConfig(organs=(), trocar_in_base=np.zeros(3), sim=SimDef(actuation="teleport"))
     organ = OrganDef("a", Sphere(radius=0.01))
     with pytest.raises(SimulationError, match="unique"):
         SceneConfig(organs=(organ, organ), trocar_in_base=np.zeros(3))
@@ -221,7 +223,7 @@ def test_the_judge_sees_an_organ_that_moves_into_a_still_arm(description, told):
             "box", Box(half_extents=[0.02] * 3, center_in_base=[0.45, 0.045, 0.25]), motion=breath
         ),
     )
-    scene = _scene(description, organs, actuation="kinematic")
+    scene = _scene(description, organs, sim=SimDef(actuation="kinematic"))
     odometer = CapsuleOdometer(scene)
     judge = PairJudge(
         scene, odometer, scene.protected_geom_ids, scene.protected_names, band_m=0.005,

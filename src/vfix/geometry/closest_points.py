@@ -57,6 +57,13 @@ def _lerp(a, t, d):
 
 
 @njit(cache=True)
+def _point_to_line_d2(p, a, t, d):
+    """Squared distance [m^2] from ``p`` to the point :math:`a + t d`."""
+    r = _sub(p, _lerp(a, t, d))
+    return _dot(r, r)
+
+
+@njit(cache=True)
 def _clamp01(x):
     # Written so that NaN (0/0 of a degenerate input) maps to 0, never propagates.
     if x > 0.0:
@@ -82,8 +89,7 @@ def point_segment(p, a, b):
     d = _sub(b, a)
     dd = _dot(d, d)
     t = 0.0 if dd <= ZERO_LENGTH2 else _clamp01(_dot(_sub(p, a), d) / dd)
-    r = _sub(p, _lerp(a, t, d))
-    return _dot(r, r), t
+    return _point_to_line_d2(p, a, t, d), t
 
 
 @njit(cache=True)
@@ -153,35 +159,31 @@ def point_triangle(p, a, b, c):
     ab = _sub(b, a)
     ac = _sub(c, a)
     ap = _sub(p, a)
-    d1 = _dot(ab, ap)
-    d2 = _dot(ac, ap)
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
     if d1 <= 0.0 and d2 <= 0.0:
         return _dot(ap, ap), 1.0, 0.0, 0.0, TRI_VERTEX_A
     bp = _sub(p, b)
-    d3 = _dot(ab, bp)
-    d4 = _dot(ac, bp)
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
     if d3 >= 0.0 and d4 <= d3:
         return _dot(bp, bp), 0.0, 1.0, 0.0, TRI_VERTEX_B
+    cp = _sub(p, c)
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    if d6 >= 0.0 and d5 <= d6:
+        return _dot(cp, cp), 0.0, 0.0, 1.0, TRI_VERTEX_C
+    # Ericson tests vertex C after edge AB; the two regions never meet in a triangle of
+    # non-zero area, so testing the three vertices first returns the same feature.
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0 and d1 - d3 > 0.0:
         v = d1 / (d1 - d3)
-        r = _sub(p, _lerp(a, v, ab))
-        return _dot(r, r), 1.0 - v, v, 0.0, TRI_EDGE_AB
-    cp = _sub(p, c)
-    d5 = _dot(ab, cp)
-    d6 = _dot(ac, cp)
-    if d6 >= 0.0 and d5 <= d6:
-        return _dot(cp, cp), 0.0, 0.0, 1.0, TRI_VERTEX_C
+        return _point_to_line_d2(p, a, v, ab), 1.0 - v, v, 0.0, TRI_EDGE_AB
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0 and d2 - d6 > 0.0:
         w = d2 / (d2 - d6)
-        r = _sub(p, _lerp(a, w, ac))
-        return _dot(r, r), 1.0 - w, 0.0, w, TRI_EDGE_CA
+        return _point_to_line_d2(p, a, w, ac), 1.0 - w, 0.0, w, TRI_EDGE_CA
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and d4 - d3 >= 0.0 and d5 - d6 >= 0.0 and (d4 - d3) + (d5 - d6) > 0.0:
         w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        r = _sub(p, _lerp(b, w, _sub(c, b)))
-        return _dot(r, r), 0.0, 1.0 - w, w, TRI_EDGE_BC
+        return _point_to_line_d2(p, b, w, _sub(c, b)), 0.0, 1.0 - w, w, TRI_EDGE_BC
     denom = va + vb + vc
     if denom > 0.0:
         v = vb / denom
@@ -239,12 +241,8 @@ def segment_triangle(p0, p1, a, b, c, n):
         witness :math:`p_0 + s (p_1 - p_0)`, the witness ``x`` on the triangle (3-tuple)
         and its local feature code.
     """
-    ab = _sub(b, a)
-    bc = _sub(c, b)
-    ca = _sub(a, c)
-    nab = _cross(n, ab)
-    nbc = _cross(n, bc)
-    nca = _cross(n, ca)
+    ab, bc, ca = _sub(b, a), _sub(c, b), _sub(a, c)
+    nab, nbc, nca = _cross(n, ab), _cross(n, bc), _cross(n, ca)  # edge normals in the plane
     o = _dot(nab, _sub(c, a))  # 2 * signed area; 0 for a zero-area triangle
     best = math.inf
     bs = 0.0

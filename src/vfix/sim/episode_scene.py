@@ -55,7 +55,6 @@ def scene_config(scenario: Scenario, fixtures: tuple[Fixture | FixtureGroup, ...
     (hidden until shown).
     """
     attached = attached_fixtures(scenario)
-    sim = scenario.sim
     return SceneConfig(
         organs=scenario.organs,
         trocar_in_base=scenario.trocar_in_base,
@@ -66,12 +65,8 @@ def scene_config(scenario: Scenario, fixtures: tuple[Fixture | FixtureGroup, ...
             if f.name in attached
             for p in fixture_pieces(f)
         ),
-        actuation=sim.actuation,
-        kp_nm_per_rad=sim.kp_nm_per_rad,
-        kv_nms_per_rad=sim.kv_nms_per_rad,
-        armature_kgm2=sim.armature_kgm2,
+        sim=scenario.sim,
         timestep_s=scenario.dt_s,
-        body_wall=sim.body_wall,
     )
 
 

@@ -72,7 +72,7 @@ class Scene:
         self.q_ref = np.zeros(m.nq)
         self._qdot_cmd = np.zeros(m.nq)  # last command [rad/s], for the inertia feed-forward
         self._accel_cmd = np.zeros(m.nq)
-        self.kinematic = config.actuation == "kinematic"
+        self.kinematic = config.sim.actuation == "kinematic"
 
     def set_q(self, q: np.ndarray) -> None:
         """Place the arm at rest at ``q`` [rad] and reset the servo references."""

@@ -59,7 +59,6 @@ from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.robot import RobotDescription
 from vfix.scenarios.schema import ACTUATIONS, OrganDef, SimDef
 
-_SIM = SimDef()  # the scenario schema's defaults are the scene's
 PROTECTED_RGBA = (0.35, 0.75, 0.35, 1.0)
 FREE_RGBA = (0.85, 0.2, 0.2, 1.0)
 FIXTURE_RGBA = (0.2, 0.5, 1.0, 0.3)
@@ -77,11 +76,12 @@ class SceneConfig:
         fixtures: Every fixture the episode may show (pre-allocated, hidden at start).
         fixture_organs: (fixture, organ) names of the fixtures attached to a moving organ
             (they move with it: a mocap body each).
-        actuation: ``"servo"`` or ``"kinematic"`` (see the module docstring).
-        kp_nm_per_rad: Position servo gain [N m/rad]; ``kv_nms_per_rad`` velocity gain.
-        armature_kgm2: Rotor inertia added to every joint [kg m^2].
+        sim: The scenario's simulation settings; the scene reads its actuation
+            (``"servo"`` or ``"kinematic"``, see the module docstring), servo gains
+            ``kp_nm_per_rad``, ``kv_nms_per_rad`` (> 0 both), rotor inertia
+            ``armature_kgm2`` added to every joint and ``body_wall`` (draw the abdominal
+            wall and the cannula).
         timestep_s: Physics step [s].
-        body_wall: Draw the abdominal wall and the cannula.
         wall_half_size_m: Half side of the wall slab [m]; ``wall_hole_half_m`` of its hole.
         floor_z_m: Height of the table top [m].
         camera_lookat_m: Point the cameras look at [m] (default: 0.15 m below the trocar).
@@ -91,26 +91,29 @@ class SceneConfig:
     trocar_in_base: np.ndarray
     fixtures: tuple[Fixture, ...] = ()
     fixture_organs: tuple[tuple[str, str], ...] = ()
-    actuation: str = _SIM.actuation
-    kp_nm_per_rad: float = _SIM.kp_nm_per_rad
-    kv_nms_per_rad: float = _SIM.kv_nms_per_rad
-    armature_kgm2: float = _SIM.armature_kgm2
+    sim: SimDef = field(default_factory=SimDef)
     timestep_s: float = 1e-3
-    body_wall: bool = _SIM.body_wall
     wall_half_size_m: float = 0.2
     wall_hole_half_m: float = 0.015
     floor_z_m: float = -0.02
     camera_lookat_m: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
-        if self.actuation not in ACTUATIONS:
-            raise SimulationError(f"actuation must be one of {ACTUATIONS}, got {self.actuation!r}")
+        if self.sim.actuation not in ACTUATIONS:
+            raise SimulationError(
+                f"actuation must be one of {ACTUATIONS}, got {self.sim.actuation!r}"
+            )
         names = [o.name for o in self.organs] + [f.name for f in self.fixtures]
         if len(set(names)) != len(names):
             raise SimulationError(f"organ and fixture names must be unique, got {names}")
-        for label in ("kp_nm_per_rad", "kv_nms_per_rad", "timestep_s", "wall_hole_half_m"):
-            if not getattr(self, label) > 0:
-                raise SimulationError(f"{label} must be > 0, got {getattr(self, label)!r}")
+        for owner, label in (
+            (self.sim, "kp_nm_per_rad"),
+            (self.sim, "kv_nms_per_rad"),
+            (self, "timestep_s"),
+            (self, "wall_hole_half_m"),
+        ):
+            if not getattr(owner, label) > 0:
+                raise SimulationError(f"{label} must be > 0, got {getattr(owner, label)!r}")
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -214,7 +217,7 @@ def _add_robot(spec, description: RobotDescription, config: SceneConfig) -> None
     for body in spec.bodies[1:]:
         body.gravcomp = 1.0
     for joint in spec.joints:
-        joint.armature = config.armature_kgm2
+        joint.armature = config.sim.armature_kgm2
     # Two servos per joint: ctrl[:nq] are position targets, ctrl[nq:] velocity targets.
     for kind in ("pos", "vel"):
         for joint in spec.joints:
@@ -222,9 +225,9 @@ def _add_robot(spec, description: RobotDescription, config: SceneConfig) -> None
             act.name, act.target = f"{kind}/{joint.name}", joint.name
             act.trntype = mujoco.mjtTrn.mjTRN_JOINT
             if kind == "pos":
-                act.set_to_position(kp=config.kp_nm_per_rad)
+                act.set_to_position(kp=config.sim.kp_nm_per_rad)
             else:
-                act.set_to_velocity(kv=config.kv_nms_per_rad)
+                act.set_to_velocity(kv=config.sim.kv_nms_per_rad)
 
 
 def _add_environment(spec, config: SceneConfig) -> None:
@@ -239,7 +242,7 @@ def _add_environment(spec, config: SceneConfig) -> None:
     pedestal.pos = [0.0, 0.0, (0.14 + config.floor_z_m) / 2]
     pedestal.rgba = (0.3, 0.3, 0.33, 1.0)
     _no_contact(pedestal)
-    if config.body_wall:
+    if config.sim.body_wall:
         a, h = config.wall_half_size_m, config.wall_hole_half_m
         w = (a - h) / 2  # four slabs frame a square hole of half-side h around the trocar
         for i, (dx, dy, sx, sy) in enumerate(
