@@ -12,6 +12,7 @@ from vfix.control import (
     APFParams,
     ControlOutput,
     PlacoController,
+    PlacoParams,
     QPFilter,
     QPFilterParams,
     controller_summary,
@@ -95,3 +96,17 @@ def test_all_exports_exist():
         assert hasattr(control, name), name
     for name in ("Controller", "ControlOutput", "ControlStatus", "ControlDiagnostics"):
         assert name in control.__all__
+
+
+@pytest.mark.parametrize("cls", [QPFilter, APFController, PlacoController])
+def test_a_controller_built_directly_rejects_other_params(robot, fixtures, cls):
+    # Before the check, APF and QP raised AttributeError on a field the other lacks, and
+    # placo ran with QPFilterParams' capsules and a default of its own for the rest.
+    for params in (QPFilterParams(), APFParams(), PlacoParams(), {"safety_distance_m": 0.002}):
+        if isinstance(params, cls.params_type):
+            continue
+        expected = f"params must be a {cls.params_type.__name__}"
+        with pytest.raises(InvalidInputError, match=expected):
+            cls(robot, fixtures, robot.description.trocar_in_base, params=params)
+    default = cls(robot, fixtures, robot.description.trocar_in_base)
+    assert isinstance(default.params, cls.params_type)

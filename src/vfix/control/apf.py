@@ -116,6 +116,8 @@ class APFController(Controller):
     """
 
     name = "apf"
+    params_type = APFParams
+    params: APFParams
 
     def __init__(
         self,
@@ -126,8 +128,7 @@ class APFController(Controller):
         params: APFParams | None = None,
         distance_backend: str = "tracker",
     ) -> None:
-        super().__init__(robot, fixtures, trocar_in_base)
-        self.params = params or APFParams()
+        super().__init__(robot, fixtures, trocar_in_base, params)
         self.engine = DistanceEngine(fixtures, backend=distance_backend)
         self._radii = robot.capsule_radii[[robot.shaft_index]].copy()
         self._segment = np.zeros((1, 2, 3))

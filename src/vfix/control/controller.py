@@ -105,6 +105,24 @@ def _all_finite(a, b):  # pragma: no cover  (compiled)
     return True
 
 
+def checked_params(params: object | None, params_type: type, controller: str) -> object:
+    """``params``, or ``params_type()`` for None.
+
+    Raises:
+        InvalidInputError: ``params`` is another type (another controller's parameters
+            would be read field by field and fail, or run with the wrong values).
+    """
+    if params is None:
+        return params_type()
+    if not isinstance(params, params_type):
+        raise InvalidInputError(
+            f"controller {controller!r}: params must be a {params_type.__name__}, got "
+            f"{type(params).__name__}; build one with {params_type.__name__}(...) or pass "
+            "its fields to make_controller"
+        )
+    return params
+
+
 class Controller(ABC):
     r"""Base class: validation and the never-raise guarantee around :meth:`_step`.
 
@@ -112,8 +130,10 @@ class Controller(ABC):
         robot: The arm's kinematic model.
         fixtures: The live fixture set (changes are picked up on the next step).
         trocar_in_base: Trocar (RCM) point in the base frame [m], (3,).
+        params: The controller's parameters, a :attr:`params_type` (None: its defaults).
 
     Attributes:
+        params: The parameters it runs with.
         joint_limit_tolerance_rad: Measured joints farther than this outside their limits
             [rad] are rejected (``INVALID_INPUT``); see :meth:`set_joint_limit_tolerance`.
         budget_s: Time budget of one step [s], or None (no check); see :meth:`set_budget`.
@@ -128,8 +148,17 @@ class Controller(ABC):
     rate_limit_rad_s2: float | None = None
 
     name: str = "controller"
+    #: The parameters' dataclass (each controller its own).
+    params_type: type
 
-    def __init__(self, robot: RobotModel, fixtures: FixtureSet, trocar_in_base: np.ndarray) -> None:
+    def __init__(
+        self,
+        robot: RobotModel,
+        fixtures: FixtureSet,
+        trocar_in_base: np.ndarray,
+        params: object | None = None,
+    ) -> None:
+        self.params = checked_params(params, self.params_type, self.name)
         if not isinstance(robot, RobotModel):
             raise InvalidInputError(f"robot must be a RobotModel, got {type(robot).__name__}")
         trocar = finite_vector(trocar_in_base, "trocar_in_base")

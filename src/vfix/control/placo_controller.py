@@ -116,6 +116,8 @@ class PlacoController(Controller):
     """
 
     name = "placo"
+    params_type = PlacoParams
+    params: PlacoParams
 
     def __init__(
         self,
@@ -125,8 +127,8 @@ class PlacoController(Controller):
         *,
         params: PlacoParams | None = None,
     ) -> None:
-        super().__init__(robot, fixtures, trocar_in_base)
-        self.params = p = params or PlacoParams()
+        super().__init__(robot, fixtures, trocar_in_base, params)
+        p = self.params
         caps = capsule_indices(robot.capsule_names, p.capsules)
         desc = robot.description
         try:

@@ -96,6 +96,8 @@ class QPFilter(Controller):
     """
 
     name = "qp"
+    params_type = QPFilterParams
+    params: QPFilterParams
 
     def __init__(
         self,
@@ -107,8 +109,8 @@ class QPFilter(Controller):
         solver: str = "daqp",
         distance_backend: str = "tracker",
     ) -> None:
-        super().__init__(robot, fixtures, trocar_in_base)
-        self.params = p = params or QPFilterParams()
+        super().__init__(robot, fixtures, trocar_in_base, params)
+        p = self.params
         self._breach_below_m = p.safety_distance_m - BREACH_TOLERANCE_M
         names = robot.capsule_names
         caps = np.array(capsule_indices(names, p.capsules), dtype=np.int64)

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from vfix.control.apf import APFController, APFParams
-from vfix.control.controller import Controller
+from vfix.control.controller import Controller, checked_params
 from vfix.control.placo_controller import PlacoController, PlacoParams
 from vfix.control.qp_filter import QPFilter
 from vfix.control.qp_params import QPFilterParams
@@ -150,12 +150,10 @@ def _params_and_keywords(
         if v.kind is inspect.Parameter.KEYWORD_ONLY
     }  # fmt: skip
     overrides = dict(overrides)
-    params = overrides.pop("params", None) or entry.params()
-    preset = type(entry.params())
-    if not isinstance(params, preset):
-        raise InvalidInputError(
-            f"controller {name!r}: params must be a {preset.__name__}, got {type(params).__name__}"
-        )
+    params = overrides.pop("params", None)
+    params = (
+        entry.params() if params is None else checked_params(params, entry.cls.params_type, name)
+    )
     fields = {f.name for f in dataclasses.fields(params)}
     unknown = sorted(set(overrides) - fields - keywords)
     if unknown:
