@@ -110,3 +110,11 @@ def test_a_controller_built_directly_rejects_other_params(robot, fixtures, cls):
             cls(robot, fixtures, robot.description.trocar_in_base, params=params)
     default = cls(robot, fixtures, robot.description.trocar_in_base)
     assert isinstance(default.params, cls.params_type)
+
+
+def test_reset_rejects_a_bad_q(robot, fixtures):
+    ctrl = _make("qp", robot, fixtures)
+    for q in ("q", np.zeros(3), np.full(robot.nq, np.nan)):
+        with pytest.raises(InvalidInputError, match="joint angles"):
+            ctrl.reset(q)
+    ctrl.reset(robot.home_q)

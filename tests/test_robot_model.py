@@ -180,6 +180,42 @@ def test_bad_inputs_raise_typed_errors(robot: RobotModel, tmp_path) -> None:
         RobotModel.from_toml(bad)
 
 
+@pytest.mark.parametrize(
+    "q", [np.zeros(3), np.zeros(8), np.full(7, np.nan), [0.0] * 6 + [np.inf], "q", None]
+)
+def test_update_rejects_a_bad_q_and_keeps_the_last_state(robot: RobotModel, q) -> None:
+    # A wrong length used to reach the compiled chain, which read past the array.
+    robot.update(robot.home_q)
+    tip, segments = robot.tip_position(), robot.capsule_segments().copy()
+    with pytest.raises(InvalidInputError, match="joint angles"):
+        robot.update(q)
+    assert np.array_equal(robot.tip_position(), tip)
+    assert np.array_equal(robot.capsule_segments(), segments)
+
+
+def test_queries_reject_bad_points_with_typed_errors(robot: RobotModel) -> None:
+    robot.update(robot.home_q)
+    for call in (
+        lambda: robot.rcm([0.0, 0.0]),
+        lambda: robot.shaft_inside_segment("trocar"),
+        lambda: robot.point_velocity_jacobian([1.0, np.nan, 0.0]),
+        lambda: robot.distance_rows([99], np.zeros((1, 3)), np.ones((1, 3))),
+        lambda: robot.distance_rows([0], np.zeros((1, 3)), np.ones((2, 3))),
+        lambda: robot.distance_rows([0.5], np.zeros((1, 3)), np.ones((1, 3))),
+    ):
+        with pytest.raises(InvalidInputError):
+            call()
+    rows = robot.distance_rows([0, 1], np.zeros((2, 3)), np.eye(3)[:2])
+    assert rows.shape == (2, robot.nq) and np.all(np.isfinite(rows))
+    # A list for q is accepted (checked and copied) and gives the array's answer.
+    q = robot.home_q + 0.1
+    robot.update(q)
+    expected = robot.capsule_segments().copy()
+    robot.update(robot.home_q)
+    robot.update(q.tolist())
+    assert np.array_equal(robot.capsule_segments(), expected)
+
+
 def test_public_rcm_function_matches_the_model(robot: RobotModel) -> None:
     import pinocchio as pin
 

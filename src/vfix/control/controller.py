@@ -301,8 +301,10 @@ class Controller(ABC):
         joint velocity; None: at rest).
 
         Raises:
-            InvalidInputError: ``qdot`` is not nq finite numbers.
+            InvalidInputError: ``q`` is not nq finite joint angles, or ``qdot`` not nq
+                finite joint velocities.
         """
+        q = self.robot.check_q(q)
         if qdot is None:
             self.qdot_prev[:] = 0.0
         else:

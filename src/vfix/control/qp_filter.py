@@ -179,7 +179,7 @@ class QPFilter(Controller):
         self._warm_up(distance_backend)
 
     # --- state --------------------------------------------------------------------------
-    def _reset_state(self, q: np.ndarray | None) -> None:
+    def _reset_state(self, q: np.ndarray) -> None:
         for family in (*self._equalities, *self._inequalities):
             family.reset()
         self.backend.reset()
@@ -205,7 +205,7 @@ class QPFilter(Controller):
         # The live engine's first query allocates its buffers, and the first step loads
         # every kernel of the step's path: here, not in cycle one.
         self.step(self._home, np.zeros(3), 1e-3)
-        self.reset(None)
+        self.reset(self._home)
 
     # --- build --------------------------------------------------------------------------
     def build(self, q: np.ndarray, v_des: np.ndarray, dt: float, roll_rate: float = 0.0):

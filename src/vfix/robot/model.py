@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from vfix._numbers import finite_vector
 from vfix.errors import InvalidInputError, RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
 from vfix.robot.chain_kinematics import ChainKinematics, chain_update
@@ -24,6 +25,7 @@ from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, tip_rows, 
 from vfix.robot.rcm import rcm_kernel
 
 _IDENTITY = np.eye(3)
+_F64 = np.dtype(np.float64)
 _LAST_LINK = np.zeros(3, dtype=np.int64)
 
 with warnings.catch_warnings():
@@ -53,6 +55,7 @@ class RobotModel:
             raise RobotModelError("only revolute/prismatic joints are supported (nq == nv)")
         self.data = self.model.createData()
         self.nq = int(self.model.nq)
+        self._q_shape = (self.nq,)
         self.q_lower = np.array(self.model.lowerPositionLimit, dtype=float)
         self.q_upper = np.array(self.model.upperPositionLimit, dtype=float)
         self.v_max = np.array(self.model.velocityLimit, dtype=float)
@@ -149,8 +152,24 @@ class RobotModel:
         return q
 
     def update(self, q: np.ndarray) -> None:
-        """Compute placements and Jacobians of every frame vfix uses at ``q`` [rad]."""
-        _update(q, *self._kinematics)  # Pinocchio's model, compiled
+        """Compute placements and Jacobians of every frame vfix uses at ``q`` [rad].
+
+        Raises:
+            InvalidInputError: ``q`` is not nq finite joint angles (nothing is changed).
+        """
+        # The control loop's q passes as it is; anything else is checked and copied (a
+        # wrong length would make the compiled chain read past the array).
+        if (
+            type(q) is not np.ndarray
+            or q.dtype is not _F64
+            or q.shape != self._q_shape
+            or not q.flags.c_contiguous
+        ):
+            q = np.ascontiguousarray(self.check_q(q))
+        if not _update(q, *self._kinematics):  # Pinocchio's model, compiled
+            raise InvalidInputError(
+                f"q must be {self.nq} finite joint angles [rad], got {q.tolist()}"
+            )
 
     # --- queries on the last update -------------------------------------------------
     def tip_position(self) -> np.ndarray:
@@ -174,7 +193,7 @@ class RobotModel:
         r"""(3, nq) Jacobian of a point moving with the last link (the instrument) [m/s]:
         :math:`J_p = J_v + J_\omega \times p` (WORLD-convention joint Jacobians).
         """
-        points = np.broadcast_to(p_in_base, (3, 3))
+        points = np.broadcast_to(finite_vector(p_in_base, "p_in_base"), (3, 3))
         return normal_velocity_rows(
             self._J_world,
             self._instrument_support,
@@ -211,10 +230,29 @@ class RobotModel:
         (K,3) [m], fixed to capsule ``capsule_index`` (K,), moves along the unit
         ``normal`` (K,3) [m/s per rad/s]; see :mod:`vfix.robot.point_rows`.
         """
-        capsule_index = np.asarray(capsule_index, dtype=np.int64)
-        out = np.empty((capsule_index.size, self.nq))
+        try:
+            index = np.asarray(capsule_index)
+            points = np.ascontiguousarray(p_in_base, dtype=float)
+            normals = np.ascontiguousarray(normal, dtype=float)
+        except (TypeError, ValueError) as e:
+            raise InvalidInputError(f"distance_rows: {e}") from e
+        k, n_caps = index.size, len(self.capsule_radii)
+        if (
+            index.ndim != 1
+            or index.dtype.kind not in "iu"
+            or not np.all((index >= 0) & (index < n_caps))
+            or points.shape != (k, 3)
+            or normals.shape != (k, 3)
+            or not (np.all(np.isfinite(points)) and np.all(np.isfinite(normals)))
+        ):
+            raise InvalidInputError(
+                f"distance_rows takes capsule indices (K,) in [0, {n_caps}) and finite points "
+                f"and normals (K, 3); got {index.shape} {index.dtype}, {points.shape}, "
+                f"{normals.shape}"
+            )
+        out = np.empty((k, self.nq))
         return normal_velocity_rows(
-            self._J_world, self._capsule_support, capsule_index, p_in_base, normal, out
+            self._J_world, self._capsule_support, index.astype(np.int64), points, normals, out
         )
 
     @property
@@ -234,17 +272,23 @@ class RobotModel:
         :mod:`vfix.robot.rcm`. Fresh arrays, or written into ``out`` (float64,
         C-contiguous).
         """
+        t = trocar_in_base
+        if type(t) is not np.ndarray or t.dtype is not _F64 or t.shape != (3,):
+            t = finite_vector(t, "trocar_in_base")
         r, J_r = (np.empty(3), np.empty((3, self.nq))) if out is None else out
-        rcm_kernel(*self._shaft, trocar_in_base, r, J_r)
+        rcm_kernel(*self._shaft, t, r, J_r)
         return r, J_r
 
     def shaft_inside_segment(self, trocar_in_base: np.ndarray) -> np.ndarray:
         """The shaft axis from its point nearest the trocar to the tip [m], (2,3): the
         paper's instrument segment QP (Q the fulcrum, P the tip).
         """
+        t = trocar_in_base
+        if type(t) is not np.ndarray or t.dtype is not _F64 or t.shape != (3,):
+            t = finite_vector(t, "trocar_in_base")
         seg = self._segments[self.shaft_index]
         axis = seg[1] - seg[0]
-        u = float((trocar_in_base - seg[0]) @ axis) / float(axis @ axis)
+        u = float((t - seg[0]) @ axis) / float(axis @ axis)
         out = seg.copy()
         out[0] += min(max(u, 0.0), 1.0) * axis  # scalar clamp: np.clip costs ~5 µs
         return out
@@ -253,9 +297,14 @@ class RobotModel:
 @njit(cache=True)
 def _update(q, chain, capsules, tip):  # pragma: no cover  (compiled)
     """Frame placements, WORLD Jacobians, capsule axes and the tip's rows at ``q`` in one
-    call (three calls and their Python cost ~3 µs a cycle).
+    call (three calls and their Python cost ~3 µs a cycle); False, with nothing written,
+    if ``q`` is not finite.
     """
+    for x in q:
+        if not np.isfinite(x):
+            return False
     chain_update(q, *chain)
     capsule_axes(chain[3], *capsules)
     tip_slot, support, linear, roll = tip
     tip_rows(chain[3][tip_slot], chain[4], support, linear, roll)
+    return True
