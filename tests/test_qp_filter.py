@@ -379,3 +379,40 @@ def test_the_tip_filter_is_the_first_order_low_pass_it_claims(
         assert np.linalg.norm(v_new - expected) < 0.01 * np.linalg.norm(v_star)
         q, v_tip = q + out.qdot * DT, v_new
     assert np.linalg.norm(v_tip - v_star) < (0.02 if tau < 0.02 else 0.2) * np.linalg.norm(v_star)
+
+
+@pytest.mark.parametrize("rcm_mode", ["equality", "band"])
+def test_the_one_call_fixed_part_writes_what_each_family_writes(robot, below_tip, rcm_mode):
+    # qp_cycle.fixed_part runs kinematics, RCM, cost, RCM rows and box in one compiled
+    # call; the families' own writes, one by one, are the reference, to the bit.
+    from vfix.control.constraints import Cycle
+    from vfix.control.qp_kernels import COST_WEIGHTS, assemble_cost
+
+    trocar = robot.description.trocar_in_base
+    qp = QPFilter(robot, below_tip, trocar, params=QPFilterParams(rcm_mode=rcm_mode))
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = robot.home_q + rng.uniform(-0.05, 0.05, robot.nq)
+        qp.qdot_prev[:] = rng.uniform(-0.01, 0.01, robot.nq)
+        v, roll, dt = rng.normal(size=3) * 0.02, float(rng.normal()) * 0.1, 1e-3
+        qp.build(q, v, dt, roll)
+        built = qp._qp
+        robot.update(q)
+        r, J_r = robot.rcm(trocar)
+        n, p = robot.nq, qp.params
+        H, g = np.empty((n, n)), np.empty(n)
+        weights = np.array([getattr(p, name) for name in COST_WEIGHTS])
+        assemble_cost(
+            (robot.tip_linear_jacobian, robot.tip_roll_row, J_r[:2]),
+            (v, roll, r[:2], q, robot.home_q, qp.qdot_prev, dt), weights, H, g,
+        )  # fmt: skip
+        cycle = Cycle(robot, q, qp.qdot_prev.copy(), dt, trocar, r[:2], J_r[:2], np.empty(n))
+        rows, lower, upper = np.empty((2, n)), np.empty(2), np.empty(2)
+        assert qp.rcm.write(cycle, rows, lower, upper) == 2
+        lb, ub = np.empty(n), np.empty(n)
+        qp.box.write(q, qp.qdot_prev, dt, lb, ub)
+        assert np.array_equal(built.H, H) and np.array_equal(built.g, g)
+        assert np.array_equal(built.M[:2], rows)
+        assert np.array_equal(built.lo[n : n + 2], lower)
+        assert np.array_equal(built.hi[n : n + 2], upper)
+        assert np.array_equal(built.lo[:n], lb) and np.array_equal(built.hi[:n], ub)

@@ -60,11 +60,11 @@ import numpy as np
 from vfix.control import constraints, qp_kernels
 from vfix.control._validate import capsule_indices
 from vfix.control.constraints import Cycle, FixtureDamper, JointBox, RCMBand, RCMEquality
-from vfix.control.constraints.reach import rcm_corrected
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.haptic_proxy import HapticProxy
 from vfix.control.qp_backends import NO_BOUND, SolveOutcome, StackedQP, make_backend
-from vfix.control.qp_kernels import COST_WEIGHTS, assemble_cost, check_and_clip
+from vfix.control.qp_cycle import fixed_part
+from vfix.control.qp_kernels import COST_WEIGHTS, check_and_clip
 from vfix.control.qp_params import QPFilterParams
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError
@@ -147,7 +147,7 @@ class QPFilter(Controller):
         self._inequalities = (self.damper,) if equality else (self.rcm, self.damper)
         n_eq = sum(f.capacity for f in self._equalities)
         n_in = sum(f.capacity for f in self._inequalities)
-        self._counts = [0] * len(self._inequalities)
+        self._counts = [f.capacity for f in self._inequalities[:-1]] + [0]  # the damper's vary
         self._qp = StackedQP(
             np.zeros((n, n)), np.zeros(n), np.zeros((n_eq + n_in, n)),
             np.full(n + n_eq + n_in, -NO_BOUND), np.full(n + n_eq + n_in, NO_BOUND), n_eq, 0,
@@ -158,11 +158,17 @@ class QPFilter(Controller):
         for family in (*self._equalities, *self._inequalities):
             end = row + family.capacity
             rows = slice(n + row, n + end)
-            slices.append((family, qp.M[row:end], qp.lo[rows], qp.hi[rows]))
+            slices.append((qp.M[row:end], qp.lo[rows], qp.hi[rows]))
             row = end
-        self._equality_slices = slices[: len(self._equalities)]
-        self._inequality_slices = slices[len(self._equalities) :]
-        self._rcm_targets, self._box_lo, self._box_hi = qp.lo[n : n + n_eq], qp.lo[:n], qp.hi[:n]
+        # fixed_part writes the RCM's rows (the first family in either mode) and the box;
+        # every other family writes its own, each cycle, in _assemble.
+        rcm_slice = slices[0]
+        first = 0 if equality else 1
+        self._written = [
+            (i, family, *slices[len(self._equalities) + i])
+            for i, family in enumerate(self._inequalities)
+            if i >= first
+        ]
         self.backend = make_backend(solver, n, n_eq, n_in, p.solver_eps_abs)
         self.solver = solver
         self._weights = np.array([getattr(p, name) for name in COST_WEIGHTS], dtype=float)
@@ -173,6 +179,11 @@ class QPFilter(Controller):
         self._cycle = Cycle(
             robot, self._home, self.qdot_prev, 1e-3, self.trocar_in_base,
             self._rcm[0][:2], self._rcm[1][:2], np.zeros(n),
+        )  # fmt: skip
+        self._fixed_args = (  # fixed_part's, after q, v_des, roll rate and dt
+            (*robot.kernel_args, self.trocar_in_base), self._rcm,
+            (self._weights, self._home, qp.H, qp.g), self.rcm.kernel_args(*rcm_slice),
+            self.box.kernel_args(qp.lo[:n], qp.hi[:n]), self.qdot_prev, self._cycle.qdot_base,
         )  # fmt: skip
         constraints.warm_up()
         qp_kernels.warm_up()
@@ -215,8 +226,8 @@ class QPFilter(Controller):
         Raises:
             InvalidInputError: Bad ``q``, ``v_des`` or ``dt``.
         """
-        q = self.robot.check_q(q)
-        v_des = np.asarray(v_des, dtype=float)
+        q = np.ascontiguousarray(self.robot.check_q(q))
+        v_des = np.ascontiguousarray(v_des, dtype=float)
         if v_des.shape != (3,) or not np.all(np.isfinite(v_des)) or not dt > 0:
             raise InvalidInputError("v_des must be 3 finite numbers [m/s] and dt > 0 [s]")
         return self._assemble(q, v_des, float(dt), float(roll_rate)).to_problem()
@@ -227,28 +238,14 @@ class QPFilter(Controller):
         return sum((f.labels(k) for f, k in zip(self._inequalities, self._counts, strict=True)), ())
 
     def _assemble(self, q, v_des, dt, roll_rate) -> StackedQP:
-        robot, qp, cycle = self.robot, self._qp, self._cycle
-        robot.update(q)
-        robot.rcm(self.trocar_in_base, out=self._rcm)
+        qp, cycle = self._qp, self._cycle
         cycle.q, cycle.dt = q, dt
-        assemble_cost(
-            (robot.tip_linear_jacobian, robot.tip_roll_row, cycle.J_r2),
-            (v_des, roll_rate, cycle.r2, q, self._home, self.qdot_prev, dt),
-            self._weights, qp.H, qp.g,
-        )  # fmt: skip
-        for family, rows, lower, upper in self._equality_slices:
-            family.write(cycle, rows, lower, upper)
-        if qp.n_eq:
-            rcm_corrected(cycle.J_r2, self._rcm_targets, self.qdot_prev, cycle.qdot_base)
-        else:
-            cycle.qdot_base[:] = self.qdot_prev
-        n_in = 0
-        for i, (family, rows, lower, upper) in enumerate(self._inequality_slices):
-            self._counts[i] = k = family.write(cycle, rows, lower, upper)
-            n_in += k
-        qp.n_in = n_in
+        # Kinematics, RCM, cost, the RCM rows and the box: one compiled call.
+        fixed_part(q, v_des, roll_rate, dt, *self._fixed_args)
+        for i, family, rows, lower, upper in self._written:
+            self._counts[i] = family.write(cycle, rows, lower, upper)
+        qp.n_in = sum(self._counts)
         qp.n_soft = self._counts[-1] - self.damper.safety_rows  # the comfort rows, last
-        self.box.write(q, self.qdot_prev, dt, self._box_lo, self._box_hi)
         return qp
 
     # --- solve --------------------------------------------------------------------------

@@ -88,7 +88,7 @@ class RobotModel:
         H_shaft = self._H[self._shaft_slot]  # rcm()'s arguments, bound once
         self._shaft = (H_shaft[:3, :3], H_shaft[:3, 3], self._J_world, self._instrument_support[0])
         chain = ChainKinematics.from_model(self.model, self._frames)
-        self._kinematics = (  # _update's arguments, bound once
+        self._kinematics = (  # update_kinematics' arguments, bound once
             (chain.chain, chain.frames, chain.oMi, self._H, self._J_world),
             (self._capsule_slot, self._p_from, self._p_to, self._segments),
             (self._tip_slot, self._instrument_support[0], self._J_tip_v, self._roll_row),
@@ -166,7 +166,7 @@ class RobotModel:
             or not q.flags.c_contiguous
         ):
             q = np.ascontiguousarray(self.check_q(q))
-        if not _update(q, *self._kinematics):  # Pinocchio's model, compiled
+        if not update_kinematics(q, *self._kinematics):  # Pinocchio's model, compiled
             raise InvalidInputError(
                 f"q must be {self.nq} finite joint angles [rad], got {q.tolist()}"
             )
@@ -256,6 +256,16 @@ class RobotModel:
         )
 
     @property
+    def kernel_args(self) -> tuple[tuple, tuple]:
+        """The arguments of :func:`update_kinematics` after ``q``, and of
+        :func:`~vfix.robot.rcm.rcm_kernel` before the trocar, bound once: for a caller
+        that runs them inside its own compiled cycle (the QP filter's
+        :func:`~vfix.control.qp_cycle.fixed_part`), where each array passed costs ~1000
+        instructions. The buffers are this model's: they hold the last update.
+        """
+        return self._kinematics, self._shaft
+
+    @property
     def J_world(self) -> np.ndarray:
         """(6, nq) joint Jacobians of the last update, WORLD convention (read-only use)."""
         return self._J_world
@@ -295,7 +305,7 @@ class RobotModel:
 
 
 @njit(cache=True)
-def _update(q, chain, capsules, tip):  # pragma: no cover  (compiled)
+def update_kinematics(q, chain, capsules, tip):  # pragma: no cover  (compiled)
     """Frame placements, WORLD Jacobians, capsule axes and the tip's rows at ``q`` in one
     call (three calls and their Python cost ~3 µs a cycle); False, with nothing written,
     if ``q`` is not finite.

@@ -81,6 +81,10 @@ class JointBox:
         """Bounds for this cycle into ``lb``, ``ub`` (nq,) [rad/s]."""
         joint_box_bounds(q, self._limits, qdot_prev, self._gains, dt, lb, ub)
 
+    def kernel_args(self, lb, ub) -> tuple:
+        """The ``box`` of :func:`~vfix.control.qp_cycle.fixed_part`, writing ``lb``, ``ub``."""
+        return self._limits, self._gains, lb, ub
+
     @staticmethod
     def labels(nq: int) -> tuple[str, ...]:
         """Names of the box rows, joint order."""

@@ -37,25 +37,33 @@ class RCMEquality(ConstraintFamily):
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
         """Write the two lateral RCM equality rows (lower = upper = -K r); returns 2."""
-        _equality_rows(cycle.J_r2, cycle.r2, self.gain_per_s, rows, lower, upper)
+        equality_rows(cycle.J_r2, cycle.r2, self.gain_per_s, rows, lower, upper)
         return 2
 
     def labels(self, count: int) -> tuple[str, ...]:
         """``rcm_x``, ``rcm_y`` (the first ``count``)."""
         return _LABELS[:count]
 
+    def kernel_args(self, rows, lower, upper) -> tuple:
+        """The ``rcm_rows`` of :func:`~vfix.control.qp_cycle.fixed_part` for this slice."""
+        return True, self.gain_per_s, 0.0, 0.0, rows, lower, upper
+
 
 @njit(cache=True)
-def _equality_rows(J_r2, r2, K, rows, lower, upper):  # pragma: no cover  (compiled)
+def equality_rows(J_r2, r2, K, rows, lower, upper):  # pragma: no cover  (compiled)
+    """Rows ``J_r2`` (2, n) with lower = upper = :math:`-K r_2` (:class:`RCMEquality`)."""
     for a in range(2):
         rows[a] = J_r2[a]
         lower[a] = upper[a] = -K * r2[a]
 
 
 @njit(cache=True)
-def _band_rows(
+def band_rows(
     J_r2, r2, band, K, qdot_prev, decel_per_m, dt, rows, lower, upper
 ):  # pragma: no cover
+    """Rows ``J_r2`` (2, n) with the band's bounds, reachable from ``qdot_prev`` at
+    ``decel_per_m`` per metre of each row's norm (:class:`RCMBand`).
+    """
     for a in range(2):
         rate, norm = 0.0, 0.0
         for j in range(qdot_prev.size):
@@ -87,7 +95,7 @@ class RCMBand(ConstraintFamily):
         """Write the two lateral band rows, bounds reachable from the previous command;
         returns 2.
         """
-        _band_rows(
+        band_rows(
             cycle.J_r2, cycle.r2, self.band_m, self.gain_per_s, cycle.qdot_prev,
             self.decel_per_m, cycle.dt, rows, lower, upper,
         )  # fmt: skip
@@ -97,11 +105,13 @@ class RCMBand(ConstraintFamily):
         """``rcm_band_x``, ``rcm_band_y`` (the first ``count``)."""
         return _BAND_LABELS[:count]
 
+    def kernel_args(self, rows, lower, upper) -> tuple:
+        """The ``rcm_rows`` of :func:`~vfix.control.qp_cycle.fixed_part` for this slice."""
+        return False, self.gain_per_s, self.band_m, self.decel_per_m, rows, lower, upper
+
 
 def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     z = np.zeros((2, 2))
-    _equality_rows(z, np.zeros(2), 1.0, z.copy(), np.zeros(2), np.zeros(2))
-    _band_rows(
-        z, np.zeros(2), 1e-3, 1.0, np.zeros(2), 1.0, 1e-3, z.copy(), np.zeros(2), np.zeros(2)
-    )
+    equality_rows(z, np.zeros(2), 1.0, z.copy(), np.zeros(2), np.zeros(2))
+    band_rows(z, np.zeros(2), 1e-3, 1.0, np.zeros(2), 1.0, 1e-3, z.copy(), np.zeros(2), np.zeros(2))
