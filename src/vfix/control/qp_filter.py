@@ -163,11 +163,10 @@ class QPFilter(Controller):
         # fixed_part writes the RCM's rows (the first family in either mode) and the box;
         # every other family writes its own, each cycle, in _assemble.
         rcm_slice = slices[0]
-        first = 0 if equality else 1
         self._written = [
             (i, family, *slices[len(self._equalities) + i])
             for i, family in enumerate(self._inequalities)
-            if i >= first
+            if family is not self.rcm
         ]
         self.backend = make_backend(solver, n, n_eq, n_in, p.solver_eps_abs)
         self.solver = solver

@@ -282,9 +282,7 @@ class RobotModel:
         :mod:`vfix.robot.rcm`. Fresh arrays, or written into ``out`` (float64,
         C-contiguous).
         """
-        t = trocar_in_base
-        if type(t) is not np.ndarray or t.dtype is not _F64 or t.shape != (3,):
-            t = finite_vector(t, "trocar_in_base")
+        t = _point(trocar_in_base, "trocar_in_base")
         r, J_r = (np.empty(3), np.empty((3, self.nq))) if out is None else out
         rcm_kernel(*self._shaft, t, r, J_r)
         return r, J_r
@@ -293,15 +291,22 @@ class RobotModel:
         """The shaft axis from its point nearest the trocar to the tip [m], (2,3): the
         paper's instrument segment QP (Q the fulcrum, P the tip).
         """
-        t = trocar_in_base
-        if type(t) is not np.ndarray or t.dtype is not _F64 or t.shape != (3,):
-            t = finite_vector(t, "trocar_in_base")
+        t = _point(trocar_in_base, "trocar_in_base")
         seg = self._segments[self.shaft_index]
         axis = seg[1] - seg[0]
         u = float((t - seg[0]) @ axis) / float(axis @ axis)
         out = seg.copy()
         out[0] += min(max(u, 0.0), 1.0) * axis  # scalar clamp: np.clip costs ~5 µs
         return out
+
+
+def _point(value: object, what: str) -> np.ndarray:
+    """``value`` itself if a float64 (3,) array (the control loop's, checked once), else
+    checked and copied (:func:`~vfix._numbers.finite_vector`).
+    """
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (3,):
+        return value
+    return finite_vector(value, what)
 
 
 @njit(cache=True)
