@@ -125,6 +125,30 @@ def test_the_set_keeps_motions_by_name_and_rejects_bad_ones() -> None:
     assert fs.motion_version == 2  # nothing half-applied
 
 
+def test_set_motions_moves_all_in_one_version_step_or_none() -> None:
+    rng = np.random.default_rng(1)
+    fs = FixtureSet([blob(rng, "a", [0, 0, 0]), blob(rng, "b", [0.1, 0, 0])])
+    up = FixtureMotion(translation_m=[0.0, 0.0, 0.01])
+    side = FixtureMotion(translation_m=[0.01, 0.0, 0.0], linear_velocity_mps=[0.02, 0, 0])
+    engine = DistanceEngine(fs)
+    segment, radius = np.array([[[0.05, 0.0, 0.2], [0.05, 0.0, 0.1]]]), np.array([0.004])
+    fs.set_motions({"a": up, "b": side})
+    assert fs.motion("a") is up and fs.motion("b") is side and fs.motion_version == 1
+    batch = engine.query(segment, radius).distance.copy()
+    one_by_one = FixtureSet([fs["a"], fs["b"]])
+    one_by_one.set_motion("a", up)
+    one_by_one.set_motion("b", side)
+    assert np.array_equal(DistanceEngine(one_by_one).query(segment, radius).distance, batch)
+    for bad, error in (
+        ({"a": AT_REST, "nope": up}, UnknownFixtureError),
+        ({"a": AT_REST, "b": "moved"}, InvalidInputError),
+        ([("a", AT_REST)], InvalidInputError),
+    ):
+        with pytest.raises(error):
+            fs.set_motions(bad)
+        assert fs.motion("a") is up and fs.motion_version == 1  # nothing half-applied
+
+
 def _organ_rises_into_the_parked_tip(robot, fixture_velocity: bool) -> tuple[float, float, bool]:
     """A box 15 mm below the resting tip rises at 20 mm/s for 1.5 s (30 mm: past where
     the tip is); the operator holds still. Returns the smallest capsule-fixture distance

@@ -73,8 +73,8 @@ def bench_fixtures(n_points: int = 52) -> FixtureSet:
     )
 
 
-def breathing_motions(fixtures: FixtureSet, n_steps: int) -> list[list]:
-    """Per step, a (name, FixtureMotion) list moving every fixture as if breathing: 10 mm
+def breathing_motions(fixtures: FixtureSet, n_steps: int) -> list[dict]:
+    """Per step, name -> FixtureMotion moving every fixture as if breathing: 10 mm
     along z at 0.25 Hz on Lujan's profile, rocking 3 degrees about x through its centroid.
     """
     from vfix.scenarios.organ_motion import OrganMotionDef
@@ -84,7 +84,7 @@ def breathing_motions(fixtures: FixtureSet, n_steps: int) -> list[list]:
                                 pivot_m=f.hull.centroid))
         for f in fixtures
     ]  # fmt: skip
-    return [[(name, m.motion_at(k * DT_S)) for name, m in models] for k in range(n_steps)]
+    return [{name: m.motion_at(k * DT_S) for name, m in models} for k in range(n_steps)]
 
 
 def _controller_case(label, name, robot, fixtures, judge, n_steps, moving=False, **overrides):
@@ -94,15 +94,14 @@ def _controller_case(label, name, robot, fixtures, judge, n_steps, moving=False,
     trocar = robot.description.trocar_in_base
     controller = make_controller(name, robot, fixtures, trocar, **overrides)
     counts = {"constrained_steps": 0, "fallback_steps": 0}
-    # Moving fixtures: each step first moves them (FixtureSet.set_motion, timed too: a
+    # Moving fixtures: each step first moves them (FixtureSet.set_motions, timed too: a
     # loop that moves organs pays it), then the controller re-places its geometry.
     motions = breathing_motions(fixtures, n_steps) if moving else None
     cycle = [0]
 
     def step(q, v):
         if motions is not None:
-            for fixture, motion in motions[cycle[0] % len(motions)]:
-                fixtures.set_motion(fixture, motion)
+            fixtures.set_motions(motions[cycle[0] % len(motions)])
             cycle[0] += 1
         out = controller.step(q, v, DT_S)
         counts["constrained_steps"] += out.status is not ControlStatus.OK
@@ -113,8 +112,8 @@ def _controller_case(label, name, robot, fixtures, judge, n_steps, moving=False,
         controller.reset(robot.home_q)
         counts.update(constrained_steps=0, fallback_steps=0)
         cycle[0] = 0
-        for f in fixtures if motions is not None else ():  # every pass starts at rest
-            fixtures.set_motion(f.name, AT_REST)
+        if motions is not None:  # every pass starts at rest
+            fixtures.set_motions({f.name: AT_REST for f in fixtures})
 
     return ClosedLoop(label, robot, step, reset, judge, counts)
 

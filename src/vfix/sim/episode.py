@@ -131,6 +131,7 @@ class EpisodeRunner:
         three noise deviations (``scenarios/README.md``).
         """
         now = self.scene.move_organs(t)
+        seen_by_name = {}
         for name, organ in self.attached.items():
             if name not in self.fixture_set and name not in self.fixture_set.group_names:
                 continue
@@ -143,7 +144,9 @@ class EpisodeRunner:
             if motion.noise_m > 0.0:
                 noise = self._tracking.normal(scale=motion.noise_m, size=3)
                 seen = dataclasses.replace(seen, translation_m=seen.translation_m + noise)
-            self.fixture_set.set_motion(name, seen)
+            seen_by_name[name] = seen
+        if seen_by_name:
+            self.fixture_set.set_motions(seen_by_name)
 
     def add_fixture(self, name: str) -> None:
         """Add the scene's fixture ``name`` to the live set, show it, let MuJoCo judge it."""
