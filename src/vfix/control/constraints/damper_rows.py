@@ -56,11 +56,10 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         pairs: (distance (S,M), point_on_segment, normal, point_on_fixture (S,M,3)).
         features: (feature_type, feature_index), (S,M) each.
         capsules: (segments (S,2,3) [m], radii (S,) [m]).
-        memory: (feature (S,M) int64, plane (S,M,4) [n, offset], plane_cycles (S,M) int64,
-            kept_plane (S,M,4), bounds (S,M,kinds) by row kind [m/s]; inf: none: the
-            closest row's braking profile in the ``KIND_CLOSEST`` slot, its nominal bound
-            in the ``KIND_ONSET`` slot)
-            of the last committed cycle; read only.
+        memory: (ints (S,M,2) int64: feature, plane cycles; floats (S,M,8+kinds): plane
+            [n, offset], kept plane, bounds by row kind [m/s] (inf: none; the closest
+            row's braking profile in the ``KIND_CLOSEST`` slot, its nominal bound in the
+            ``KIND_ONSET`` slot)) of the last committed cycle; read only.
         next_memory: The same arrays, written for this cycle.
         settings: (d_i, d_s, xi, plane lifetime [s], alpha_max, beta a, max_rows,
             the rate limit a [rad/s^2], the onset time tau_o [s]).
@@ -72,7 +71,7 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
         qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
             (:attr:`Cycle.qdot_base`) [rad/s].
         dt: Period [s].
-        out: (rows (K,n), lower (K,), upper (K,), pair s (K,), pair m (K,), kind (K,)).
+        out: (rows (K,n), lower (K,), upper (K,), each row's (s, m, kind) (3,K) int64).
 
     Returns:
         (rows written, of which closest-point rows (first), smallest distance of any pair
@@ -81,8 +80,11 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     distance, p_seg, normal, p_fix = pairs
     ftype, fidx = features
     segments, radii = capsules
-    feat, plane, cycles, kept, last_u = memory
-    n_feat, n_plane, n_cycles, n_kept, n_last_u = next_memory
+    feat, cycles = memory[0][:, :, 0], memory[0][:, :, 1]
+    plane, kept, last_u = memory[1][:, :, :4], memory[1][:, :, 4:8], memory[1][:, :, 8:]
+    n_feat, n_cycles = next_memory[0][:, :, 0], next_memory[0][:, :, 1]
+    n_plane, n_kept = next_memory[1][:, :, :4], next_memory[1][:, :, 4:8]
+    n_last_u = next_memory[1][:, :, 8:]
     n_last_u[:] = np.inf
     d_act, d_safe, xi = settings[0], settings[1], settings[2]
     alpha_max, beta_a = settings[4], settings[5]
@@ -91,7 +93,8 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
     onset_pole = settings[8] / (settings[8] + dt)
     J_world, support, owner_of, J_r2, rcm_null = kinematics
     rcm_null_projector(J_r2, rcm_null)
-    rows, lower, upper, out_s, out_m, out_kind = out
+    rows, lower, upper, row_pairs = out
+    out_s, out_m, out_kind = row_pairs[0], row_pairs[1], row_pairs[2]
     cap = rows.shape[0]
     S, M = distance.shape
     n = qdot_prev.size

@@ -138,13 +138,12 @@ class PairMemory:
 
     @staticmethod
     def _fresh(S: int, M: int):
-        return (
-            np.full((S, M), -1, np.int64),
-            np.zeros((S, M, 4)),
-            np.zeros((S, M), np.int64),
-            np.zeros((S, M, 4)),
-            np.full((S, M, len(KIND_NAMES)), np.inf),
-        )
+        # Two arrays, not five: each array a compiled call takes costs ~1000 instructions.
+        ints = np.zeros((S, M, 2), np.int64)  # feature (-1: none), plane cycles
+        ints[:, :, 0] = -1
+        floats = np.zeros((S, M, 8 + len(KIND_NAMES)))  # plane, kept plane, bounds
+        floats[:, :, 8:] = np.inf
+        return ints, floats
 
     def advance(self) -> None:
         """Swap ``next`` in as ``current`` (the cycle's command was sent)."""
@@ -192,9 +191,8 @@ class FixtureDamper(ConstraintFamily):
             dtype=float,
         )  # fmt: skip
         self._memory = PairMemory()
-        self._s = np.zeros(self.capacity, np.int64)
-        self._m = np.zeros(self.capacity, np.int64)
-        self._kind = np.zeros(self.capacity, np.int64)
+        self._row_pairs = np.zeros((3, self.capacity), np.int64)  # each row's s, m, kind
+        self._s, self._m, self._kind = self._row_pairs
         self._fixture_names: tuple[str, ...] = ()
         self._rcm_null = np.zeros((0, 0))  # the RCM null-space projector, sized on use
         self._bound = None  # the engine result the kernel arguments below were taken from
@@ -255,7 +253,7 @@ class FixtureDamper(ConstraintFamily):
             self._twists,
             cycle.qdot_base,
             cycle.dt,
-            (rows, lower, upper, self._s, self._m, self._kind),
+            (rows, lower, upper, self._row_pairs),
         )
         return k
 
