@@ -6,9 +6,10 @@ Jacobian, the cost (:func:`~vfix.control.qp_kernels.assemble_cost`), the two RCM
 equality forces (:attr:`~vfix.control.constraints.Cycle.qdot_base`) and the joint box
 (:class:`~vfix.control.constraints.JointBox`). Their sizes never change, so
 :func:`fixed_part` runs them all, the families' own compiled rows in their order; only
-the fixture dampers, whose rows come and go, stay a call of their own. Six calls cost
-~26,000 instructions more a cycle (~7 % of the step): most of a call's price is
-unpacking its array arguments, ~1,000 instructions each, and these calls shared them.
+the fixture dampers, whose rows come and go, stay a call of their own. The six calls it
+replaces cost 16,000 instructions more a step (``vfix bench instructions``: 351,913 ->
+335,614): most of a compiled call's price is unpacking its array arguments, ~1,000
+instructions each, and these calls shared them.
 """
 
 from __future__ import annotations
