@@ -147,6 +147,8 @@ def test_set_motions_moves_all_in_one_version_step_or_none() -> None:
         with pytest.raises(error):
             fs.set_motions(bad)
         assert fs.motion("a") is up and fs.motion_version == 1  # nothing half-applied
+    fs.set_motions({})
+    assert fs.motion_version == 1  # an empty mapping is no motion
 
 
 def _organ_rises_into_the_parked_tip(robot, fixture_velocity: bool) -> tuple[float, float, bool]:

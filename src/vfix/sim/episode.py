@@ -145,8 +145,7 @@ class EpisodeRunner:
                 noise = self._tracking.normal(scale=motion.noise_m, size=3)
                 seen = dataclasses.replace(seen, translation_m=seen.translation_m + noise)
             seen_by_name[name] = seen
-        if seen_by_name:
-            self.fixture_set.set_motions(seen_by_name)
+        self.fixture_set.set_motions(seen_by_name)
 
     def add_fixture(self, name: str) -> None:
         """Add the scene's fixture ``name`` to the live set, show it, let MuJoCo judge it."""
