@@ -200,6 +200,8 @@ def test_sparse_judge_matches_brute_force(description, moving):
 def test_scene_rejects_bad_config(description):
     with pytest.raises(SimulationError, match="actuation"):
         SceneConfig(organs=(), trocar_in_base=np.zeros(3), sim=SimDef(actuation="teleport"))
+    with pytest.raises(SimulationError, match="SimDef"):
+        SceneConfig(organs=(), trocar_in_base=np.zeros(3), sim={"actuation": "servo"})
     organ = OrganDef("a", Sphere(radius=0.01))
     with pytest.raises(SimulationError, match="unique"):
         SceneConfig(organs=(organ, organ), trocar_in_base=np.zeros(3))

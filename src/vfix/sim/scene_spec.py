@@ -99,6 +99,10 @@ class SceneConfig:
     camera_lookat_m: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.sim, SimDef):
+            raise SimulationError(
+                f"sim must be a vfix.scenarios.schema.SimDef, got {type(self.sim).__name__}"
+            )
         if self.sim.actuation not in ACTUATIONS:
             raise SimulationError(
                 f"actuation must be one of {ACTUATIONS}, got {self.sim.actuation!r}"
@@ -106,14 +110,15 @@ class SceneConfig:
         names = [o.name for o in self.organs] + [f.name for f in self.fixtures]
         if len(set(names)) != len(names):
             raise SimulationError(f"organ and fixture names must be unique, got {names}")
-        for owner, label in (
-            (self.sim, "kp_nm_per_rad"),
-            (self.sim, "kv_nms_per_rad"),
-            (self, "timestep_s"),
-            (self, "wall_hole_half_m"),
-        ):
-            if not getattr(owner, label) > 0:
-                raise SimulationError(f"{label} must be > 0, got {getattr(owner, label)!r}")
+        positive = {
+            "kp_nm_per_rad": self.sim.kp_nm_per_rad,
+            "kv_nms_per_rad": self.sim.kv_nms_per_rad,
+            "timestep_s": self.timestep_s,
+            "wall_hole_half_m": self.wall_hole_half_m,
+        }
+        for label, value in positive.items():
+            if not value > 0:
+                raise SimulationError(f"{label} must be > 0, got {value!r}")
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
