@@ -47,9 +47,13 @@ _STOPS = frozenset(
 )
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ControlDiagnostics:
     """Per-cycle diagnostics.
+
+    Not frozen, unlike vfix's other value objects: this and :class:`ControlOutput` are
+    built every cycle, and a frozen dataclass's ``__init__`` (``object.__setattr__`` per
+    field) cost 2-3 µs of a 60 µs step here, against 0.4 µs.
 
     Attributes:
         active_constraints: Number of fixture-distance rows in the problem.
@@ -70,7 +74,7 @@ class ControlDiagnostics:
     overrun: bool = False
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ControlOutput:
     """The result of one control cycle.
 

@@ -53,6 +53,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numba import njit
 
+from vfix._bound_kernel import kernel_array
 from vfix._log import logger
 from vfix._numbers import finite_vector
 from vfix.control.constraints.braking import stop_command
@@ -240,8 +241,7 @@ class Controller(ABC):
     def _checked_step(self, q, v_des, dt, roll_rate) -> ControlOutput:
         t0 = time.perf_counter_ns()
         try:
-            q = np.ascontiguousarray(q, dtype=float)
-            v_des = np.ascontiguousarray(v_des, dtype=float)
+            q, v_des = kernel_array(q), kernel_array(v_des)
             shaped = (
                 q.shape == (self.robot.nq,)
                 and v_des.shape == (3,)

@@ -7,9 +7,9 @@ equality forces (:attr:`~vfix.control.constraints.Cycle.qdot_base`) and the join
 (:class:`~vfix.control.constraints.JointBox`). Their sizes never change, so
 :func:`fixed_part` runs them all, the families' own compiled rows in their order; only
 the fixture dampers, whose rows come and go, stay a call of their own. The six calls it
-replaces cost 16,000 instructions more a step (``vfix bench instructions``: 351,913 ->
-335,614): most of a compiled call's price is unpacking its array arguments, ~1,000
-instructions each, and these calls shared them.
+replaced cost 16,000 instructions more a step (``vfix bench instructions``: 351,913 ->
+335,614). Its buffers are bound once (:func:`vfix._bound_kernel.bind_kernel`): passed one
+by one, its 39 arrays cost 6.7 µs a call to unpack, more than its work.
 """
 
 from __future__ import annotations
@@ -25,16 +25,18 @@ from vfix.robot.rcm import rcm_kernel
 
 
 @njit(cache=True)
-def fixed_part(  # pragma: no cover  (compiled)
-    q, v_des, roll_rate, dt, robot, rcm, cost, rcm_rows, box, qdot_prev, qdot_base
-):
+def fixed_part(bound, q, v_des, roll_rate, dt):  # pragma: no cover  (compiled)
     """One cycle's kinematics, RCM error, cost, RCM rows and joint box, written in place.
 
     Args:
+        bound: :class:`~vfix._bound_kernel.BoundArgs` of (robot, rcm, cost, rcm_rows, box,
+            qdot_prev, qdot_base), below.
         q: (n,) measured joints [rad], finite (the controller checked them).
         v_des: (3,) desired tip velocity [m/s].
         roll_rate: Desired rotation rate about the shaft [rad/s].
         dt: Period [s].
+
+    Bound:
         robot: :attr:`vfix.robot.RobotModel.kernel_args` and the trocar [m] (3,).
         rcm: (r (3,) [m], J_r (3,n)), written; rows 0:2 are the lateral ones.
         cost: (weights (:data:`~vfix.control.qp_kernels.COST_WEIGHTS`), q_home (n,)
@@ -48,6 +50,7 @@ def fixed_part(  # pragma: no cover  (compiled)
         qdot_base: (n,) written: ``qdot_prev`` corrected onto the RCM equality rows (the
             command itself in band mode).
     """
+    robot, rcm, cost, rcm_rows, box, qdot_prev, qdot_base = bound.args
     kinematics, shaft, trocar = robot
     update_kinematics(q, *kinematics)
     r, J_r = rcm

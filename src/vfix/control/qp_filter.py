@@ -57,6 +57,7 @@ import time
 
 import numpy as np
 
+from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix.control import constraints, qp_kernels
 from vfix.control._validate import capsule_indices
 from vfix.control.constraints import Cycle, FixtureDamper, JointBox, RCMBand, RCMEquality
@@ -171,7 +172,7 @@ class QPFilter(Controller):
         self.backend = make_backend(solver, n, n_eq, n_in, p.solver_eps_abs)
         self.solver = solver
         self._weights = np.array([getattr(p, name) for name in COST_WEIGHTS], dtype=float)
-        self._home = (
+        self._home = kernel_array(
             robot.home_q if robot.home_q is not None else (robot.q_lower + robot.q_upper) / 2
         )
         self._rcm = np.zeros(3), np.zeros((3, n))  # r and J_r; the cycle holds their rows 0:2
@@ -179,10 +180,15 @@ class QPFilter(Controller):
             robot, self._home, self.qdot_prev, 1e-3, self.trocar_in_base,
             self._rcm[0][:2], self._rcm[1][:2], np.zeros(n),
         )  # fmt: skip
-        self._fixed_args = (  # fixed_part's, after q, v_des, roll rate and dt
-            (*robot.kernel_args, self.trocar_in_base), self._rcm,
-            (self._weights, self._home, qp.H, qp.g), self.rcm.kernel_args(*rcm_slice),
-            self.box.kernel_args(qp.lo[:n], qp.hi[:n]), self.qdot_prev, self._cycle.qdot_base,
+        self._fixed_part = bind_kernel(
+            fixed_part,
+            (
+                (*robot.kernel_args, self.trocar_in_base), self._rcm,
+                (self._weights, self._home, qp.H, qp.g), self.rcm.kernel_args(*rcm_slice),
+                self.box.kernel_args(qp.lo[:n], qp.hi[:n]), self.qdot_prev,
+                self._cycle.qdot_base,
+            ),
+            self._home, np.zeros(3), 0.0, 1e-3,  # q, v_des, roll rate, dt: as step passes them
         )  # fmt: skip
         constraints.warm_up()
         qp_kernels.warm_up()
@@ -225,8 +231,8 @@ class QPFilter(Controller):
         Raises:
             InvalidInputError: Bad ``q``, ``v_des`` or ``dt``.
         """
-        q = np.ascontiguousarray(self.robot.check_q(q))
-        v_des = np.ascontiguousarray(v_des, dtype=float)
+        q = kernel_array(self.robot.check_q(q))
+        v_des = kernel_array(v_des)
         if v_des.shape != (3,) or not np.all(np.isfinite(v_des)) or not dt > 0:
             raise InvalidInputError("v_des must be 3 finite numbers [m/s] and dt > 0 [s]")
         return self._assemble(q, v_des, float(dt), float(roll_rate)).to_problem()
@@ -240,7 +246,7 @@ class QPFilter(Controller):
         qp, cycle = self._qp, self._cycle
         cycle.q, cycle.dt = q, dt
         # Kinematics, RCM, cost, the RCM rows and the box: one compiled call.
-        fixed_part(q, v_des, roll_rate, dt, *self._fixed_args)
+        self._fixed_part(q, v_des, roll_rate, dt)
         for i, family, rows, lower, upper in self._written:
             self._counts[i] = family.write(cycle, rows, lower, upper)
         qp.n_in = sum(self._counts)
@@ -301,13 +307,13 @@ class QPFilter(Controller):
             v_ref = (dt * v_des + tau * (J @ self.qdot_prev)) / (dt + tau)
             force = self.haptic.force(J @ x, v_ref, dt)
         r2 = self._cycle.r2
-        diagnostics = ControlDiagnostics(
-            active_constraints=n_rows,
-            min_distance_m=self.damper.min_distance_m,
-            rcm_error_m=math.hypot(r2[0], r2[1]),
-            step_time_us=(time.perf_counter_ns() - t0) / 1e3,
-            conflicting_rows=conflicting,
-            message=message,
+        diagnostics = ControlDiagnostics(  # positional: keywords cost 0.6 µs more
+            n_rows,  # active_constraints
+            self.damper.min_distance_m,
+            math.hypot(r2[0], r2[1]),  # rcm_error_m
+            (time.perf_counter_ns() - t0) / 1e3,  # step_time_us
+            conflicting,
+            message,
         )
         return ControlOutput(x, force, status, diagnostics)
 

@@ -27,11 +27,11 @@ the full search of ``brute.py``, exactly culled and seeded with the local candid
 from __future__ import annotations
 
 import math
-from functools import partial
 
 import numpy as np
 from numba import njit
 
+from vfix._bound_kernel import bind_kernel
 from vfix.distance.broad_phase import bounding_spheres, cull_pairs
 from vfix.distance.brute import (
     CONTACT_D2,
@@ -130,29 +130,33 @@ def _accept(i, m, a, b, r, d2, s, x, gtype, g, X, G, out):
 
 
 @njit(cache=True)
-def tracker_kernel(X, G, fout, ftype, iout, seg, radii):
+def tracker_kernel(bound, seg, radii):  # pragma: no cover  (compiled)
     """Track all (S, M) pairs; the state ``iout[..., 1:]`` (type, ID) is updated.
 
     Per pair, in order, each step certified before it is accepted: the previous vertex or
     edge itself; the triangles around the previous feature (Figure 9); the full search
     (culled exactly, seeded with the local candidate), which also handles penetration.
-    Arguments as :func:`~vfix.distance.brute.brute_kernel`.
+    ``bound`` (:class:`~vfix._bound_kernel.BoundArgs`) holds (X, G, fout, ftype, iout);
+    these and the other arguments as :func:`~vfix.distance.brute.brute_kernel`.
 
     Returns:
         The number of pairs that fell back to the full search in this call, or -1
         (nothing computed) if an input is NaN/inf or a radius negative.
     """
+    X, G, fout, ftype, iout = bound.args
     if not inputs_ok(seg, radii):
         return -1
     return _track_pairs(X, G, _EVERY_PAIR, (fout, ftype, iout), seg, radii)
 
 
 @njit(cache=True)
-def culled_tracker_kernel(X, G, spheres, cull_m, live, fout, ftype, iout, seg, radii):
+def culled_tracker_kernel(bound, seg, radii):  # pragma: no cover  (compiled)
     """:func:`tracker_kernel` behind the broad phase (:mod:`vfix.distance.broad_phase`):
     the pairs farther than ``cull_m`` [m] are written as culled, the others (marked in
     ``live`` (S, M)) tracked; -1 (nothing computed) on NaN/inf or a negative radius.
+    ``bound`` holds (X, G, spheres, cull_m, live, fout, ftype, iout).
     """
+    X, G, spheres, cull_m, live, fout, ftype, iout = bound.args
     if not inputs_ok(seg, radii):
         return -1
     cull_pairs(seg, radii, spheres, cull_m, fout, ftype, iout, live)
@@ -220,11 +224,15 @@ class TrackerBackend:
         with ``cull_m`` [m], pairs the broad phase proves farther are not measured.
         """
         X, G = self.packed.X, self.packed.G
+        # seg and radii as the engine passes them: float64, flags.carray.
+        example = np.zeros((fout.shape[0], 2, 3)), np.zeros(fout.shape[0])
         if cull_m is None:
-            return partial(tracker_kernel, X, G, fout, ftype, iout)
+            return bind_kernel(tracker_kernel, (X, G, fout, ftype, iout), *example)
         live = np.zeros(ftype.shape, dtype=np.bool_)
-        return partial(
-            culled_tracker_kernel, X, G, self.spheres, float(cull_m), live, fout, ftype, iout
+        return bind_kernel(
+            culled_tracker_kernel,
+            (X, G, self.spheres, float(cull_m), live, fout, ftype, iout),
+            *example,
         )
 
     def place(self, rotations, translations) -> None:

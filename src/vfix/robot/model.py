@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix._numbers import finite_vector
 from vfix.errors import InvalidInputError, RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
@@ -94,7 +95,9 @@ class RobotModel:
             (self._tip_slot, self._instrument_support[0], self._J_tip_v, self._roll_row),
         )
         warm_up()
-        self.update(np.zeros(self.nq))  # compiles (or loads) the chain kernel now
+        # Compiles (or loads) the chain kernel now.
+        self._update = bind_kernel(_update_bound, self._kinematics, np.zeros(self.nq))
+        self.update(np.zeros(self.nq))
         home = description.home_q
         self.home_q = None if home is None else self.check_q(home)
 
@@ -163,10 +166,10 @@ class RobotModel:
             type(q) is not np.ndarray
             or q.dtype is not _F64
             or q.shape != self._q_shape
-            or not q.flags.c_contiguous
+            or not q.flags.carray  # the bound kernel's argument type (vfix._bound_kernel)
         ):
-            q = np.ascontiguousarray(self.check_q(q))
-        if not update_kinematics(q, *self._kinematics):  # Pinocchio's model, compiled
+            q = kernel_array(self.check_q(q))
+        if not self._update(q):  # Pinocchio's model, compiled
             raise InvalidInputError(
                 f"q must be {self.nq} finite joint angles [rad], got {q.tolist()}"
             )
@@ -323,3 +326,9 @@ def update_kinematics(q, chain, capsules, tip):  # pragma: no cover  (compiled)
     tip_slot, support, linear, roll = tip
     tip_rows(chain[3][tip_slot], chain[4], support, linear, roll)
     return True
+
+
+@njit(cache=True)
+def _update_bound(bound, q):  # pragma: no cover  (compiled)
+    """:func:`update_kinematics` with its buffers bound (:mod:`vfix._bound_kernel`)."""
+    return update_kinematics(q, *bound.args)

@@ -37,30 +37,25 @@ SLIDE_SHARE = 0.0
 
 
 @njit(cache=True)
-def fixture_damper_rows(  # pragma: no cover  (compiled)
-    pairs,
-    features,
-    capsules,
-    memory,
-    next_memory,
-    settings,
-    kinematics,
-    twists,
-    qdot_prev,
-    dt,
-    out,
-):
+def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (compiled)
     """Fill the damper rows (module docstring) and the pairs' next memory.
 
     Args:
+        bound: :class:`~vfix._bound_kernel.BoundArgs` of (pairs, features, radii, memory,
+            settings, kinematics, twists, qdot_prev, out), below.
+        parity: Which of the two memories is the last committed cycle's (0 or 1); the
+            other is written for this cycle.
+        segments: (S,2,3) capsule axes [m].
+        dt: Period [s].
+
+    Bound:
         pairs: (distance (S,M), point_on_segment, normal, point_on_fixture (S,M,3)).
         features: (feature_type, feature_index), (S,M) each.
-        capsules: (segments (S,2,3) [m], radii (S,) [m]).
-        memory: (ints (S,M,2) int64: feature, plane cycles; floats (S,M,8+kinds): plane
-            [n, offset], kept plane, bounds by row kind [m/s] (inf: none; the closest
-            row's braking profile in the ``KIND_CLOSEST`` slot, its nominal bound in the
-            ``KIND_ONSET`` slot)) of the last committed cycle; read only.
-        next_memory: The same arrays, written for this cycle.
+        radii: (S,) capsule radii [m].
+        memory: Two memories, each (ints (S,M,2) int64: feature, plane cycles; floats
+            (S,M,8+kinds): plane [n, offset], kept plane, bounds by row kind [m/s] (inf:
+            none; the closest row's braking profile in the ``KIND_CLOSEST`` slot, its
+            nominal bound in the ``KIND_ONSET`` slot)); the committed one is read only.
         settings: (d_i, d_s, xi, plane lifetime [s], alpha_max, beta a, max_rows,
             the rate limit a [rad/s^2], the onset time tau_o [s]).
         kinematics: (J_world (6,n), capsule support (L,n), owner link of each capsule (S,),
@@ -70,16 +65,16 @@ def fixture_damper_rows(  # pragma: no cover  (compiled)
             (:class:`~vfix.fixtures.FixtureMotion`; zeros: at rest).
         qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
             (:attr:`Cycle.qdot_base`) [rad/s].
-        dt: Period [s].
         out: (rows (K,n), lower (K,), upper (K,), each row's (s, m, kind) (3,K) int64).
 
     Returns:
         (rows written, of which closest-point rows (first), smallest distance of any pair
         [m]).
     """
+    pairs, features, radii, memories, settings, kinematics, twists, qdot_prev, out = bound.args
+    memory, next_memory = memories[parity], memories[1 - parity]
     distance, p_seg, normal, p_fix = pairs
     ftype, fidx = features
-    segments, radii = capsules
     feat, cycles = memory[0][:, :, 0], memory[0][:, :, 1]
     plane, kept, last_u = memory[1][:, :, :4], memory[1][:, :, 4:8], memory[1][:, :, 8:]
     n_feat, n_cycles = next_memory[0][:, :, 0], next_memory[0][:, :, 1]

@@ -116,25 +116,28 @@ from __future__ import annotations
 
 import numpy as np
 
+from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix.control.constraints.base import ConstraintFamily, Cycle
 from vfix.control.constraints.damper_rows import KIND_NAMES, fixture_damper_rows
 
 
 class PairMemory:
-    """Per-pair memory of the damper, double-buffered: ``write`` fills ``next``,
-    ``advance`` swaps it in (sized on first use and whenever the fixture count changes).
+    """Per-pair memory of the damper, double-buffered: ``write`` fills the buffer that is
+    not ``buffers[parity]`` (the committed one), ``advance`` flips ``parity`` (sized on
+    first use and whenever the fixture count changes).
     """
 
     def __init__(self) -> None:
         self.shape: tuple[int, int] | None = None
+        self.parity = 0
 
     def fit(self, S: int, M: int) -> None:
         """Size both buffers for S capsules x M fixtures; fresh (empty) memory if the shape
         changed, untouched otherwise.
         """
         if self.shape != (S, M):
-            self.shape = (S, M)
-            self.current, self.next = self._fresh(S, M), self._fresh(S, M)
+            self.shape, self.parity = (S, M), 0
+            self.buffers = self._fresh(S, M), self._fresh(S, M)
 
     @staticmethod
     def _fresh(S: int, M: int):
@@ -146,9 +149,9 @@ class PairMemory:
         return ints, floats
 
     def advance(self) -> None:
-        """Swap ``next`` in as ``current`` (the cycle's command was sent)."""
+        """Commit the buffer the last write filled (the cycle's command was sent)."""
         if self.shape is not None:
-            self.current, self.next = self.next, self.current
+            self.parity = 1 - self.parity
 
 
 class FixtureDamper(ConstraintFamily):
@@ -183,7 +186,7 @@ class FixtureDamper(ConstraintFamily):
         # Not every capsule, or not in the robot's order: gathered each cycle.
         self._subset = not np.array_equal(self._caps, np.arange(len(capsule_names)))
         self._names = capsule_names
-        self._radii = np.asarray(radii, dtype=float)
+        self._radii = kernel_array(radii)
         self._settings = np.array(
             [activation_distance_m, safety_distance_m, damper_speed_mps,
              damper_speed_mps / max_decel_mps2, max_decel_mps2, decel_per_m, max_rows,
@@ -195,27 +198,37 @@ class FixtureDamper(ConstraintFamily):
         self._s, self._m, self._kind = self._row_pairs
         self._fixture_names: tuple[str, ...] = ()
         self._rcm_null = np.zeros((0, 0))  # the RCM null-space projector, sized on use
-        self._bound = None  # the engine result the kernel arguments below were taken from
+        self._bound = None  # the engine result, cycle and rows the kernel was bound to
+        self._kernel = None
         self.min_distance_m = np.inf
         self.safety_rows = 0  # the first rows of the last write: closest points
 
-    def _bind(self, res, robot, J_r2) -> None:
-        """The kernel's argument tuples over the engine's result buffers and the robot's,
-        taken once per result object (the engine reuses its buffers until the fixture
-        set changes): building them each cycle cost ~4 µs.
+    def _bind(self, bound, segments) -> None:
+        """Bind the kernel (:func:`~vfix._bound_kernel.bind_kernel`) to the engine's result
+        buffers, the robot's, the cycle's and the rows': once per ``bound`` = (result,
+        cycle, rows, lower, upper), since the engine reuses its buffers until the fixture
+        set changes and the filter its rows.
         """
-        self._bound = res
+        res, cycle, rows, lower, upper = bound
+        robot = cycle.robot
+        self._bound = bound
         self._memory.fit(*res.distance.shape)
         self._fixture_names = res.fixture_names
         if self._rcm_null.shape != (robot.nq, robot.nq):
             self._rcm_null = np.eye(robot.nq)
-        self._pairs = (res.distance, res.point_on_segment, res.normal, res.point_on_fixture)
-        self._features = (res.feature_type, res.feature_index)
-        self._kinematics = (
-            robot.J_world, robot.capsule_support, self._caps, J_r2, self._rcm_null,
-        )  # fmt: skip
         self._twists = np.zeros((len(self._fixture_names), 9))
         self._motion_version = -1
+        self._kernel = bind_kernel(
+            fixture_damper_rows,
+            (
+                (res.distance, res.point_on_segment, res.normal, res.point_on_fixture),
+                (res.feature_type, res.feature_index), self._radii, self._memory.buffers,
+                self._settings,
+                (robot.J_world, robot.capsule_support, self._caps, cycle.J_r2, self._rcm_null),
+                self._twists, cycle.qdot_base, (rows, lower, upper, self._row_pairs),
+            ),
+            0, segments, 1e-3,  # parity, segments, dt: as write passes them
+        )  # fmt: skip
 
     def _read_twists(self) -> None:
         """Each fixture's (v, omega, t) in the engine's fixture order (zeros at rest)."""
@@ -238,28 +251,26 @@ class FixtureDamper(ConstraintFamily):
         if self._subset:
             segments = segments[self._caps]
         res = self.engine.query(segments, self._radii)
-        if res is not self._bound:
-            self._bind(res, robot, cycle.J_r2)
+        bound = self._bound
+        if (
+            bound is None
+            or res is not bound[0]
+            or cycle is not bound[1]
+            or rows is not bound[2]
+            or lower is not bound[3]
+            or upper is not bound[4]
+        ):
+            self._bind((res, cycle, rows, lower, upper), segments)
         if self.fixture_velocity and self.fixtures.motion_version != self._motion_version:
             self._read_twists()
-        k, self.safety_rows, self.min_distance_m = fixture_damper_rows(
-            self._pairs,
-            self._features,
-            (segments, self._radii),
-            self._memory.current,
-            self._memory.next,
-            self._settings,
-            self._kinematics,
-            self._twists,
-            cycle.qdot_base,
-            cycle.dt,
-            (rows, lower, upper, self._row_pairs),
+        k, self.safety_rows, self.min_distance_m = self._kernel(
+            self._memory.parity, segments, cycle.dt
         )
         return k
 
     def closest_pair(self) -> tuple[str, str, float]:
         """(capsule, fixture, distance [m]) of the closest pair of the last write."""
-        d = self._bound.distance
+        d = self._bound[0].distance
         s, m = np.unravel_index(int(np.argmin(d)), d.shape)
         return self._names[self._caps[s]], self._fixture_names[m], float(d[s, m])
 

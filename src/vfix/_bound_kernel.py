@@ -1,0 +1,82 @@
+"""Compiled kernels called with their unchanging arguments bound once, in one object.
+
+A call from Python into a numba kernel pays for every argument before the kernel's first
+instruction: the dispatcher resolves each argument's type (~50 ns an array on this host)
+and the compiled wrapper unpacks it (~75 ns an array). The QP filter's fixed part took 39
+arrays: 6.7 µs a call, of which its work was 4.7. Most of a kernel's arrays are buffers
+that stay the same object from one cycle to the next, so :func:`bind_kernel` packs them
+once into a :class:`BoundArgs` (a numba StructRef, unpacked in constant time) and returns
+the kernel's compiled entry point with that object bound as its first argument. The call
+then skips the dispatcher and costs ~0.6 µs whatever the number of bound arrays.
+
+Skipping the dispatcher skips its type check: the arguments passed at each call must have
+exactly the types of the examples given to :func:`bind_kernel` (the same dtype and ndim;
+arrays C-contiguous, aligned and writeable, ``a.flags.carray``; floats as floats). Every
+caller validates its inputs before the call. The bound object holds references to its
+arrays, so they live as long as it does; a buffer that is reallocated needs a new binding.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+
+import numba
+import numpy as np
+from numba import njit
+from numba.core import types
+from numba.experimental import structref
+
+
+@structref.register
+class _BoundArgsType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class BoundArgs(structref.StructRefProxy):
+    """A tuple of a kernel's arguments held by one native object; the kernel reads them
+    as ``bound.args``.
+    """
+
+    def __new__(cls, args: tuple) -> BoundArgs:
+        return _pack(args)  # compiled and cached, unlike the proxy's default constructor
+
+
+structref.define_boxing(_BoundArgsType, BoundArgs)
+structref.define_constructor(BoundArgs, _BoundArgsType, ["args"])
+
+
+@njit(cache=True)
+def _pack(args):  # pragma: no cover  (compiled)
+    return BoundArgs(args)
+
+
+def kernel_array(x: object) -> np.ndarray:
+    """``x`` as a float64 array of the layout every bound kernel is compiled for (a copy
+    unless it already is C-contiguous, aligned and writeable).
+
+    Raises:
+        TypeError, ValueError: ``x`` is not numbers (numpy's own errors).
+    """
+    a = np.asarray(x, dtype=float)
+    return a if a.flags.carray else a.copy()
+
+
+def bind_kernel(kernel, bound_args: tuple, *example: object) -> Callable:
+    """``kernel(bound, *dynamic)`` with ``bound_args`` packed into ``bound``, as its compiled
+    entry point for the types of ``example`` (compiled, or loaded from numba's cache, now).
+
+    Args:
+        kernel: A numba dispatcher whose first parameter receives the :class:`BoundArgs`.
+        bound_args: The arguments bound once (buffers that stay the same objects).
+        example: One value of each argument passed per call, of exactly the types every
+            call passes (module docstring).
+
+    Returns:
+        ``run(*dynamic)``: calls the kernel; its types are not checked.
+    """
+    bound = BoundArgs(bound_args)
+    signature = tuple(numba.typeof(a) for a in (bound, *example))
+    kernel.compile(signature)
+    return partial(kernel.overloads[signature].entry_point, bound)
