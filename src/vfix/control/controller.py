@@ -53,7 +53,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import kernel_array
+from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix._log import logger
 from vfix._numbers import finite_vector
 from vfix.control.constraints.braking import stop_command
@@ -77,10 +77,12 @@ _REAL = (int, float, np.integer, np.floating)  # a str or None period is no numb
 
 
 @njit(cache=True)
-def _input_check(q, v_des, dt, roll_rate, lower, upper):  # pragma: no cover  (compiled)
+def _input_check(bound, q, v_des, dt, roll_rate):  # pragma: no cover  (compiled)
     """``_NOT_FINITE`` for NaN/inf anywhere or ``dt <= 0``, ``_OUT_OF_RANGE`` for a joint
-    outside ``[lower, upper]``, else ``_VALID``: one call instead of ~6 numpy calls.
+    outside ``[lower, upper]`` (``bound.args``), else ``_VALID``: one call instead of ~6
+    numpy calls.
     """
+    lower, upper = bound.args
     if not (np.isfinite(dt) and dt > 0.0 and np.isfinite(roll_rate)):
         return _NOT_FINITE
     for a in range(v_des.size):
@@ -183,8 +185,7 @@ class Controller(ABC):
         self.qdot_prev = np.zeros(robot.nq)
         self._dt = _DEFAULT_DT_S
         self.set_joint_limit_tolerance(JOINT_LIMIT_TOLERANCE_RAD)
-        # Load the input checks' compiled code now, not in the first cycle.
-        _input_check(self.qdot_prev, self._zero_f, 1e-3, 0.0, self._q_low, self._q_high)
+        # Load the output check's compiled code now, not in the first cycle.
         _all_finite(self.qdot_prev, self._zero_f)
 
     def set_joint_limit_tolerance(self, tolerance_rad: float) -> None:
@@ -200,6 +201,9 @@ class Controller(ABC):
         self.joint_limit_tolerance_rad = float(tolerance_rad)
         self._q_low = self.robot.q_lower - tolerance_rad
         self._q_high = self.robot.q_upper + tolerance_rad
+        self._input_check = bind_kernel(
+            _input_check, (self._q_low, self._q_high), self.qdot_prev, self._zero_f, 1e-3, 0.0
+        )
 
     def set_budget(self, budget_s: float | None, max_consecutive_overruns: int = 3) -> None:
         """Check every step against a time budget (see the module docstring).
@@ -251,11 +255,7 @@ class Controller(ABC):
             dt, roll_rate = float(dt), float(roll_rate)
         except (TypeError, ValueError):  # strings, None, ragged lists
             shaped = False
-        check = (
-            _input_check(q, v_des, dt, roll_rate, self._q_low, self._q_high)
-            if shaped
-            else _NOT_FINITE
-        )
+        check = self._input_check(q, v_des, dt, roll_rate) if shaped else _NOT_FINITE
         if check == _NOT_FINITE:
             return self._hold(ControlStatus.INVALID_INPUT, "non-finite or mis-shaped input", t0)
         self._dt = dt

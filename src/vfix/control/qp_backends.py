@@ -125,18 +125,18 @@ class DaqpBackend(QPBackend):
 
     def __init__(self, n: int, n_eq: int, max_rows: int) -> None:
         self._sense = np.zeros(n + n_eq + max_rows, dtype=c_int)
-        self._layout: tuple[int, ...] = ()
+        self._problem: StackedQP | None = None  # the views below are of its buffers
+        self._rows = (-1, -1)  # its (n_in, n_soft) the sense flags were written for
         self._views: tuple[np.ndarray, ...] = ()
 
     def solve(self, qp: StackedQP) -> tuple[np.ndarray | None, SolveOutcome]:
         """Solve with daqp in place (sense flags and views rewritten only when the row
         layout changes); daqp's flag -1 is INFEASIBLE, any other failure NOT_CONVERGED.
         """
-        n, m = qp.n, qp.n_eq + qp.n_in
-        layout = (qp.n_eq, qp.n_hard, m, id(qp.M), id(qp.lo), id(qp.hi))
-        # The views keep the buffers alive, so an id seen here is still theirs.
-        if self._layout != layout:  # other row counts, or another problem's buffers
-            self._layout = layout
+        rows = qp.n_in, qp.n_soft
+        if qp is not self._problem or rows != self._rows:  # another problem, or row counts
+            self._problem, self._rows = qp, rows
+            n, m = qp.n, qp.n_eq + qp.n_in
             sense = self._sense[: n + m]
             sense[:] = 0
             sense[n : n + qp.n_eq] = _EQUALITY

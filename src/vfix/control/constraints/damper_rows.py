@@ -42,7 +42,7 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
 
     Args:
         bound: :class:`~vfix._bound_kernel.BoundArgs` of (pairs, features, radii, memory,
-            settings, kinematics, twists, qdot_prev, out), below.
+            settings, kinematics, twists, qdot_prev, out, scratch), below.
         parity: Which of the two memories is the last committed cycle's (0 or 1); the
             other is written for this cycle.
         segments: (S,2,3) capsule axes [m].
@@ -66,12 +66,16 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
         qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
             (:attr:`Cycle.qdot_base`) [rad/s].
         out: (rows (K,n), lower (K,), upper (K,), each row's (s, m, kind) (3,K) int64).
+        scratch: :func:`damper_scratch` for S x M pairs (a kernel that allocated its own
+            ~17 work arrays spent ~8,000 instructions a call on it).
 
     Returns:
         (rows written, of which closest-point rows (first), smallest distance of any pair
         [m]).
     """
-    pairs, features, radii, memories, settings, kinematics, twists, qdot_prev, out = bound.args
+    args = bound.args
+    pairs, features, radii, memories, settings, kinematics, twists, qdot_prev, out = args[:9]
+    scratch = args[9]
     memory, next_memory = memories[parity], memories[1 - parity]
     distance, p_seg, normal, p_fix = pairs
     ftype, fidx = features
@@ -96,7 +100,7 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
     # Pairs the engine's broad phase culled (farther than its cull distance) get no row:
     # their rows are not even computed.
     n_live = 0
-    live = np.empty(S * M, np.int64)
+    live, cand_f, cand_i, pair_f, pair_owner = scratch
     for s in range(S):
         for m in range(M):
             if ftype[s, m] != _CULLED:
@@ -104,29 +108,22 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
                 n_live += 1
     # At most three candidates a live pair (closest points, sliding speed, plane); each
     # field is written before it is read, for the candidate kinds that read it.
-    cand_d = np.empty(3 * n_live)
-    cand_s = np.empty(3 * n_live, np.int64)
-    cand_m = np.empty(3 * n_live, np.int64)
-    cand_kind = np.empty(3 * n_live, np.int64)
-    cand_p = np.empty((3 * n_live, 3))
-    cand_n = np.empty((3 * n_live, 3))
-    cand_age = np.empty(3 * n_live)  # planes
-    cand_rho = np.empty(3 * n_live)  # sliding speeds
-    cand_pair = np.empty(3 * n_live, np.int64)  # closest points: their live pair
-    cand_w = np.empty(3 * n_live)  # the fixture's own speed along each candidate's row
+    cand_d, cand_p, cand_n = cand_f[0], cand_f[1], cand_f[2]
+    cand_age, cand_rho = cand_f[3], cand_f[4]  # planes, sliding speeds
+    cand_w = cand_f[5]  # the fixture's own speed along each candidate's row
+    cand_s, cand_m, cand_kind = cand_i[0], cand_i[1], cand_i[2]
+    cand_pair = cand_i[3]  # closest points: their live pair
     n_cand = 0
     d_min = np.inf
     # Every live pair's closest-point row, to know how fast the last command approaches it.
-    pair_p, pair_n = np.empty((n_live, 3)), np.empty((n_live, 3))
-    pair_owner = np.empty(n_live, np.int64)
+    pair_p, pair_n, pair_rows, pair_rate, pair_reach = pair_f
+    pair_p, pair_n, pair_rows = pair_p[:n_live], pair_n[:n_live], pair_rows[:n_live]
+    pair_owner = pair_owner[:n_live]
     for j in range(n_live):
         s, m = live[j] // M, live[j] % M
         pair_p[j], pair_n[j] = p_seg[s, m], normal[s, m]
         pair_owner[j] = owner_of[s]
-    pair_rows = normal_velocity_rows(
-        J_world, support, pair_owner, pair_p, pair_n, np.empty((n_live, n))
-    )
-    pair_rate, pair_reach = np.empty(n_live), np.empty(n_live)
+    normal_velocity_rows(J_world, support, pair_owner, pair_p, pair_n, pair_rows)
     lp = -1  # the live pair's index, in the same (s, m) order as ``live``
     for s in range(S):
         for m in range(M):
@@ -270,6 +267,25 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
                 extra += 1
         upper[i] += cand_w[c]  # back from the fixture's frame to the arm's rate
     return extra, n_safe, d_min
+
+
+def damper_scratch(S: int, M: int, n: int) -> tuple:
+    """Work arrays of :func:`fixture_damper_rows` for S capsules x M fixtures and n
+    joints: (live pairs, candidates' floats (d, p, n, age, rho, w) and ints (s, m, kind,
+    pair), pairs' floats (p, n, row, rate, reach), pairs' owner links); at most three
+    candidates a pair (closest points, sliding speed, plane).
+    """
+    pairs, candidates = S * M, 3 * S * M
+    cand_f = (
+        np.empty(candidates), np.empty((candidates, 3)), np.empty((candidates, 3)),
+        np.empty(candidates), np.empty(candidates), np.empty(candidates),
+    )  # fmt: skip
+    cand_i = tuple(np.empty(candidates, np.int64) for _ in range(4))
+    pair_f = (
+        np.empty((pairs, 3)), np.empty((pairs, 3)), np.empty((pairs, n)), np.empty(pairs),
+        np.empty(pairs),
+    )  # fmt: skip
+    return np.empty(pairs, np.int64), cand_f, cand_i, pair_f, np.empty(pairs, np.int64)
 
 
 @njit(cache=True)

@@ -118,7 +118,11 @@ import numpy as np
 
 from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix.control.constraints.base import ConstraintFamily, Cycle
-from vfix.control.constraints.damper_rows import KIND_NAMES, fixture_damper_rows
+from vfix.control.constraints.damper_rows import (
+    KIND_NAMES,
+    damper_scratch,
+    fixture_damper_rows,
+)
 
 
 class PairMemory:
@@ -226,6 +230,7 @@ class FixtureDamper(ConstraintFamily):
                 self._settings,
                 (robot.J_world, robot.capsule_support, self._caps, cycle.J_r2, self._rcm_null),
                 self._twists, cycle.qdot_base, (rows, lower, upper, self._row_pairs),
+                damper_scratch(*res.distance.shape, robot.nq),
             ),
             0, segments, 1e-3,  # parity, segments, dt: as write passes them
         )  # fmt: skip
