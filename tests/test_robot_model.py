@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import mujoco
 import numpy as np
 import pinocchio as pin
@@ -232,3 +235,18 @@ def test_public_rcm_function_matches_the_model(robot: RobotModel) -> None:
         r, J = rcm_error_and_jacobian(d.oMf[f].rotation, d.oMf[f].translation, J_lwa, trocar)
         np.testing.assert_allclose(r, r_model, atol=1e-14)
         np.testing.assert_allclose(J, J_model, atol=1e-13)
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_model_computes_on_its_own_buffers(robot: RobotModel, how) -> None:
+    # The compiled chain is bound to the model's buffers: a copy must bind its own, or
+    # updating it would write the original's (or, unpickled, not run at all).
+    copied = pickle.loads(pickle.dumps(robot)) if how == "pickle" else copy.deepcopy(robot)
+    q = robot.home_q + 0.1
+    robot.update(robot.home_q)
+    tip_home = robot.tip_position()
+    copied.update(q)
+    assert np.array_equal(robot.tip_position(), tip_home)
+    robot.update(q)
+    assert np.array_equal(copied.tip_position(), robot.tip_position())
+    assert np.array_equal(copied.J_world, robot.J_world)

@@ -95,11 +95,22 @@ class RobotModel:
             (self._tip_slot, self._instrument_support[0], self._J_tip_v, self._roll_row),
         )
         warm_up()
-        # Compiles (or loads) the chain kernel now.
-        self._update = bind_kernel(_update_bound, self._kinematics, np.zeros(self.nq))
+        self._bind()  # compiles (or loads) the chain kernel now
         self.update(np.zeros(self.nq))
         home = description.home_q
         self.home_q = None if home is None else self.check_q(home)
+
+    def _bind(self) -> None:
+        self._update = bind_kernel(_update_bound, self._kinematics, np.zeros(self.nq))
+
+    # The bound kernel holds native references to this model's own buffers: a pickled or
+    # copied model binds its own again.
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_update"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RobotModel:
