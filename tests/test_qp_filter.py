@@ -219,6 +219,10 @@ def test_bad_input_holds_and_bad_construction_raises(robot, below_tip) -> None:
         out = qp.step(q, v, dt)
         assert out.status is ControlStatus.INVALID_INPUT
         assert np.all(np.isfinite(out.qdot)) and np.all(out.qdot == 0)
+    for v, dt, roll in [([[1], [2, 3]], DT, 0.0), ("abc", DT, 0.0), (np.zeros(3), "x", 0.0),
+                        (np.zeros(3), None, 0.0), (np.zeros(3), DT, "r")]:  # fmt: skip
+        with pytest.raises(InvalidInputError, match="v_des must be"):
+            qp.build(robot.home_q, v, dt, roll)
     with pytest.raises(UnknownBackendError, match="nope"):
         QPFilter(robot, below_tip, robot.description.trocar_in_base, solver="nope")
     with pytest.raises(InvalidInputError, match="damper_speed_mps"):

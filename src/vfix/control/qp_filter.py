@@ -232,10 +232,16 @@ class QPFilter(Controller):
             InvalidInputError: Bad ``q``, ``v_des`` or ``dt``.
         """
         q = kernel_array(self.robot.check_q(q))
-        v_des = kernel_array(v_des)
-        if v_des.shape != (3,) or not np.all(np.isfinite(v_des)) or not dt > 0:
-            raise InvalidInputError("v_des must be 3 finite numbers [m/s] and dt > 0 [s]")
-        return self._assemble(q, v_des, float(dt), float(roll_rate)).to_problem()
+        try:
+            v_des, dt, roll_rate = kernel_array(v_des), float(dt), float(roll_rate)
+        except (TypeError, ValueError):
+            v_des = None
+        if v_des is None or v_des.shape != (3,) or not np.all(np.isfinite(v_des)) or not dt > 0:
+            raise InvalidInputError(
+                "v_des must be 3 finite numbers [m/s], dt a number > 0 [s] and roll_rate a "
+                "number [rad/s]"
+            )
+        return self._assemble(q, v_des, dt, roll_rate).to_problem()
 
     @property
     def row_labels(self) -> tuple[str, ...]:
