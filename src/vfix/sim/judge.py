@@ -37,6 +37,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from vfix._bound_kernel import bind_kernel
 from vfix.errors import InvalidInputError
 from vfix.sim.scene import Scene
 
@@ -46,10 +47,12 @@ DISTMAX_M = 1.0
 
 
 @njit(cache=True)
-def _odometer_step(xpos, xmat, ids, half_length, ends, total):  # pragma: no cover
+def _odometer_step(bound):  # pragma: no cover
     """Add each capsule's larger end-point displacement since ``ends`` to ``total`` [m] and
-    store the new end points (one compiled call instead of ~10 numpy calls of ~1 µs).
+    store the new end points (one compiled call instead of ~10 numpy calls of ~1 µs);
+    ``bound.args`` = (xpos, xmat, ids, half_length, ends, total).
     """
+    xpos, xmat, ids, half_length, ends, total = bound.args
     for s in range(ids.size):
         g = ids[s]
         largest = 0.0
@@ -66,10 +69,12 @@ def _odometer_step(xpos, xmat, ids, half_length, ends, total):  # pragma: no cov
 
 
 @njit(cache=True)
-def _target_step(xpos, xmat, ids, rbound, last_pos, last_mat, total):  # pragma: no cover
+def _target_step(bound):  # pragma: no cover
     r"""Add each moving target's displacement bound :math:`|\Delta c| + r\theta` since
-    ``last_pos`` / ``last_mat`` to ``total`` [m] and store the new pose.
+    ``last_pos`` / ``last_mat`` to ``total`` [m] and store the new pose; ``bound.args`` =
+    (xpos, xmat, ids, rbound, last_pos, last_mat, total).
     """
+    xpos, xmat, ids, rbound, last_pos, last_mat, total = bound.args
     for k in range(ids.size):
         g = ids[k]
         dc2, trace = 0.0, 0.0
@@ -97,6 +102,11 @@ class TargetOdometer:
         self._rbound = scene.model.geom_rbound[self._ids].copy()
         self._moved = np.zeros(self._index.size)
         self._pos, self._mat = np.zeros((self._index.size, 3)), np.zeros((self._index.size, 9))
+        d = scene.data  # its arrays stay the same for the scene's life
+        self._step = bind_kernel(
+            _target_step, (d.geom_xpos, d.geom_xmat, self._ids, self._rbound, self._pos,
+                           self._mat, self._moved),
+        )  # fmt: skip
 
     @property
     def any_moving(self) -> bool:
@@ -112,23 +122,19 @@ class TargetOdometer:
     def update(self) -> None:
         """Add this cycle's motion; call once after every kinematics update."""
         if self._index.size:
-            d = self.scene.data
             self._moved[:] = self.total[self._index]
-            _target_step(
-                d.geom_xpos, d.geom_xmat, self._ids, self._rbound, self._pos, self._mat, self._moved
-            )
+            self._step()
             self.total[self._index] = self._moved
 
 
 @njit(cache=True)
-def _due_pairs(
-    odo_at, total, tgt_at, tgt_total, d, active, full, threshold, lb, pairs
-):  # pragma: no cover
+def _due_pairs(bound, full, threshold):  # pragma: no cover
     """Write every pair's lower bound ``lb = d - (total - odo_at) - (tgt_total - tgt_at)``
-    [m] and list in
-    ``pairs`` the pairs to measure now: every active pair when ``full``, else those whose
-    bound is below ``threshold`` [m]; returns their number.
+    [m] and list in ``pairs`` the pairs to measure now: every active pair when ``full``,
+    else those whose bound is below ``threshold`` [m]; returns their number.
+    ``bound.args`` = (odo_at, total, tgt_at, tgt_total, d, active, lb, pairs).
     """
+    odo_at, total, tgt_at, tgt_total, d, active, lb, pairs = bound.args
     count = 0
     for s in range(lb.shape[0]):
         for k in range(lb.shape[1]):
@@ -140,10 +146,12 @@ def _due_pairs(
 
 
 @njit(cache=True)
-def _unproven_minimum(lb, fresh, cycle):  # pragma: no cover
-    """Flat index of the smallest bound if its pair was not measured this ``cycle`` (and
-    it is finite), else -1: the smallest bound is then exact.
+def _unproven_minimum(bound, cycle):  # pragma: no cover
+    """Flat index of the smallest bound ``lb`` if its pair was not measured this ``cycle``
+    (``fresh``; and it is finite), else -1: the smallest bound is then exact.
+    ``bound.args`` = (lb, fresh).
     """
+    lb, fresh = bound.args
     flat = np.argmin(lb)
     s, k = divmod(flat, lb.shape[1])
     if fresh[s, k] == cycle or not np.isfinite(lb[s, k]):
@@ -160,6 +168,11 @@ class CapsuleOdometer:
         self.half_length = scene.model.geom_size[self.ids, 1].copy()
         self.total = np.zeros(self.ids.size)
         self._ends = np.zeros((self.ids.size, 2, 3))
+        d = scene.data  # its arrays stay the same for the scene's life
+        self._step = bind_kernel(
+            _odometer_step, (d.geom_xpos, d.geom_xmat, self.ids, self.half_length, self._ends,
+                             self.total),
+        )  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
@@ -169,8 +182,7 @@ class CapsuleOdometer:
 
     def update(self) -> None:
         """Add this cycle's motion; call once after every kinematics update."""
-        d = self.scene.data
-        _odometer_step(d.geom_xpos, d.geom_xmat, self.ids, self.half_length, self._ends, self.total)
+        self._step()
 
 
 @dataclass(frozen=True)
@@ -250,6 +262,12 @@ class PairJudge:
         self._fresh = np.zeros(shape, dtype=np.int64)  # cycle of each pair's last measurement
         self._pair_min = np.empty(shape)
         self._pairs = np.zeros((shape[0] * shape[1], 2), dtype=np.int64)
+        self._due = bind_kernel(
+            _due_pairs, (self._odo_at, odometer.total, self._tgt_at, self.targets.total,
+                         self._d, self.active, self._lb, self._pairs),
+            True, 0.1,  # full, threshold [m]: as measure passes them
+        )  # fmt: skip
+        self._unproven = bind_kernel(_unproven_minimum, (self._lb, self._fresh), 0)
         self.reset()
 
     def reset(self) -> None:
@@ -285,18 +303,14 @@ class PairJudge:
         # pairs skipped here are necessarily False already.
         full = self._cycle % self.full_every == 0
         self.targets.update()
-        count = _due_pairs(
-            self._odo_at, self.odometer.total, self._tgt_at, self.targets.total, self._d,
-            self.active, full,
-            max(self.band_m, self.min_distance_m), lb, pairs,
-        )  # fmt: skip
+        count = self._due(full, max(self.band_m, self.min_distance_m))
         self._cycle += 1
         cycle = self._cycle
         for i in range(count):
             self._measure_pair(int(pairs[i, 0]), int(pairs[i, 1]), t)
         # The smallest bound is exact once its pair has been measured this cycle: a measured
         # distance is the true one and every other pair's bound is already no smaller.
-        while (flat := _unproven_minimum(lb, self._fresh, cycle)) >= 0:
+        while (flat := self._unproven(cycle)) >= 0:
             self._measure_pair(*divmod(flat, lb.shape[1]), t)
         self.collision_cycles += bool(self._touching_cycle == cycle)
         return float(lb.min())
