@@ -3,7 +3,7 @@
 A call from Python into a numba kernel pays for every argument before the kernel's first
 instruction: the dispatcher resolves each argument's type (~50 ns an array on this host)
 and the compiled wrapper unpacks it (~75 ns an array). The QP filter's fixed part took 39
-arrays: 6.7 µs a call, of which its work was 4.7. Most of a kernel's arrays are buffers
+arrays: 11.3 µs a call, of which 6.7 went to its arguments. Most of a kernel's arrays are buffers
 that stay the same object from one cycle to the next, so :func:`bind_kernel` packs them
 once into a :class:`BoundArgs` (a numba StructRef, unpacked in constant time) and returns
 the kernel's compiled entry point with that object bound as its first argument. The call

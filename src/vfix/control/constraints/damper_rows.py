@@ -66,16 +66,15 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
         qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
             (:attr:`Cycle.qdot_base`) [rad/s].
         out: (rows (K,n), lower (K,), upper (K,), each row's (s, m, kind) (3,K) int64).
-        scratch: :func:`damper_scratch` for S x M pairs (a kernel that allocated its own
-            ~17 work arrays spent ~8,000 instructions a call on it).
+        scratch: :func:`damper_scratch` for S x M pairs (allocating its ~17 work arrays
+            in each call cost ~5,000 instructions).
 
     Returns:
         (rows written, of which closest-point rows (first), smallest distance of any pair
         [m]).
     """
-    args = bound.args
-    pairs, features, radii, memories, settings, kinematics, twists, qdot_prev, out = args[:9]
-    scratch = args[9]
+    (pairs, features, radii, memories, settings, kinematics, twists, qdot_prev, out,
+     scratch) = bound.args  # fmt: skip
     memory, next_memory = memories[parity], memories[1 - parity]
     distance, p_seg, normal, p_fix = pairs
     ftype, fidx = features
