@@ -35,7 +35,7 @@ from vfix.robot import RobotModel
 from vfix.scenarios import load_scenario
 from vfix.scenarios.schema import FixtureDef
 from vfix.sim.batch import EpisodeJob, EpisodeOutcome
-from vfix.sim.marking_phase import build_fixture
+from vfix.sim.fixture_build import build_fixture
 from vfix.sim.results import EpisodeResult
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "nonconvex_organs"

@@ -6,14 +6,23 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from numba import njit
 
 from vfix.errors import SimulationError
-from vfix.geometry.shapes import Box, Capsule, Ellipsoid, Sphere, rotation_from_quaternion
+from vfix.geometry.shapes import (
+    Box,
+    Capsule,
+    ConvexMesh,
+    Ellipsoid,
+    Sphere,
+    rotation_from_quaternion,
+)
 from vfix.robot import RobotModel, panda_lap_description
 from vfix.scenarios import load_scenario, shipped_scenarios
 from vfix.scenarios.schema import SimDef
 from vfix.sim import CapsuleOdometer, OrganDef, PairJudge, Scene, SceneConfig, build_scene
 from vfix.sim.episode_scene import fixture_pieces
+from vfix.sim.mujoco_c import GEOM_DISTANCE, addresses, geom_distance
 
 SHIPPED = shipped_scenarios()
 SHAFT_RADIUS = 0.004
@@ -254,3 +263,52 @@ def test_the_judge_sees_an_organ_that_moves_into_a_still_arm(description, told):
         assert report.min_distance_m == pytest.approx(brute_min, abs=1e-12)
     else:  # the bound without the organ's motion misses the contact: why it is there
         assert report.collisions == 0
+
+
+@njit  # not cached: numba's cache would not see a change in vfix.sim.mujoco_c
+def _compiled_distances(addresses, capsules, organs, out):  # pragma: no cover  (compiled)
+    function, model, data = addresses
+    for i in range(capsules.size):
+        for j in range(organs.size):
+            out[i, j] = geom_distance(function, model, data, capsules[i], organs[j], 1.0)
+
+
+def test_the_judge_calls_mujoco_from_compiled_code_to_the_bit(description):
+    """The judge's kernel calls ``mj_geomDistance`` in C (vfix.sim.mujoco_c): over random
+    arm poses, every capsule against a sphere, a box, a capsule, an ellipsoid and a
+    mesh, in contact and apart, it gives the binding's distances exactly."""
+    rng = np.random.default_rng(7)
+    organs = (
+        OrganDef("ball", Sphere(radius=0.02, center_in_base=[0.45, 0.05, 0.20])),
+        OrganDef("slab", Box(half_extents=[0.05, 0.04, 0.02], center_in_base=[0.45, 0, 0.10])),
+        OrganDef("tube", Capsule(radius=0.01, half_length=0.03, center_in_base=[0.4, -0.06, 0.3])),
+        OrganDef("egg", Ellipsoid(radii=[0.03, 0.02, 0.025], center_in_base=[0.52, 0, 0.40])),
+        OrganDef("rock", ConvexMesh(vertices=rng.normal(size=(14, 3)) * 0.03,
+                                    center_in_base=[0.3, 0.1, 0.5])),
+    )  # fmt: skip
+    scene = _scene(description, organs, sim=SimDef(actuation="kinematic"))
+    capsules = np.asarray(scene.capsule_geom_ids, dtype=np.int64)
+    targets = np.asarray(scene.protected_geom_ids, dtype=np.int64)
+    compiled = np.empty((capsules.size, targets.size))
+    signs = set()
+    for _ in range(40):
+        scene.set_q(description.home_q + rng.normal(scale=0.3, size=scene.nq))
+        scene.begin_cycle()
+        _compiled_distances(
+            addresses(GEOM_DISTANCE, scene.model, scene.data), capsules, targets, compiled
+        )
+        binding = [
+            [mujoco.mj_geomDistance(scene.model, scene.data, int(c), int(o), 1.0, None)
+             for o in targets]
+            for c in capsules
+        ]  # fmt: skip
+        np.testing.assert_array_equal(compiled, binding)
+        signs |= set(np.sign(compiled).ravel())
+    assert signs == {-1.0, 1.0}  # both sides of contact were compared
+
+
+def test_the_judge_refuses_geoms_it_cannot_measure(description):
+    scene = _scene(description, (OrganDef("ball", Sphere(radius=0.02)),))
+    odometer = CapsuleOdometer(scene)
+    with pytest.raises(SimulationError, match="not in the model"):
+        PairJudge(scene, odometer, [scene.model.ngeom], ("nothing",))

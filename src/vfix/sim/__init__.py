@@ -7,8 +7,9 @@ result into ``metrics.json``, plots and renders.
 
 from vfix.sim.episode import run_episode
 from vfix.sim.episode_scene import build_scene
+from vfix.sim.fixture_build import build_fixture
 from vfix.sim.judge import CapsuleOdometer, JudgeReport, PairJudge
-from vfix.sim.marking_phase import build_fixture, run_marking_phase
+from vfix.sim.marking_phase import run_marking_phase
 from vfix.sim.metrics import EpisodeMetrics, compute_metrics, count_oscillations, write_metrics
 from vfix.sim.operator import Goal, Operator, OperatorParams
 from vfix.sim.plots import plot_distance, plot_episode, plot_force, plot_trajectory

@@ -11,7 +11,7 @@ from vfix.control.registry import params_fields
 from vfix.fixtures import Fixture
 from vfix.fixtures.fixture_group import FixtureGroup
 from vfix.robot import RobotModel
-from vfix.sim.marking_phase import BuiltFixture, build_fixture, fixture_seed
+from vfix.sim.fixture_build import BuiltFixture, build_fixture, fixture_seed
 from vfix.sim.scene import Scene, SceneConfig
 
 if TYPE_CHECKING:

@@ -33,17 +33,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 from numba import njit
 
 from vfix._bound_kernel import bind_kernel
 from vfix.errors import InvalidInputError
+from vfix.sim import judge_kernels as jk
+from vfix.sim.judge_kernels import DISTMAX_M
+from vfix.sim.mujoco_c import GEOM_DISTANCE, addresses, check_pairs
 from vfix.sim.scene import Scene
-
-#: ``mj_geomDistance`` stops at this distance [m]: farther pairs are reported at it (a valid
-#: lower bound for the schedule; every organ of a scene is much closer than this).
-DISTMAX_M = 1.0
 
 
 @njit(cache=True)
@@ -125,38 +123,6 @@ class TargetOdometer:
             self._moved[:] = self.total[self._index]
             self._step()
             self.total[self._index] = self._moved
-
-
-@njit(cache=True)
-def _due_pairs(bound, full, threshold):  # pragma: no cover
-    """Write every pair's lower bound ``lb = d - (total - odo_at) - (tgt_total - tgt_at)``
-    [m] and list in ``pairs`` the pairs to measure now: every active pair when ``full``,
-    else those whose bound is below ``threshold`` [m]; returns their number.
-    ``bound.args`` = (odo_at, total, tgt_at, tgt_total, d, active, lb, pairs).
-    """
-    odo_at, total, tgt_at, tgt_total, d, active, lb, pairs = bound.args
-    count = 0
-    for s in range(lb.shape[0]):
-        for k in range(lb.shape[1]):
-            lb[s, k] = ((odo_at[s, k] - total[s]) + d[s, k]) + (tgt_at[s, k] - tgt_total[k])
-            if active[k] if full else lb[s, k] < threshold:
-                pairs[count, 0], pairs[count, 1] = s, k
-                count += 1
-    return count
-
-
-@njit(cache=True)
-def _unproven_minimum(bound, cycle):  # pragma: no cover
-    """Flat index of the smallest bound ``lb`` if its pair was not measured this ``cycle``
-    (``fresh``; and it is finite), else -1: the smallest bound is then exact.
-    ``bound.args`` = (lb, fresh).
-    """
-    lb, fresh = bound.args
-    flat = np.argmin(lb)
-    s, k = divmod(flat, lb.shape[1])
-    if fresh[s, k] == cycle or not np.isfinite(lb[s, k]):
-        return -1
-    return flat
 
 
 class CapsuleOdometer:
@@ -249,25 +215,29 @@ class PairJudge:
         self.capsule_names = scene.capsule_names
         self.target_ids = [int(i) for i in target_ids]
         self.target_names = tuple(target_names)
+        check_pairs(self.model, self.data, self.capsule_ids, self.target_ids, DISTMAX_M)
         self.band_m, self.full_every = float(band_m), int(full_every)
         shape = (len(self.capsule_ids), len(self.target_ids))
         self.active = np.ones(shape[1], dtype=bool)
         self._d = np.empty(shape)
-        self._odo_at = np.zeros(shape)
-        self._tgt_at = np.zeros(shape)
+        self._odo_at, self._tgt_at = np.zeros(shape), np.zeros(shape)
         moving = np.zeros(shape[1], dtype=bool) if moving is None else moving
         self.targets = TargetOdometer(scene, self.target_ids, moving)
         self._contact = np.zeros(shape, dtype=bool)
         self._lb = np.empty(shape)
         self._fresh = np.zeros(shape, dtype=np.int64)  # cycle of each pair's last measurement
         self._pair_min = np.empty(shape)
-        self._pairs = np.zeros((shape[0] * shape[1], 2), dtype=np.int64)
-        self._due = bind_kernel(
-            _due_pairs, (self._odo_at, odometer.total, self._tgt_at, self.targets.total,
-                         self._d, self.active, self._lb, self._pairs),
-            True, 0.1,  # full, threshold [m]: as measure passes them
-        )  # fmt: skip
-        self._unproven = bind_kernel(_unproven_minimum, (self._lb, self._fresh), 0)
+        self._counts = np.zeros(jk.N_COUNTS, dtype=np.int64)
+        self._reals = np.zeros(jk.N_REALS)
+        pairs = np.zeros((shape[0] * shape[1], 2), dtype=np.int64)
+        schedule = (self._odo_at, odometer.total, self._tgt_at, self.targets.total, self._d,
+                    self.active, self._lb, pairs, self._fresh)  # fmt: skip
+        books = (self._pair_min, self._contact, self._counts, self._reals)
+        ids = [np.array(i, dtype=np.int64) for i in (self.capsule_ids, self.target_ids)]
+        geoms = (*ids, addresses(GEOM_DISTANCE, self.model, self.data))
+        self._measure = bind_kernel(
+            jk.measure_cycle, (schedule, books, geoms, self.band_m, self.full_every), 0.0
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -278,12 +248,36 @@ class PairJudge:
         self._d[:] = np.where(self.active, -np.inf, np.inf)
         self._contact[:] = False
         self._pair_min[:] = np.inf
-        self._cycle = self.checks = self.collisions = self.collision_cycles = 0
         self._fresh[:] = -1
-        self._touching_cycle = -1
-        self.first_collision_time_s: float | None = None
-        self.min_distance_m = np.inf
-        self._min_pair: tuple[int, int] | None = None
+        self._counts[:] = 0
+        self._counts[[jk.COUNT_TOUCHING_CYCLE, jk.COUNT_MIN_CAPSULE, jk.COUNT_MIN_TARGET]] = -1
+        self._reals[jk.REAL_MIN_DISTANCE], self._reals[jk.REAL_FIRST_COLLISION] = np.inf, np.nan
+
+    @property
+    def checks(self) -> int:
+        """``mj_geomDistance`` calls since :meth:`reset`."""
+        return int(self._counts[jk.COUNT_CHECKS])
+
+    @property
+    def collisions(self) -> int:
+        """Contact events since :meth:`reset` (a pair going from clear to touching)."""
+        return int(self._counts[jk.COUNT_COLLISIONS])
+
+    @property
+    def collision_cycles(self) -> int:
+        """Cycles with at least one pair touching since :meth:`reset`."""
+        return int(self._counts[jk.COUNT_COLLISION_CYCLES])
+
+    @property
+    def first_collision_time_s(self) -> float | None:
+        """Time of the first contact [s], or None."""
+        t = float(self._reals[jk.REAL_FIRST_COLLISION])
+        return None if math.isnan(t) else t
+
+    @property
+    def min_distance_m(self) -> float:
+        """Smallest distance of any pair measured since :meth:`reset` [m] (inf: none)."""
+        return float(self._reals[jk.REAL_MIN_DISTANCE])
 
     def set_active(self, index: int, active: bool = True) -> None:
         """Watch (or ignore) target ``index``; a newly watched target is measured next."""
@@ -292,48 +286,15 @@ class PairJudge:
         self._contact[:, index] = False
 
     def measure(self, t: float) -> float:
-        """Measure the pairs that could matter at time ``t`` [s].
+        """Measure the pairs that could matter at time ``t`` [s]
+        (:func:`~vfix.sim.judge_kernels.measure_cycle`).
 
         Returns:
             The smallest distance of any watched pair [m], exact (``inf`` when no target
             is active).
         """
-        lb, pairs = self._lb, self._pairs
-        # A pair in contact has lb <= 0 and is always re-measured, so contact flags of
-        # pairs skipped here are necessarily False already.
-        full = self._cycle % self.full_every == 0
         self.targets.update()
-        count = self._due(full, max(self.band_m, self.min_distance_m))
-        self._cycle += 1
-        cycle = self._cycle
-        for i in range(count):
-            self._measure_pair(int(pairs[i, 0]), int(pairs[i, 1]), t)
-        # The smallest bound is exact once its pair has been measured this cycle: a measured
-        # distance is the true one and every other pair's bound is already no smaller.
-        while (flat := self._unproven(cycle)) >= 0:
-            self._measure_pair(*divmod(flat, lb.shape[1]), t)
-        self.collision_cycles += bool(self._touching_cycle == cycle)
-        return float(lb.min())
-
-    def _measure_pair(self, s: int, k: int, t: float) -> None:
-        dist = mujoco.mj_geomDistance(
-            self.model, self.data, self.capsule_ids[s], self.target_ids[k], DISTMAX_M, None
-        )
-        self.checks += 1
-        self._d[s, k], self._odo_at[s, k], self._lb[s, k] = dist, self.odometer.total[s], dist
-        self._tgt_at[s, k] = self.targets.total[k]
-        self._fresh[s, k] = self._cycle
-        self._pair_min[s, k] = min(self._pair_min[s, k], dist)
-        if dist < self.min_distance_m:
-            self.min_distance_m, self._min_pair = dist, (s, k)
-        touching = dist <= 0.0
-        if touching:
-            self._touching_cycle = self._cycle
-            if not self._contact[s, k]:
-                self.collisions += 1
-                if self.first_collision_time_s is None:
-                    self.first_collision_time_s = float(t)
-        self._contact[s, k] = touching
+        return self._measure(float(t))
 
     def contacts_since(self, allowed: dict[tuple[str, str], float]) -> list[str]:
         """``"<capsule> touched <target> (d mm deep)"`` for every pair that touched since
@@ -351,18 +312,16 @@ class PairJudge:
 
     def report(self) -> JudgeReport:
         """Summary of everything measured since :meth:`reset`."""
-        pair = None
-        if self._min_pair is not None:
-            s, k = self._min_pair
-            pair = (self.capsule_names[s], self.target_names[k])
+        s, k = self._counts[jk.COUNT_MIN_CAPSULE], self._counts[jk.COUNT_MIN_TARGET]
+        pair = None if s < 0 else (self.capsule_names[s], self.target_names[k])
         return JudgeReport(
             collisions=self.collisions,
             collision_cycles=self.collision_cycles,
             first_collision_time_s=self.first_collision_time_s,
-            min_distance_m=float(self.min_distance_m),
+            min_distance_m=self.min_distance_m,
             min_pair=pair,
             checks=self.checks,
-            cycles=self._cycle,
+            cycles=int(self._counts[jk.COUNT_CYCLE]),
             pairs=len(self.capsule_ids) * len(self.target_ids),
             band_m=self.band_m,
         )

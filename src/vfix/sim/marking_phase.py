@@ -1,163 +1,35 @@
-"""Fixtures from their definitions, and the marking phase run in the simulation loop.
+"""The marking phase run in the simulation loop.
 
-A marked fixture comes from :func:`~vfix.fixtures.marking.simulate_marking`: the surgeon
-touches points around key positions of the organ and the robot records the forward
-kinematics. In the loop the servos then drive the arm through those configurations, one
-key position after another with a lift-off toward the trocar in between (a surgeon does
-not drag the instrument across the organ), and the fixture joins the live set when its last
-mark is taken. No controller runs while marking; the judge's contacts here (the blunt
-instrument touches the organ on purpose) are reported apart from the task's.
+The fixtures' marks come from :func:`~vfix.sim.fixture_build.build_fixture`. In the loop
+the servos drive the arm through their configurations, one key position after another
+with a lift-off toward the trocar in between (a surgeon does not drag the instrument
+across the organ), and the fixture joins the live set when its last mark is taken. No
+controller runs while marking; the judge's contacts here (the blunt instrument touches
+the organ on purpose) are reported apart from the task's.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vfix._log import logger
-from vfix.errors import DegenerateHullError, MarkingError, ScenarioError
-from vfix.fixtures import CoverageReport, Fixture, coverage
-from vfix.fixtures.fixture_group import FixtureGroup, split_marks
-from vfix.fixtures.marking import TIP_CONTACT_M, arm_contact, simulate_marking
-from vfix.fixtures.protection import protection_report
+from vfix.errors import MarkingError
+from vfix.fixtures.marking import TIP_CONTACT_M, arm_contact
 from vfix.robot import RobotModel, solve_tip_ik
 from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.results import MarkingSummary
 from vfix.sim.scene import Scene
 
 if TYPE_CHECKING:
-    from vfix.scenarios.schema import FixtureDef, Scenario
+    from vfix.scenarios.schema import Scenario
 
 #: Consecutive marks farther apart than this [m] belong to different key positions.
 SAME_KEY_POSITION_M = 0.01
 #: Spacing of the IK samples along a straight tip transit [m].
 PATH_STEP_M = 0.005
-
-
-def fixture_seed(seed: int, index: int) -> int:
-    """An independent seed for the ``index``-th fixture of an episode seeded ``seed``."""
-    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
-
-
-@dataclass(frozen=True)
-class BuiltFixture:
-    """A fixture of a scenario, built.
-
-    Attributes:
-        fixture: The fixture, or the group of convex pieces (source ``"mesh"``, or marks
-            split by ``split_radius_m``).
-        mark_qs: (N, nq) the mark configurations in visiting order (key position after
-            key position) [rad], or None when it was not marked.
-        skipped: What marking skipped (:meth:`MarkedPoints.skipped_summary`), or "".
-    """
-
-    fixture: Fixture | FixtureGroup
-    mark_qs: np.ndarray | None
-    skipped: str = ""
-
-
-def build_fixture(
-    scenario: Scenario, robot: RobotModel, fdef: FixtureDef, seed: int
-) -> BuiltFixture:
-    """The fixture of ``fdef``, with its marks and what marking skipped when marked.
-
-    Raises:
-        ScenarioError: The points do not span a hull.
-        MarkingError: A marked fixture kept too few marks for a hull, or covers less than
-            ``fdef.min_coverage`` of its organ.
-    """
-    qs, marked = None, None
-    if fdef.source == "mesh":
-        mesh = scenario.organ(fdef.organ).shape
-        cache = () if mesh.source_file is None else (Path(mesh.source_file).parent / "cache",)
-        group = FixtureGroup.from_mesh(
-            mesh, name=fdef.name, inflation=fdef.inflation, margin=fdef.margin_m,
-            max_pieces=fdef.max_pieces, threshold=fdef.threshold,
-            seed=fdef.decomposition_seed, cache_dirs=cache,
-        )  # fmt: skip
-        return BuiltFixture(group, None)
-    if fdef.source == "points":
-        points = fdef.points_m
-    else:
-        shape = scenario.organ(fdef.organ).shape
-        if fdef.source == "surface":
-            points = shape.sample_surface(fdef.n_points, np.random.default_rng(seed))
-        else:
-            marked = simulate_marking(
-                robot,
-                shape,
-                scenario.trocar_in_base,
-                n_points=fdef.n_points,
-                key_positions=fdef.key_positions_m,
-                n_key_positions=fdef.n_key_positions,
-                cluster_radius_m=fdef.cluster_radius_m,
-                noise_m=fdef.noise_m,
-                q_start=scenario.home_q,
-                seed=seed,
-                obstacles={o.name: o.shape for o in scenario.organs},
-            )
-            points = marked.points
-            offsets = marked.targets[:, None] - marked.key_positions[None]
-            owner = np.argmin(np.linalg.norm(offsets, axis=2), axis=1)
-            qs = marked.qs[np.argsort(owner, kind="stable")]
-    try:
-        if fdef.split_radius_m is not None:
-            fixture = FixtureGroup.from_marks(
-                split_marks(points, max_radius_m=fdef.split_radius_m),
-                name=fdef.name, merge_radius=fdef.merge_radius_m,
-                inflation=fdef.inflation, margin=fdef.margin_m,
-            )  # fmt: skip
-        else:
-            fixture = Fixture.from_points(
-                points,
-                merge_radius=fdef.merge_radius_m,
-                inflation=fdef.inflation,
-                margin=fdef.margin_m,
-                name=fdef.name,
-            )
-    except DegenerateHullError as e:
-        if marked is not None and marked.skipped:
-            raise MarkingError(
-                f"scenario {scenario.name!r}, organ {fdef.organ!r}: "
-                f"{marked.skipped_summary()}; the rest span no hull ({e}). {_MARKING_HINT}"
-            ) from e
-        raise ScenarioError(f"scenario {scenario.name!r}: {e}") from e
-    if marked is not None:
-        _check_coverage(scenario, fdef, fixture, marked, seed)
-    return BuiltFixture(fixture, qs, "" if marked is None else marked.skipped_summary())
-
-
-_MARKING_HINT = (
-    "Choose key positions the instrument can reach through the trocar (key_positions_m or "
-    "n_key_positions), lower merge_radius_m, or use source = 'surface' for a structure "
-    "the instrument cannot reach."
-)
-
-
-def _check_coverage(scenario, fdef, fixture, marked, seed: int) -> None:
-    """Raise MarkingError when ``fixture`` covers less than ``fdef.min_coverage`` of its
-    organ's surface (:func:`vfix.fixtures.coverage`).
-    """
-    if fdef.min_coverage <= 0.0:
-        return
-    organ = scenario.organ(fdef.organ).shape
-    if isinstance(fixture, FixtureGroup):
-        report = protection_report(fixture, organ, n_surface=1000, n_volume=100, seed=seed)
-        report = CoverageReport(report.coverage, 1000, report.worst_outside_m)
-    else:
-        report = coverage(fixture, organ, n_samples=1000, seed=seed)
-    if report.fraction_inside < fdef.min_coverage:
-        skipped = marked.skipped_summary() or "every target was recorded"
-        raise MarkingError(
-            f"scenario {scenario.name!r}: fixture {fdef.name!r} covers "
-            f"{report.fraction_inside:.1%} of organ {fdef.organ!r} (min_coverage "
-            f"{fdef.min_coverage:.0%}; up to {report.worst_outside_m * 1e3:.1f} mm of it "
-            f"outside); {skipped}. {_MARKING_HINT}"
-        )
 
 
 def _tip_line(

@@ -25,12 +25,15 @@ hand back, the intent spring pulls it in again. Everything random comes from ``s
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Protocol
 
 import numpy as np
 from numba import njit
 
+from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix._numbers import finite_vector
+from vfix._numpy_dot import dot3
 from vfix.errors import InvalidInputError
 from vfix.scenarios.operator_spec import Goal, OperatorParams
 
@@ -41,17 +44,55 @@ _NO_NOISE = np.zeros(3)
 
 
 @njit(cache=True)
-def _hand_step(set_point, x, v, force_n, noise, gains, dt):  # pragma: no cover  (compiled)
-    r"""One semi-implicit Euler step of the hand (module docstring), ``x`` and ``v`` in
-    place; ``gains`` = (k, b, g_f, m). Stable for :math:`k\,dt^2 / m \ll 1`.
+def _hand_step(bound, k, s, force_n, noise, dt):  # pragma: no cover  (compiled)
+    r"""One semi-implicit Euler step of the hand (module docstring) toward the set point
+    :math:`w_k + (w_{k+1} - w_k)\,s` on segment ``k`` of the waypoints, ``x`` and ``v``
+    in place. ``bound.args`` = (waypoints, x, v, (k, b, g_f, m)). Stable for
+    :math:`k\,dt^2 / m \ll 1`.
     """
-    k, b, g, m = gains[0], gains[1], gains[2], gains[3]
+    waypoints, x, v, gains = bound.args
+    stiffness, damping, force_gain, mass = gains
     for a in range(3):
-        f = k * (set_point[a] - x[a]) - b * v[a]
-        f += g * force_n[a]
+        start = waypoints[k, a]
+        set_point = start + (waypoints[k + 1, a] - start) * s
+        f = stiffness * (set_point - x[a]) - damping * v[a]
+        f += force_gain * force_n[a]
         f += noise[a]
-        v[a] += f * (dt / m)
+        v[a] += f * (dt / mass)
         x[a] += v[a] * dt
+
+
+@njit(cache=True)
+def _reference_into(bound, tremor, out):  # pragma: no cover  (compiled)
+    r"""``out`` = the tip reference :math:`p_0 + \sigma x` (+ the tremor vector times
+    ``tremor``, its sine, when the hand trembles). ``bound.args`` = (p0, x, v, tremor_dir,
+    (position_mode, trembles, motion_scale, tracking_gain, max_speed)).
+    """
+    p0, x, _, tremor_dir, (_, trembles, scale, _, _) = bound.args
+    for a in range(3):
+        out[a] = p0[a] + scale * x[a]
+        if trembles:
+            out[a] = out[a] + tremor_dir[a] * tremor
+
+
+@njit(cache=True)
+def _command_into(bound, tremor, p_tip, out):  # pragma: no cover  (compiled)
+    """``out`` = the commanded tip velocity [m/s] (module docstring); numpy's dot product
+    for the speed (:mod:`vfix._numpy_dot`). ``bound.args`` as :func:`_reference_into`'s.
+    """
+    _, _, v, _, (position_mode, _, scale, gain, max_speed) = bound.args
+    if position_mode:
+        _reference_into(bound, tremor, out)
+        for a in range(3):
+            out[a] = gain * (out[a] - p_tip[a])
+    else:
+        for a in range(3):
+            out[a] = scale * v[a]
+    speed = math.sqrt(dot3(out[0], out[1], out[2], out[0], out[1], out[2]))
+    if speed > max_speed:
+        factor = max_speed / speed
+        for a in range(3):
+            out[a] = out[a] * factor
 
 
 def _min_jerk(tau: float) -> float:
@@ -115,12 +156,23 @@ class Operator:
         self._tremor_dir = direction / np.linalg.norm(direction) * params.tremor_amplitude_m
         self._tremor_phase = float(rng.uniform(0.0, 2 * np.pi))
         self._rng = rng
-        self._gains = np.array(
-            [params.stiffness_n_per_m, params.damping_ns_per_m, params.force_gain, params.mass_kg]
-        )
+        self._omega = 2 * np.pi * params.tremor_frequency_hz
         self.x = np.zeros(3)  # hand position [m] (hand coordinates, base-frame axes)
         self.v = np.zeros(3)  # hand velocity [m/s]
         self._segment = 0
+        gains = (params.stiffness_n_per_m, params.damping_ns_per_m, params.force_gain,
+                 params.mass_kg)  # fmt: skip
+        # x and v change in place only: the compiled steps hold them.
+        self._step = bind_kernel(
+            _hand_step, (self._waypoints, self.x, self.v, gains), 0, 0.0, self.x, self.x, 0.0
+        )
+        settings = (
+            params.mode == "position", params.tremor_amplitude_m > 0.0, params.motion_scale,
+            params.tracking_gain_per_s, params.max_speed_m_s,
+        )  # fmt: skip
+        hand = (self.p0, self.x, self.v, self._tremor_dir, settings)
+        self._reference = bind_kernel(_reference_into, hand, 0.0, self.x)
+        self._command = bind_kernel(_command_into, hand, 0.0, self.x, self.x)
 
     @property
     def final_goal(self) -> np.ndarray:
@@ -129,32 +181,36 @@ class Operator:
 
     def set_point(self, t: float) -> np.ndarray:
         """The intent set point at time ``t`` [s] in hand coordinates [m]."""
+        k, s = self._segment_at(t)
+        a, b = self._waypoints[k], self._waypoints[k + 1]
+        return a + (b - a) * s
+
+    def _segment_at(self, t: float) -> tuple[int, float]:
+        """The waypoint segment of time ``t`` [s] and the minimum-jerk progress along it."""
         times = self._times
         while self._segment < len(times) - 2 and t >= times[self._segment + 1]:
             self._segment += 1
         k = self._segment
-        a, b = self._waypoints[k], self._waypoints[k + 1]
         span = times[k + 1] - times[k]
-        s = 1.0 if span <= 0.0 else _min_jerk((t - times[k]) / span)
-        return a + (b - a) * s
+        return k, 1.0 if span <= 0.0 else _min_jerk((t - times[k]) / span)
+
+    def _tremor(self, t: float) -> float:
+        """The tremor's sine at ``t`` [s] (numpy's, as the records were made with)."""
+        if self.params.tremor_amplitude_m > 0.0:
+            return float(np.sin(self._omega * t + self._tremor_phase))
+        return 0.0
 
     def tip_reference(self, t: float) -> np.ndarray:
-        """Where the hand asks the tip to be at time ``t`` [m], tremor included."""
-        ref = self.p0 + self.params.motion_scale * self.x
-        if self.params.tremor_amplitude_m > 0.0:
-            omega = 2 * np.pi * self.params.tremor_frequency_hz
-            ref = ref + self._tremor_dir * np.sin(omega * t + self._tremor_phase)
-        return ref
+        """Where the hand asks the tip to be at time ``t`` [s] [m], tremor included."""
+        out = np.empty(3)
+        self._reference(self._tremor(t), out)
+        return out
 
     def command(self, t: float, p_tip: np.ndarray) -> np.ndarray:
         """Commanded tip velocity [m/s] (3,) for the measured tip ``p_tip`` [m] at ``t``."""
-        p = self.params
-        if p.mode == "position":
-            v = p.tracking_gain_per_s * (self.tip_reference(t) - p_tip)
-        else:
-            v = p.motion_scale * self.v
-        speed = float(np.sqrt(v @ v))
-        return v * (p.max_speed_m_s / speed) if speed > p.max_speed_m_s else v
+        out = np.empty(3)
+        self._command(self._tremor(t), kernel_array(p_tip), out)
+        return out
 
     def step(self, t: float, force_n: np.ndarray, dt: float) -> None:
         """Advance the hand by ``dt`` [s] under the haptic force ``force_n`` [N] (3,)."""
@@ -162,4 +218,5 @@ class Operator:
         noise = (
             self._rng.normal(scale=p.noise_force_n, size=3) if p.noise_force_n > 0.0 else _NO_NOISE
         )
-        _hand_step(self.set_point(t), self.x, self.v, force_n, noise, self._gains, dt)
+        k, s = self._segment_at(t)
+        self._step(k, s, kernel_array(force_n), noise, float(dt))

@@ -10,14 +10,35 @@ import math
 
 import mujoco
 import numpy as np
+from numba import njit
 
+from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix.errors import SimulationError
 from vfix.fixtures import FixtureMotion
 from vfix.robot import RobotDescription
 from vfix.scenarios.schema import OrganDef
+from vfix.sim.mujoco_c import MUL_M, addresses, mul_m
 from vfix.sim.scene_spec import FIXTURE_RGBA, SceneConfig, build_spec, organ_geom_names
 
 __all__ = ["OrganDef", "Scene", "SceneConfig"]
+
+
+@njit(cache=True)
+def _servo_targets(bound, qdot, dt):  # pragma: no cover  (compiled)
+    """The servo step's inputs for ``qdot`` [rad/s] over ``dt`` [s] (:meth:`Scene.end_cycle`):
+    the inertia feed-forward ``qfrc_applied = M (qdot - qdot_cmd) / dt`` (MuJoCo's C
+    ``mj_mulM``), ``q_ref += qdot dt``, ``ctrl = (q_ref, qdot)``, ``qdot_cmd = qdot``.
+    ``bound.args`` = (qdot_cmd, accel, q_ref, ctrl, qfrc_applied, mj_mulM addresses).
+    """
+    qdot_cmd, accel, q_ref, ctrl, qfrc_applied, (function, model, data) = bound.args
+    n = qdot.size
+    for i in range(n):
+        accel[i] = (qdot[i] - qdot_cmd[i]) / dt
+    mul_m(function, model, data, qfrc_applied, accel)
+    for i in range(n):
+        qdot_cmd[i] = qdot[i]
+        q_ref[i] += qdot[i] * dt
+        ctrl[i], ctrl[n + i] = q_ref[i], qdot[i]
 
 
 class Scene:
@@ -73,6 +94,18 @@ class Scene:
         self._qdot_cmd = np.zeros(m.nq)  # last command [rad/s], for the inertia feed-forward
         self._accel_cmd = np.zeros(m.nq)
         self.kinematic = config.sim.actuation == "kinematic"
+        if m.nv != m.nq or m.nu != 2 * m.nq:
+            raise SimulationError(
+                f"the scene must have one dof and two servos (position, velocity) per joint; "
+                f"it has nq={m.nq}, nv={m.nv}, nu={m.nu}"
+            )
+        d = self.data  # its arrays stay the same for the scene's life
+        self._servo_targets = bind_kernel(
+            _servo_targets,
+            (self._qdot_cmd, self._accel_cmd, self.q_ref, d.ctrl, d.qfrc_applied,
+             addresses(MUL_M, m, d)),
+            self._accel_cmd, 1e-3,
+        )  # fmt: skip
 
     def set_q(self, q: np.ndarray) -> None:
         """Place the arm at rest at ``q`` [rad] and reset the servo references."""
@@ -109,13 +142,7 @@ class Scene:
             self.data.qvel[:] = qdot
             self.data.time += dt
             return
-        np.subtract(qdot, self._qdot_cmd, out=self._accel_cmd)
-        self._accel_cmd /= dt
-        mujoco.mj_mulM(self.model, self.data, self.data.qfrc_applied, self._accel_cmd)
-        self._qdot_cmd[:] = qdot
-        self.q_ref += qdot * dt
-        self.data.ctrl[: self.nq] = self.q_ref
-        self.data.ctrl[self.nq :] = qdot
+        self._servo_targets(kernel_array(qdot), float(dt))
         mujoco.mj_step2(self.model, self.data)
 
     def servo_to(self, q_target: np.ndarray) -> None:

@@ -41,7 +41,7 @@ from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Shape, Sph
 from vfix.geometry.shapes import rotation_from_quaternion as rotation
 from vfix.scenarios.organ_motion import OrganMotionDef
 from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
-from vfix.sim.marking_phase import build_fixture, fixture_seed
+from vfix.sim.fixture_build import build_fixture, fixture_seed
 from vfix.stress.adversary import adversarial_operator
 from vfix.stress.workspace import Workspace, workspace
 

@@ -1,0 +1,107 @@
+"""Built fixtures kept per process (:func:`vfix.sim.fixture_build.build_fixture`): the
+same inputs give the kept fixture, any changed input builds anew, and what is kept is
+exactly what a fresh build gives."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import numpy as np
+import pytest
+
+from vfix.scenarios import load_scenario
+from vfix.sim import fixture_build
+from vfix.sim.fixture_build import build_fixture, fixture_seed
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("scenarios/paper_box.toml")
+
+
+@pytest.fixture(autouse=True)
+def nothing_kept():
+    fixture_build._BUILT_FIXTURES.clear()
+    yield
+    fixture_build._BUILT_FIXTURES.clear()
+
+
+def _build(scenario, robot, index=0, seed=None):
+    seed = fixture_seed(scenario.seed, index) if seed is None else seed
+    return build_fixture(scenario, robot, scenario.fixtures[index], seed)
+
+
+def test_the_same_inputs_give_the_kept_fixture_read_only(scenario, robot):
+    first = _build(scenario, robot)
+    assert scenario.fixtures[0].source == "marking" and first.mark_qs is not None
+    again = _build(load_scenario("scenarios/paper_box.toml"), robot)  # equal, not the same
+    assert again is first
+    with pytest.raises(ValueError):
+        first.mark_qs[0, 0] = 0.0  # shared by every later hit: nobody may change it
+
+
+def test_the_kept_fixture_is_what_a_fresh_build_gives(scenario, robot):
+    kept = _build(scenario, robot)
+    fresh = fixture_build._build_fixture(
+        scenario, robot, scenario.fixtures[0], fixture_seed(scenario.seed, 0)
+    )
+    np.testing.assert_array_equal(kept.fixture.vertices, fresh.fixture.vertices)
+    np.testing.assert_array_equal(kept.mark_qs, fresh.mark_qs)
+    assert kept.skipped == fresh.skipped
+
+
+def _moved_organ(scenario, name, offset_m):
+    organs = tuple(
+        dataclasses.replace(o, shape=dataclasses.replace(
+            o.shape, center_in_base=o.shape.center_in_base + offset_m))
+        if o.name == name else o
+        for o in scenario.organs
+    )  # fmt: skip
+    return dataclasses.replace(scenario, organs=organs)
+
+
+@pytest.mark.parametrize("change", ["seed", "noise", "marked organ", "other organ", "trocar"])
+def test_any_changed_input_builds_anew(scenario, robot, change):
+    kept = _build(scenario, robot)
+    fdef = scenario.fixtures[0]
+    seed = fixture_seed(scenario.seed, 0)
+    if change == "seed":
+        seed += 1
+    elif change == "noise":
+        fdef = dataclasses.replace(fdef, noise_m=fdef.noise_m + 1e-4)
+    elif change == "marked organ":
+        scenario = _moved_organ(scenario, fdef.organ, np.array([1e-3, 0.0, 0.0]))
+    elif change == "other organ":  # an obstacle for the marking arm
+        other = next(o.name for o in scenario.organs if o.name != fdef.organ)
+        scenario = _moved_organ(scenario, other, np.array([0.0, 1e-3, 0.0]))
+    else:
+        scenario = dataclasses.replace(
+            scenario, trocar_in_base=scenario.trocar_in_base + np.array([0.0, 0.0, 1e-4])
+        )
+    changed = build_fixture(scenario, robot, fdef, seed)
+    assert changed is not kept
+    if change in ("seed", "noise", "marked organ"):
+        assert not np.array_equal(changed.fixture.vertices, kept.fixture.vertices)
+
+
+def test_a_kept_fixture_says_again_what_its_marking_skipped(robot, caplog):
+    scenario = load_scenario("scenarios/narrow_gap.toml")
+    for _ in range(2):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="vfix"):
+            built = _build(scenario, robot)
+        assert built.skipped
+        assert any("targets skipped" in r.getMessage() for r in caplog.records)
+
+
+def test_inputs_that_do_not_pickle_are_built_and_not_kept(scenario, robot):
+    shape = scenario.organ(scenario.fixtures[0].organ).shape
+    odd = dataclasses.replace(shape)
+    object.__setattr__(odd, "note", lambda: "a user's attribute that does not pickle")
+    organs = tuple(
+        dataclasses.replace(o, shape=odd) if o.shape is shape else o for o in scenario.organs
+    )
+    scenario = dataclasses.replace(scenario, organs=organs)
+    built = _build(scenario, robot)
+    assert built.mark_qs is not None and not fixture_build._BUILT_FIXTURES
