@@ -283,3 +283,38 @@ def test_admittance_keeps_the_slave_off_the_fixture(robot):
         distances.append(out.diagnostics.min_distance_m)
     assert min(distances) > 0.003
     assert distances[-1] < D_TH  # it did reach the field
+
+
+def test_the_controllers_forces_are_the_laws_summed_and_saturated(robot):
+    """Every pair's forces in the compiled cycle equal the public law's (`apf_forces` on
+    the engine's own closest points), their tip sum is the master force, and a force above
+    `max_force_n` keeps its direction; a fixture added beyond the first set's size is
+    picked up (the cycle's buffers grow)."""
+    robot.update(robot.home_q)
+    tip = robot.tip_position()
+    fixtures = FixtureSet([_ball(tip + [0.022, 0.0, 0.0], 0.012, "a")])
+    v = np.array([0.0, 0.05, 0.01])
+    ctrl = _controller(robot, fixtures, mode="repulsive+guiding", aggregation="sum")
+    fixtures.add(_ball(tip + [-0.024, 0.004, 0.0], 0.012, "b", seed=1))
+    fixtures.add(_ball(tip + [0.0, 0.021, 0.0], 0.01, "c", seed=2))
+    f_tip, used, min_d = ctrl.forces(v)
+    assert len(used) == 3
+    segment = robot.shaft_inside_segment(robot.description.trocar_in_base)
+    res = ctrl.engine.query(segment[None], robot.capsule_radii[[robot.shaft_index]])
+    assert min_d == res.distance[0].min()
+    for pair in used:
+        m = int(np.flatnonzero(res.distance[0] == pair.distance)[0])
+        law = apf_forces(
+            pair.distance, res.normal[0, m], res.point_on_segment[0, m], segment[1], segment[0],
+            v, repulsive_gain=LAM, guiding_gain=GAMMA, threshold_m=D_TH,
+        )  # fmt: skip
+        for part in ("repulsive", "guiding", "at_tip"):
+            np.testing.assert_array_equal(getattr(pair, part), getattr(law, part))
+        assert pair.k == law.k
+    np.testing.assert_allclose(f_tip, sum(p.at_tip for p in used), rtol=1e-15, atol=0)
+    weak = _controller(robot, fixtures, aggregation="sum", max_force_n=0.01)
+    f_weak, used_weak, _ = weak.forces(v)
+    unsaturated = sum(p.at_tip for p in used_weak)
+    assert np.linalg.norm(unsaturated) > 0.01
+    np.testing.assert_allclose(np.linalg.norm(f_weak), 0.01, rtol=1e-12)
+    np.testing.assert_allclose(f_weak / 0.01, _unit(unsaturated), rtol=1e-12)

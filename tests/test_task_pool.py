@@ -115,3 +115,26 @@ def test_a_stress_campaign_on_ray_equals_the_local_pool(ray_pool, tmp_path) -> N
         }
 
     assert untimed(local) == untimed(on_ray)
+
+
+def test_a_batch_runs_each_scene_in_one_worker_and_returns_its_jobs_in_order() -> None:
+    """`run_batch` groups the jobs of one (scenario, seed), so that they share their built
+    fixtures in one worker (vfix.sim.input_cache), and hands back every outcome in job
+    order, equal to running the jobs one by one here."""
+    import dataclasses
+
+    from vfix.scenarios import load_scenario
+    from vfix.sim.batch import EpisodeJob, non_timing, run_batch, scene_groups
+
+    scenario = load_scenario("scenarios/arm_links.toml")
+    scenario = dataclasses.replace(scenario, duration_s=0.02)
+    controllers = ("qp", "apf", "qp-tip", "apf-guided")
+    jobs = [EpisodeJob(scenario, c, seed) for seed in range(4) for c in controllers]
+    assert scene_groups(jobs, most=8)[:2] == [[0, 1, 2, 3], [4, 5, 6, 7]]
+    assert scene_groups(jobs, most=3)[:3] == [[0, 1, 2], [3], [4, 5, 6]]
+    pooled = run_batch(jobs, processes=2, progress=False)
+    inline = run_batch(jobs, processes=1, progress=False)
+    order = [(j.controller, j.seed) for j in jobs]
+    assert [(o.job.controller, o.job.seed) for o in pooled] == order
+    assert [(o.job.controller, o.job.seed) for o in inline] == order
+    assert [non_timing(o.metrics) for o in pooled] == [non_timing(o.metrics) for o in inline]

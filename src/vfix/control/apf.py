@@ -29,15 +29,24 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
+from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix._numbers import check_numbers
-from vfix.control.apf_forces import MIN_DISTANCE_M, MIN_LEVER_ARM_M, APFForces, _apf_forces
+from vfix._numpy_dot import dot3
+from vfix.control.apf_forces import (
+    MIN_DISTANCE_M,
+    MIN_LEVER_ARM_M,
+    APFForces,
+    pair_forces_into,
+)
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.rcm_tracking import RCMTracker, RCMTrackingParams
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
+from vfix.robot.rcm import shaft_inside_into
 
 APF_MODES = ("repulsive", "repulsive+guiding")
 AGGREGATIONS = ("closest", "sum")
@@ -132,53 +141,47 @@ class APFController(Controller):
         self.engine = DistanceEngine(fixtures, backend=distance_backend)
         self._radii = robot.capsule_radii[[robot.shaft_index]].copy()
         self._segment = np.zeros((1, 2, 3))
+        self._shaft_segment = bind_kernel(
+            _shaft_segment, (robot.tracking_args[2], self.trocar_in_base, self._segment[0])
+        )
         self._tracker = RCMTracker(robot, self.params.tracking)
         self.last_forces: tuple[APFForces, ...] = ()
+        self._bind_field(len(fixtures))
+
+    def _bind_field(self, capacity: int) -> None:
+        """Buffers for ``capacity`` fixtures' forces, and :func:`_field` bound to them."""
+        p = self.params
+        gamma = p.guiding_gain if p.mode == "repulsive+guiding" else 0.0
+        settings = (p.aggregation == "closest", p.repulsive_gain, gamma, p.threshold_m,
+                    p.min_distance_m, p.min_lever_arm_m, p.max_force_n)  # fmt: skip
+        n = max(capacity, 1)
+        self._pairs, self._forces, self._k = np.zeros(n, np.int64), np.zeros((n, 3, 3)), np.zeros(n)
+        self._f_tip = np.zeros(3)
+        self._field = bind_kernel(
+            _field, (self._segment, settings, self._pairs, self._forces, self._k, self._f_tip),
+            np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(3),
+        )  # fmt: skip
 
     def forces(self, v_tip_in_base: np.ndarray) -> tuple[np.ndarray, tuple[APFForces, ...], float]:
         """Master force [N] (3,), per-fixture forces and the minimum distance [m] at the
         configuration of the last ``robot.update``, for a tool-end velocity [m/s].
         """
-        p = self.params
         if len(self.fixtures) == 0:
             return np.zeros(3), (), math.inf
-        self._segment[0] = self.robot.shaft_inside_segment(self.trocar_in_base)
-        q_fulcrum, p_tip = self._segment[0]
+        self._shaft_segment()
         res = self.engine.query(self._segment, self._radii)
-        d = res.distance[0]
+        d = kernel_array(res.distance[0])
         if d.size == 0:
             return np.zeros(3), (), math.inf
-        if p.aggregation == "closest":
-            pairs = [int(np.argmin(d))]
-        else:
-            pairs = np.flatnonzero(d <= p.threshold_m).tolist()
-        gamma = p.guiding_gain if p.mode == "repulsive+guiding" else 0.0
-        used = []
-        for m in pairs:
-            if not d[m] <= p.threshold_m:  # also rejects NaN
-                continue
-            used.append(
-                _apf_forces(  # validated once, in APFParams
-                    float(d[m]),
-                    res.normal[0, m],
-                    res.point_on_segment[0, m],
-                    p_tip,
-                    q_fulcrum,
-                    v_tip_in_base,
-                    p.repulsive_gain,
-                    gamma,
-                    p.threshold_m,
-                    p.min_distance_m,
-                    p.min_lever_arm_m,
-                )
-            )
-        f_tip = np.zeros(3)
-        for f in used:
-            f_tip += f.at_tip
-        norm = float(np.linalg.norm(f_tip))
-        if norm > p.max_force_n:  # the master saturates; keep the direction
-            f_tip *= p.max_force_n / norm
-        return f_tip, tuple(used), float(np.min(d))
+        if d.size > self._k.size:  # fixtures were added
+            self._bind_field(d.size)
+        normal, p1 = kernel_array(res.normal[0]), kernel_array(res.point_on_segment[0])
+        n_used, min_d = self._field(d, normal, p1, kernel_array(v_tip_in_base))
+        used = tuple(
+            APFForces(*self._forces[i].copy(), float(self._k[i]), float(d[self._pairs[i]]))
+            for i in range(n_used)
+        )
+        return self._f_tip.copy(), used, min_d
 
     def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
         p = self.params
@@ -196,3 +199,48 @@ class APFController(Controller):
             message="" if track.scale >= 1.0 else f"scaled to joint limits (x{track.scale:.3f})",
         )
         return ControlOutput(track.qdot, f_tip, status, diagnostics)
+
+
+@njit(cache=True)
+def _shaft_segment(bound):  # pragma: no cover  (compiled)
+    """The paper's segment QP (:meth:`RobotModel.shaft_inside_segment`) into ``out``;
+    ``bound.args`` = (the robot's shaft axis, trocar, out).
+    """
+    axis, trocar, out = bound.args
+    shaft_inside_into(axis, trocar, out)
+
+
+@njit(cache=True)
+def _field(bound, d, normal, p1, v_tip):  # pragma: no cover  (compiled)
+    """Steps 2 of the module docstring on the query's distances ``d`` (M,), normals and
+    closest points (M, 3): the forces of the closest pair (or of every pair within
+    :math:`d_{th}`) into ``forces``/``k`` with their pair indices in ``pairs``, their
+    saturated tip sum into ``f_tip``; returns (how many, the smallest distance). The
+    smallest pair and distance as numpy's ``argmin``/``min`` (a NaN wins).
+    ``bound.args`` = (segment (1, 2, 3), settings, pairs, forces, k, f_tip).
+    """
+    segment, settings, pairs, forces, k, f_tip = bound.args
+    closest, lam, gamma, threshold, min_d, min_arm, max_force = settings
+    best, smallest = 0, d[0]
+    for m in range(1, d.size):
+        if smallest != smallest:
+            break
+        if d[m] < smallest or d[m] != d[m]:
+            best, smallest = m, d[m]
+    used = 0
+    for m in range(d.size):
+        if (closest and m != best) or not d[m] <= threshold:  # also rejects NaN
+            continue
+        k[used] = pair_forces_into(d[m], normal[m], p1[m], segment[0, 1], segment[0, 0], v_tip,
+                                   lam, gamma, threshold, min_d, min_arm, forces[used])  # fmt: skip
+        pairs[used] = m
+        used += 1
+    f0 = f1 = f2 = 0.0
+    for i in range(used):
+        f0, f1, f2 = f0 + forces[i, 2, 0], f1 + forces[i, 2, 1], f2 + forces[i, 2, 2]
+    norm = math.sqrt(dot3(f0, f1, f2, f0, f1, f2))
+    if norm > max_force:  # the master saturates; keep the direction
+        scale = max_force / norm
+        f0, f1, f2 = f0 * scale, f1 * scale, f2 * scale
+    f_tip[0], f_tip[1], f_tip[2] = f0, f1, f2
+    return used, smallest

@@ -48,7 +48,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
+from vfix._numpy_dot import dot3
 from vfix.errors import InvalidInputError
 
 MIN_DISTANCE_M = 1e-4
@@ -185,9 +187,42 @@ def lever_ratio(
     return _lever_ratio(p, q, p1, min_lever_arm_m)
 
 
-def _lever_ratio(p: np.ndarray, q: np.ndarray, p1: np.ndarray, min_arm: float) -> float:
-    pq, p1q = p - q, p1 - q
-    return max(1.0, math.sqrt(pq @ pq) / max(math.sqrt(p1q @ p1q), min_arm))
+@njit(cache=True)
+def _lever_ratio(p, q, p1, min_arm):  # pragma: no cover  (compiled)
+    """:func:`lever_ratio` on float arrays, numpy's arithmetic to the bit
+    (:mod:`vfix._numpy_dot`; the clamps as Python's ``max``).
+    """
+    pq0, pq1, pq2 = p[0] - q[0], p[1] - q[1], p[2] - q[2]
+    a0, a1, a2 = p1[0] - q[0], p1[1] - q[1], p1[2] - q[2]
+    arm = math.sqrt(dot3(a0, a1, a2, a0, a1, a2))
+    if min_arm > arm:
+        arm = min_arm
+    k = math.sqrt(dot3(pq0, pq1, pq2, pq0, pq1, pq2)) / arm
+    return k if k > 1.0 else 1.0
+
+
+@njit(cache=True)
+def pair_forces_into(distance_m, n, p1, p_tip, p_fulcrum, v_tip, lam, gamma, threshold_m,
+                     min_distance_m, min_arm_m, out):  # fmt: skip  # pragma: no cover
+    """:func:`apf_forces` on validated float arrays, compiled for the control loop (the
+    controller validates its parameters once): ``out`` (3, 3) = (repulsive, guiding,
+    at_tip) [N]; returns :math:`k`. numpy's arithmetic to the bit (:mod:`vfix._numpy_dot`).
+    """
+    k = _lever_ratio(p_tip, p_fulcrum, p1, min_arm_m)
+    d = distance_m if not min_distance_m > distance_m else min_distance_m
+    s = 1.0 / d - 1.0 / threshold_m
+    if s < 0.0:  # 0 at and beyond d_th
+        s = 0.0
+    c_r = -lam * s / (d * d)
+    guided = gamma > 0.0 and s > 0.0
+    c_g = gamma * s / d
+    v0, v1, v2 = v_tip[0] / k, v_tip[1] / k, v_tip[2] / k  # V_P1
+    along = dot3(v0, v1, v2, n[0], n[1], n[2])
+    for a, v_a in enumerate((v0, v1, v2)):
+        out[0, a] = c_r * n[a]
+        out[1, a] = c_g * (v_a - along * n[a]) if guided else 0.0
+        out[2, a] = (out[0, a] + out[1, a]) / k
+    return k
 
 
 def apf_forces(
@@ -228,44 +263,9 @@ def apf_forces(
     p1, p_tip, p_fulcrum, n, v = (
         np.asarray(x, dtype=float) for x in (p1, p_tip, p_fulcrum, unit_normal, v_tip)
     )
-    return _apf_forces(
-        float(distance_m),
-        n,
-        p1,
-        p_tip,
-        p_fulcrum,
-        v,
-        repulsive_gain,
-        guiding_gain,
-        threshold_m,
-        min_distance_m,
-        min_lever_arm_m,
-    )
-
-
-def _apf_forces(
-    distance_m: float,
-    n: np.ndarray,
-    p1: np.ndarray,
-    p_tip: np.ndarray,
-    p_fulcrum: np.ndarray,
-    v_tip: np.ndarray,
-    lam: float,
-    gamma: float,
-    threshold_m: float,
-    min_distance_m: float,
-    min_arm_m: float,
-) -> APFForces:
-    """:func:`apf_forces` on validated float arrays: the control loop's path (the
-    controller validates its parameters once, at construction).
-    """
-    k = _lever_ratio(p_tip, p_fulcrum, p1, min_arm_m)
-    d = max(distance_m, min_distance_m)
-    s = max(1.0 / d - 1.0 / threshold_m, 0.0)  # 0 at and beyond d_th (and for NaN)
-    f_r = (-lam * s / (d * d)) * n
-    if gamma > 0.0 and s > 0.0:
-        v_p1 = v_tip / k
-        f_g = (gamma * s / d) * (v_p1 - (v_p1 @ n) * n)
-    else:
-        f_g = np.zeros(3)
-    return APFForces(f_r, f_g, (f_r + f_g) / k, k, distance_m)
+    out = np.empty((3, 3))
+    k = pair_forces_into(
+        float(distance_m), n, p1, p_tip, p_fulcrum, v, repulsive_gain, guiding_gain,
+        threshold_m, min_distance_m, min_lever_arm_m, out,
+    )  # fmt: skip
+    return APFForces(out[0], out[1], out[2], k, float(distance_m))

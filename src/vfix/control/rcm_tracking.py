@@ -32,8 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from vfix._bound_kernel import bind_kernel, kernel_array
 from vfix.errors import InvalidInputError
 from vfix.robot import RobotModel
+from vfix.robot.rcm import rcm_kernel
 
 
 @dataclass(frozen=True)
@@ -70,9 +72,12 @@ class RCMTrackingParams:
                 )
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class RCMTrackingResult:
     """Outcome of :func:`rcm_tracking_qdot`.
+
+    Not frozen: a frozen dataclass's ``__init__`` costs ~2 µs here, and the APF
+    controller makes one every cycle (as it does a :class:`~vfix.control.ControlOutput`).
 
     Attributes:
         qdot: Joint velocities [rad/s], (nq,), within the limits.
@@ -86,9 +91,10 @@ class RCMTrackingResult:
 
 
 class RCMTracker:
-    """:func:`rcm_tracking_qdot` for the control loop: limits prepared once, the DLS solve
-    and the limit scaling in one compiled kernel (~2 µs instead of ~20 µs of small numpy
-    calls).
+    """:func:`rcm_tracking_qdot` for the control loop: limits prepared once; the RCM
+    error, the DLS solve and the limit scaling in one compiled call on the robot's own
+    buffers (:func:`~vfix._bound_kernel.bind_kernel`; ~100 µs of small numpy calls
+    otherwise).
 
     Args:
         robot: Kinematic model.
@@ -99,8 +105,15 @@ class RCMTracker:
         p = self.params = params or RCMTrackingParams()
         self.robot = robot
         g, m = p.joint_limit_gain_per_s, p.joint_limit_margin_rad
-        self._hi0, self._lo0 = g * (robot.q_upper - m), g * (robot.q_lower + m)
-        self._vmax = robot.v_max.astype(float)
+        limits = (g * (robot.q_upper - m), g * (robot.q_lower + m), robot.v_max.astype(float))
+        gains = (p.rcm_weight, p.rcm_gain_per_s, p.roll_weight, p.damping, g)
+        J_tip_v, R_tip, _, shaft = robot.tracking_args
+        self._r, self._J_r = np.empty(3), np.empty((3, robot.nq))
+        q = np.zeros(robot.nq)
+        self._kernel = bind_kernel(
+            _tracking_qdot, (shaft, J_tip_v, R_tip, self._r, self._J_r, limits, gains),
+            np.zeros(3), np.zeros(3), 0.0, q, q,
+        )  # fmt: skip
 
     def qdot(
         self,
@@ -112,43 +125,33 @@ class RCMTracker:
         """Joint velocities on the kinematics of the last ``robot.update(q)``; see
         :func:`rcm_tracking_qdot`.
         """
-        p, robot = self.params, self.robot
-        r, J_r = robot.rcm(trocar_in_base)
-        qdot = np.empty(robot.nq)
-        scale = _dls_kernel(
-            robot.tip_jacobian(),
-            J_r,
-            r,
-            robot.tip_rotation()[:, 2].copy(),
-            np.asarray(v_tip_in_base, dtype=float),
-            float(roll_rate),
-            p.rcm_weight,
-            p.rcm_gain_per_s,
-            p.roll_weight,
-            p.damping,
-            np.asarray(q, dtype=float),
-            self._hi0,
-            self._lo0,
-            p.joint_limit_gain_per_s,
-            self._vmax,
-            qdot,
-        )
-        return RCMTrackingResult(qdot, math.hypot(r[0], r[1]), scale)
+        qdot = np.empty(self.robot.nq)
+        scale = self._kernel(
+            kernel_array(trocar_in_base), kernel_array(v_tip_in_base), float(roll_rate),
+            kernel_array(q), qdot,
+        )  # fmt: skip
+        return RCMTrackingResult(qdot, math.hypot(self._r[0], self._r[1]), scale)
 
 
 @njit(cache=True)
-def _dls_kernel(J_tip, J_r, r, z, v, roll, w_r, K, w_roll, mu, q, hi0, lo0, g, vmax, out):
-    """Stack the rows, solve the damped least squares, scale into the limits; writes
-    ``out`` and returns the scale (see the module docstring for the math).
+def _tracking_qdot(bound, trocar, v, roll, q, out):  # pragma: no cover  (compiled)
+    """The RCM error and Jacobian (:func:`~vfix.robot.rcm.rcm_kernel`), then the rows,
+    the damped least squares and the scaling into the limits; writes ``out`` and returns
+    the scale (module docstring). ``bound.args`` = (rcm_kernel's arguments before the
+    trocar, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax), (w_r, K, w_roll, mu, g)).
     """
-    nq = J_tip.shape[1]
+    shaft, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax), (w_r, K, w_roll, mu, g) = bound.args
+    R, p, J_world, support = shaft
+    rcm_kernel(R, p, J_world, support, trocar, r, J_r)
+    nq = J_tip_v.shape[1]
     n = 6 if w_roll > 0.0 else 5
     J, e = np.empty((n, nq)), np.empty(n)
+    z0, z1, z2 = R_tip[0, 2], R_tip[1, 2], R_tip[2, 2]  # the shaft axis
     for j in range(nq):
-        J[0, j], J[1, j], J[2, j] = J_tip[0, j], J_tip[1, j], J_tip[2, j]
+        J[0, j], J[1, j], J[2, j] = J_tip_v[0, j], J_tip_v[1, j], J_tip_v[2, j]
         J[3, j], J[4, j] = w_r * J_r[0, j], w_r * J_r[1, j]
-        if n == 6:
-            J[5, j] = w_roll * (z[0] * J_tip[3, j] + z[1] * J_tip[4, j] + z[2] * J_tip[5, j])
+        if n == 6:  # the tip's angular rows are the shaft's, J_world[3:]
+            J[5, j] = w_roll * (z0 * J_world[3, j] + z1 * J_world[4, j] + z2 * J_world[5, j])
     e[0], e[1], e[2] = v[0], v[1], v[2]
     e[3], e[4] = -w_r * K * r[0], -w_r * K * r[1]
     if n == 6:

@@ -23,7 +23,7 @@ from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
 from vfix.robot.chain_kinematics import ChainKinematics, chain_update
 from vfix.robot.description import RobotDescription
 from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, tip_rows, warm_up
-from vfix.robot.rcm import rcm_kernel
+from vfix.robot.rcm import rcm_kernel, shaft_inside_into
 
 _IDENTITY = np.eye(3)
 _F64 = np.dtype(np.float64)
@@ -280,6 +280,16 @@ class RobotModel:
         return self._kinematics, self._shaft
 
     @property
+    def tracking_args(self) -> tuple:
+        """Buffers of the last update for a compiled tip-velocity tracker
+        (:class:`~vfix.control.rcm_tracking.RCMTracker`): the tip's linear Jacobian
+        (3, nq) [m/s per rad/s], its rotation (3, 3) (a view), the shaft's axis (2, 3) [m]
+        and :func:`~vfix.robot.rcm.rcm_kernel`'s arguments before the trocar.
+        """
+        R_tip = self._H[self._tip_slot, :3, :3]
+        return self._J_tip_v, R_tip, self._segments[self.shaft_index], self._shaft
+
+    @property
     def J_world(self) -> np.ndarray:
         """(6, nq) joint Jacobians of the last update, WORLD convention (read-only use)."""
         return self._J_world
@@ -305,12 +315,10 @@ class RobotModel:
         """The shaft axis from its point nearest the trocar to the tip [m], (2,3): the
         paper's instrument segment QP (Q the fulcrum, P the tip).
         """
-        t = _point(trocar_in_base, "trocar_in_base")
-        seg = self._segments[self.shaft_index]
-        axis = seg[1] - seg[0]
-        u = float((t - seg[0]) @ axis) / float(axis @ axis)
-        out = seg.copy()
-        out[0] += min(max(u, 0.0), 1.0) * axis  # scalar clamp: np.clip costs ~5 µs
+        out = np.empty((2, 3))
+        shaft_inside_into(
+            self._segments[self.shaft_index], _point(trocar_in_base, "trocar_in_base"), out
+        )
         return out
 
 

@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vfix._numpy_dot import dot3
+
 
 @njit(cache=True)
 def rcm_kernel(R, p, J_world, support, trocar, r_out, J_out):  # pragma: no cover
@@ -64,3 +66,22 @@ def rcm_error_and_jacobian(
     r, J_r = np.empty(3), np.empty((3, J.shape[1]))
     rcm_kernel(R, p, J_world, np.ones(J.shape[1]), np.asarray(trocar_in_base, float), r, J_r)
     return r, J_r
+
+
+@njit(cache=True)
+def shaft_inside_into(axis, trocar, out):  # pragma: no cover  (compiled)
+    r"""``out`` (2, 3) = the shaft ``axis`` (2, 3) [m] from its point nearest the
+    ``trocar`` to its end: :math:`(a + \mathrm{clip}(u, 0, 1)(b - a),\ b)` with
+    :math:`u = (t - a) \cdot (b - a) / |b - a|^2`, numpy's arithmetic to the bit
+    (:mod:`vfix._numpy_dot`; the clamp as Python's ``min(max(u, 0), 1)``).
+    """
+    a, b = axis[0], axis[1]
+    d0, d1, d2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    u = dot3(trocar[0] - a[0], trocar[1] - a[1], trocar[2] - a[2], d0, d1, d2)
+    u = u / dot3(d0, d1, d2, d0, d1, d2)
+    if u < 0.0:
+        u = 0.0
+    if u > 1.0:
+        u = 1.0
+    out[0, 0], out[0, 1], out[0, 2] = a[0] + u * d0, a[1] + u * d1, a[2] + u * d2
+    out[1, 0], out[1, 1], out[1, 2] = b[0], b[1], b[2]

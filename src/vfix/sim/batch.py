@@ -141,9 +141,33 @@ def run_batch(
         raise InvalidInputError(f"processes must be an integer >= 1, got {processes!r}")
     pool = _session_pool or TaskPool(processes)
     jobs = list(jobs)
-    outcomes: list[EpisodeOutcome] = []
+    # Groups small enough for 4 a worker: the last one does not keep the others waiting.
+    groups = scene_groups(jobs, max(1, -(-len(jobs) // (4 * pool.workers))))
+    outcomes: list[EpisodeOutcome | None] = [None] * len(jobs)
     with tqdm(total=len(jobs), desc=desc, unit="episode", disable=not progress) as bar:
-        for outcome in pool.imap(run_job, jobs):
-            outcomes.append(outcome)
-            bar.update()
+        tasks = [[jobs[i] for i in group] for group in groups]
+        for g, group_outcomes in pool.imap_unordered(run_jobs, tasks):
+            for i, outcome in zip(groups[g], group_outcomes, strict=True):
+                outcomes[i] = outcome
+            bar.update(len(group_outcomes))
     return outcomes
+
+
+def run_jobs(jobs: list[EpisodeJob]) -> list[EpisodeOutcome]:
+    """Run ``jobs`` one after the other in this process (one task of a pool)."""
+    return [run_job(job) for job in jobs]
+
+
+def scene_groups(jobs: Sequence[EpisodeJob], most: int) -> list[list[int]]:
+    """Job indices grouped by (scenario, seed), at most ``most`` a group, in order.
+
+    One group runs in one worker: its episodes share their built fixtures and marking
+    plan there (:mod:`vfix.sim.input_cache`; 0.1-3 s an episode of the shipped scenes),
+    which jobs of the same scene spread over the workers would each build again. The
+    groups are what a worker runs, never what it computes: outcomes stay those of the jobs.
+    """
+    by_scene: dict[tuple[str, int], list[int]] = {}
+    for i, job in enumerate(jobs):
+        name = str(job.scenario) if isinstance(job.scenario, str | Path) else job.scenario.name
+        by_scene.setdefault((name, job.seed), []).append(i)
+    return [g[k : k + most] for g in by_scene.values() for k in range(0, len(g), most)]

@@ -9,8 +9,6 @@ arm through (:mod:`vfix.sim.marking_phase`).
 
 from __future__ import annotations
 
-import pickle
-from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -24,6 +22,7 @@ from vfix.fixtures.fixture_group import FixtureGroup, split_marks
 from vfix.fixtures.marking import simulate_marking
 from vfix.fixtures.protection import protection_report
 from vfix.robot import RobotModel
+from vfix.sim.input_cache import InputCache, robot_inputs
 
 if TYPE_CHECKING:
     from vfix.scenarios.schema import FixtureDef, Scenario
@@ -56,53 +55,29 @@ def build_fixture(
 ) -> BuiltFixture:
     """The fixture of ``fdef``, with its marks and what marking skipped when marked.
 
-    A fixture is a pure function of its inputs, and building one by simulated marking
-    takes an IK solve per mark (0.1-0.2 s), so the last ``BUILT_FIXTURES_KEPT`` built in
-    this process are kept by the bytes of everything this reads: a campaign runs each
-    scene with several controllers, and its generator built the same fixtures first.
-    Equal bytes mean equal inputs; inputs that pickle differently only miss.
+    The last :data:`BUILT_FIXTURES` built in this process are kept by their inputs
+    (:mod:`vfix.sim.input_cache`): all of the scenario this reads but its name, which
+    only errors quote.
 
     Raises:
         ScenarioError: The points do not span a hull.
         MarkingError: A marked fixture kept too few marks for a hull, or covers less than
             ``fdef.min_coverage`` of its organ.
     """
-    key = _inputs_key(scenario, robot, fdef, seed)
-    if key is None:
-        return _build_fixture(scenario, robot, fdef, seed)
-    built = _BUILT_FIXTURES.get(key)
-    if built is None:
-        built = _build_fixture(scenario, robot, fdef, seed)
-        if built.mark_qs is not None:
-            built.mark_qs.setflags(write=False)  # shared by every later hit
-        _BUILT_FIXTURES[key] = built
-        while len(_BUILT_FIXTURES) > BUILT_FIXTURES_KEPT:
-            _BUILT_FIXTURES.popitem(last=False)
-    else:
-        _BUILT_FIXTURES.move_to_end(key)
-        if built.skipped:  # as simulate_marking said when it built it
-            logger.warning("marking %s: %s", fdef.organ, built.skipped)
+    inputs = (fdef, tuple((o.name, o.shape) for o in scenario.organs),
+              scenario.trocar_in_base, scenario.home_q, robot_inputs(robot), seed)  # fmt: skip
+    built, kept = BUILT_FIXTURES.get_or_build(
+        inputs, lambda: _build_fixture(scenario, robot, fdef, seed)
+    )
+    if not kept and built.mark_qs is not None:
+        built.mark_qs.setflags(write=False)  # shared by every later hit
+    if kept and built.skipped:  # as simulate_marking said when it built it
+        logger.warning("marking %s: %s", fdef.organ, built.skipped)
     return built
 
 
-#: How many built fixtures :func:`build_fixture` keeps per process (least recent dropped).
-BUILT_FIXTURES_KEPT = 32
-_BUILT_FIXTURES: OrderedDict[bytes, BuiltFixture] = OrderedDict()
-
-
-def _inputs_key(scenario: Scenario, robot: RobotModel, fdef: FixtureDef, seed: int) -> bytes | None:
-    """Everything :func:`_build_fixture` reads but the scenario's name (which only its
-    errors quote, and errors are not kept), as bytes; the URDF by its path and stamp.
-    None when something does not pickle (a user's own shape class, say): not kept.
-    """
-    urdf = Path(robot.description.urdf_path).stat()
-    organs = tuple((o.name, o.shape) for o in scenario.organs)
-    inputs = (fdef, organs, scenario.trocar_in_base, scenario.home_q, robot.description,
-              urdf.st_mtime_ns, urdf.st_size, seed)  # fmt: skip
-    try:
-        return pickle.dumps(inputs, protocol=pickle.HIGHEST_PROTOCOL)
-    except (pickle.PicklingError, TypeError, AttributeError):
-        return None
+#: The fixtures :func:`build_fixture` keeps per process.
+BUILT_FIXTURES = InputCache(keep=256)
 
 
 def _build_fixture(

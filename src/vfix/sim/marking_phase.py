@@ -19,12 +19,13 @@ from vfix._log import logger
 from vfix.errors import MarkingError
 from vfix.fixtures.marking import TIP_CONTACT_M, arm_contact
 from vfix.robot import RobotModel, solve_tip_ik
+from vfix.sim.input_cache import InputCache, robot_inputs
 from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.results import MarkingSummary
 from vfix.sim.scene import Scene
 
 if TYPE_CHECKING:
-    from vfix.scenarios.schema import Scenario
+    from vfix.scenarios.schema import FixtureDef, Scenario
 
 #: Consecutive marks farther apart than this [m] belong to different key positions.
 SAME_KEY_POSITION_M = 0.01
@@ -158,6 +159,45 @@ def _first_contact(robot, path, organs, marked) -> str | None:
     return None
 
 
+#: The marking plans :func:`marking_plan` keeps per process.
+MARKING_PLANS = InputCache(keep=64)
+
+
+def marking_plan(
+    scenario: Scenario, robot: RobotModel, marks: dict[str, np.ndarray]
+) -> tuple[tuple[FixtureDef, tuple[tuple[np.ndarray, float], ...]], ...]:
+    """Every marked initial fixture with its legs (:func:`marking_waypoints`), in
+    visiting order: from home through its marks, after the last fixture back home.
+
+    Kept per process by its inputs (:mod:`vfix.sim.input_cache`): the legs depend on the
+    marks, the organs, the trocar, the home pose, ``scenario.sim`` and the robot only.
+
+    Raises:
+        MarkingError: No lift-off keeps the arm off the organs.
+    """
+    marked = tuple(f for f in scenario.initial_fixtures if marks.get(f.name) is not None)
+    inputs = (tuple((f, marks[f.name]) for f in marked),
+              tuple((o.name, o.shape) for o in scenario.organs), scenario.trocar_in_base,
+              scenario.home_q, scenario.sim, robot_inputs(robot))  # fmt: skip
+    plan, _ = MARKING_PLANS.get_or_build(inputs, lambda: _plan(scenario, robot, marked, marks))
+    return plan
+
+
+def _plan(scenario, robot, marked, marks):
+    plan, q_from, previous = [], scenario.home_q, None
+    for k, fdef in enumerate(marked):
+        qs = marks[fdef.name]
+        legs = marking_waypoints(scenario, robot, qs, q_from, (previous, fdef.organ))
+        if k == len(marked) - 1:  # back home (through a lift-off) for the task
+            home = scenario.home_q[None]
+            legs += marking_waypoints(scenario, robot, home, qs[-1], (fdef.organ, None))
+        for path, _ in legs:
+            path.setflags(write=False)  # shared by every later hit
+        plan.append((fdef, tuple(legs)))
+        q_from, previous = qs[-1], fdef.organ
+    return tuple(plan)
+
+
 def run_marking_phase(
     scenario: Scenario,
     robot: RobotModel,
@@ -184,16 +224,12 @@ def run_marking_phase(
         return MarkingSummary(0.0, 0, None, 0.0, 0)
     odometer.reset()
     judge.reset()
-    dt, cycles, rcm, q_from = s.dt_s, 0, 0.0, s.home_q
-    marked = [f for f in s.initial_fixtures if marks.get(f.name) is not None]
-    names = [f.name for f in marked]
+    dt, cycles, rcm = s.dt_s, 0, 0.0
     shaft, previous, unintended = robot.capsule_names[robot.shaft_index], None, []
-    for k, fdef in enumerate(marked):
-        name, qs = fdef.name, marks[fdef.name]
-        plan = marking_waypoints(s, robot, qs, q_from, (previous, fdef.organ))
-        if k == len(names) - 1:  # back home (through a lift-off) for the task
-            plan += marking_waypoints(s, robot, s.home_q[None], qs[-1], (fdef.organ, None))
-        for path, duration in plan:
+    plan = marking_plan(s, robot, marks)
+    for fdef, legs in plan:
+        name = fdef.name
+        for path, duration in legs:
             n, last = max(1, round(duration / dt)), len(path) - 1
             for i in range(1, n + 1):
                 tau = i / n
@@ -209,9 +245,9 @@ def run_marking_phase(
         # The tip touches the organs it marks, no deeper than the instrument's end.
         touched = judge.contacts_since({(shaft, o): TIP_CONTACT_M for o in (fdef.organ, previous)})
         unintended += [f"{c} while marking {name}" for c in touched]
-        q_from, previous = qs[-1], fdef.organ
+        previous = fdef.organ
     scene.begin_cycle()
     if unintended:
         logger.warning("marking phase of %s: %s", s.name, "; ".join(unintended))
-    n_marks = sum(len(marks[n]) for n in names)
+    n_marks = sum(len(marks[fdef.name]) for fdef, _ in plan)
     return MarkingSummary(cycles * dt, cycles, judge.report(), rcm, n_marks, tuple(unintended))

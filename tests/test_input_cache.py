@@ -1,6 +1,6 @@
-"""Built fixtures kept per process (:func:`vfix.sim.fixture_build.build_fixture`): the
-same inputs give the kept fixture, any changed input builds anew, and what is kept is
-exactly what a fresh build gives."""
+"""Set-up results kept per process (:mod:`vfix.sim.input_cache`): built fixtures and
+marking plans. The same inputs give the kept result, any changed input builds anew, and
+what is kept is exactly what a fresh build gives."""
 
 from __future__ import annotations
 
@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 from vfix.scenarios import load_scenario
-from vfix.sim import fixture_build
+from vfix.sim import fixture_build, marking_phase
+from vfix.sim.episode_scene import build_scene
 from vfix.sim.fixture_build import build_fixture, fixture_seed
+from vfix.sim.input_cache import InputCache
 
 
 @pytest.fixture(scope="module")
@@ -22,9 +24,11 @@ def scenario():
 
 @pytest.fixture(autouse=True)
 def nothing_kept():
-    fixture_build._BUILT_FIXTURES.clear()
+    fixture_build.BUILT_FIXTURES.clear()
+    marking_phase.MARKING_PLANS.clear()
     yield
-    fixture_build._BUILT_FIXTURES.clear()
+    fixture_build.BUILT_FIXTURES.clear()
+    marking_phase.MARKING_PLANS.clear()
 
 
 def _build(scenario, robot, index=0, seed=None):
@@ -104,4 +108,36 @@ def test_inputs_that_do_not_pickle_are_built_and_not_kept(scenario, robot):
     )
     scenario = dataclasses.replace(scenario, organs=organs)
     built = _build(scenario, robot)
-    assert built.mark_qs is not None and not fixture_build._BUILT_FIXTURES
+    assert built.mark_qs is not None and len(fixture_build.BUILT_FIXTURES) == 0
+
+
+def test_the_marking_plan_is_kept_and_is_what_planning_gives(scenario, robot):
+    _, built = build_scene(scenario, robot, scenario.seed)
+    marks = {name: b.mark_qs for name, b in built.items()}
+    plan = marking_phase.marking_plan(scenario, robot, marks)
+    assert marking_phase.marking_plan(scenario, robot, dict(marks)) is plan
+    marked = tuple(f for f in scenario.initial_fixtures if marks.get(f.name) is not None)
+    fresh = marking_phase._plan(scenario, robot, marked, marks)
+    assert [f.name for f, _ in plan] == [f.name for f, _ in fresh] and len(plan) == 3
+    for (_, legs), (_, fresh_legs) in zip(plan, fresh, strict=True):
+        assert [d for _, d in legs] == [d for _, d in fresh_legs]
+        for (path, _), (fresh_path, _) in zip(legs, fresh_legs, strict=True):
+            np.testing.assert_array_equal(path, fresh_path)
+            assert not path.flags.writeable
+    moved = {**marks, plan[0][0].name: marks[plan[0][0].name] + 1e-4}
+    assert marking_phase.marking_plan(scenario, robot, moved) is not plan
+
+
+def test_the_cache_keeps_the_most_recent_and_never_what_does_not_pickle():
+    cache, calls = InputCache(keep=2), []
+
+    def build(x):
+        calls.append(x)
+        return [x]
+
+    for x in (1, 2, 1, 3, 1, 2):  # 2 is dropped when 3 comes in: 1 was used since
+        cache.get_or_build((x,), lambda x=x: build(x))
+    assert calls == [1, 2, 3, 2] and len(cache) == 2
+    first, kept = cache.get_or_build((lambda: None,), lambda: build("odd"))
+    again, kept_again = cache.get_or_build((lambda: None,), lambda: build("odd"))
+    assert first == again == ["odd"] and not kept and not kept_again and calls[-2:] == ["odd"] * 2
