@@ -318,3 +318,29 @@ def test_the_controllers_forces_are_the_laws_summed_and_saturated(robot):
     assert np.linalg.norm(unsaturated) > 0.01
     np.testing.assert_allclose(np.linalg.norm(f_weak), 0.01, rtol=1e-12)
     np.testing.assert_allclose(f_weak / 0.01, _unit(unsaturated), rtol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [[0.1, 0.2], np.zeros(4), "fast", None])
+def test_compiled_steps_refuse_vectors_of_the_wrong_size(robot, bad):
+    """The compiled hand, servo and tracker read exactly the sizes they expect and
+    nothing checks after them: a wrong vector is an InvalidInputError, not a read past
+    an array."""
+    from vfix.control import RCMTracker
+    from vfix.sim import Operator, OperatorParams, Scene, SceneConfig
+    from vfix.sim.operator import Goal
+
+    trocar, q = robot.description.trocar_in_base, robot.home_q
+    robot.update(q)
+    tracker = RCMTracker(robot)
+    hand = Operator(OperatorParams(), (Goal(np.zeros(3), 1.0),), np.zeros(3), seed=0)
+    scene = Scene(robot.description, SceneConfig(organs=(), trocar_in_base=trocar))
+    for call in (
+        lambda: tracker.qdot(q, trocar, bad),
+        lambda: tracker.qdot(q, bad, np.zeros(3)),
+        lambda: tracker.qdot(bad, trocar, np.zeros(3)),
+        lambda: hand.command(0.0, bad),
+        lambda: hand.step(0.0, bad, 1e-3),
+        lambda: scene.end_cycle(bad, 1e-3),
+    ):
+        with pytest.raises(InvalidInputError):
+            call()

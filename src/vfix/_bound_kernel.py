@@ -27,6 +27,8 @@ from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
+from vfix.errors import InvalidInputError
+
 
 @structref.register
 class _BoundArgsType(types.StructRef):
@@ -61,6 +63,22 @@ def kernel_array(x: object) -> np.ndarray:
     """
     a = np.asarray(x, dtype=float)
     return a if a.flags.carray else a.copy()
+
+
+def kernel_vector(x: object, size: int, what: str) -> np.ndarray:
+    """:func:`kernel_array` of ``x``, checked to hold ``size`` numbers: a bound kernel
+    reads exactly that many, and nothing checks them after this.
+
+    Raises:
+        InvalidInputError: ``x`` is not ``size`` numbers.
+    """
+    try:
+        a = kernel_array(x)
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"{what} must be {size} numbers, got {x!r}") from e
+    if a.shape != (size,):
+        raise InvalidInputError(f"{what} must be {size} numbers, got shape {a.shape}")
+    return a
 
 
 def bind_kernel(kernel, bound_args: tuple, *example: object) -> Callable:

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_array
+from vfix._bound_kernel import bind_kernel, kernel_array, kernel_vector
 from vfix._numbers import check_numbers
 from vfix._numpy_dot import dot3
 from vfix.control.apf_forces import (
@@ -176,7 +176,8 @@ class APFController(Controller):
         if d.size > self._k.size:  # fixtures were added
             self._bind_field(d.size)
         normal, p1 = kernel_array(res.normal[0]), kernel_array(res.point_on_segment[0])
-        n_used, min_d = self._field(d, normal, p1, kernel_array(v_tip_in_base))
+        v_tip = kernel_vector(v_tip_in_base, 3, "v_tip_in_base")
+        n_used, min_d = self._field(d, normal, p1, v_tip)
         used = tuple(
             APFForces(*self._forces[i].copy(), float(self._k[i]), float(d[self._pairs[i]]))
             for i in range(n_used)

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_array
+from vfix._bound_kernel import bind_kernel, kernel_vector
 from vfix.errors import InvalidInputError
 from vfix.robot import RobotModel
 from vfix.robot.rcm import rcm_kernel
@@ -127,8 +127,9 @@ class RCMTracker:
         """
         qdot = np.empty(self.robot.nq)
         scale = self._kernel(
-            kernel_array(trocar_in_base), kernel_array(v_tip_in_base), float(roll_rate),
-            kernel_array(q), qdot,
+            kernel_vector(trocar_in_base, 3, "trocar_in_base"),
+            kernel_vector(v_tip_in_base, 3, "v_tip_in_base"), float(roll_rate),
+            kernel_vector(q, self.robot.nq, "q"), qdot,
         )  # fmt: skip
         return RCMTrackingResult(qdot, math.hypot(self._r[0], self._r[1]), scale)
 

@@ -31,7 +31,7 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_array
+from vfix._bound_kernel import bind_kernel, kernel_vector
 from vfix._numbers import finite_vector
 from vfix._numpy_dot import dot3
 from vfix.errors import InvalidInputError
@@ -209,7 +209,7 @@ class Operator:
     def command(self, t: float, p_tip: np.ndarray) -> np.ndarray:
         """Commanded tip velocity [m/s] (3,) for the measured tip ``p_tip`` [m] at ``t``."""
         out = np.empty(3)
-        self._command(self._tremor(t), kernel_array(p_tip), out)
+        self._command(self._tremor(t), kernel_vector(p_tip, 3, "p_tip"), out)
         return out
 
     def step(self, t: float, force_n: np.ndarray, dt: float) -> None:
@@ -219,4 +219,4 @@ class Operator:
             self._rng.normal(scale=p.noise_force_n, size=3) if p.noise_force_n > 0.0 else _NO_NOISE
         )
         k, s = self._segment_at(t)
-        self._step(k, s, kernel_array(force_n), noise, float(dt))
+        self._step(k, s, kernel_vector(force_n, 3, "force_n"), noise, float(dt))

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_array
+from vfix._bound_kernel import bind_kernel, kernel_vector
 from vfix.errors import SimulationError
 from vfix.fixtures import FixtureMotion
 from vfix.robot import RobotDescription
@@ -39,6 +39,18 @@ def _servo_targets(bound, qdot, dt):  # pragma: no cover  (compiled)
         qdot_cmd[i] = qdot[i]
         q_ref[i] += qdot[i] * dt
         ctrl[i], ctrl[n + i] = q_ref[i], qdot[i]
+
+
+@njit(cache=True)
+def _rcm_error(bound):  # pragma: no cover  (compiled)
+    """:meth:`Scene.rcm_error`; ``bound.args`` = (xpos, xmat, shaft body id, trocar)."""
+    xpos, xmat, body, trocar = bound.args
+    rx, ry, rz = trocar[0] - xpos[body, 0], trocar[1] - xpos[body, 1], trocar[2] - xpos[body, 2]
+    ax, ay, az = xmat[body, 2], xmat[body, 5], xmat[body, 8]  # row-major: the axis is column 2
+    along = rx * ax + ry * ay + rz * az
+    # The lateral vector itself, not |r|^2 - along^2 (that cancels to ~1e-9 m of noise).
+    lx, ly, lz = rx - along * ax, ry - along * ay, rz - along * az
+    return math.sqrt(lx * lx + ly * ly + lz * lz)
 
 
 class Scene:
@@ -78,7 +90,6 @@ class Scene:
         self.tip_body_id = m.body(description.tip_frame).id
         self.shaft_body_id = m.body(description.shaft_base_frame).id
         self.trocar_in_base = np.asarray(config.trocar_in_base, dtype=float)
-        self._trocar = self.trocar_in_base.tolist()
         self.nq = m.nq
         self._moving_organs = [
             (o.name, o.motion, m.body_mocapid[m.body(f"organ_body/{o.name}").id],
@@ -100,6 +111,9 @@ class Scene:
                 f"it has nq={m.nq}, nv={m.nv}, nu={m.nu}"
             )
         d = self.data  # its arrays stay the same for the scene's life
+        self._rcm_error = bind_kernel(
+            _rcm_error, (d.xpos, d.xmat, self.shaft_body_id, self.trocar_in_base)
+        )
         self._servo_targets = bind_kernel(
             _servo_targets,
             (self._qdot_cmd, self._accel_cmd, self.q_ref, d.ctrl, d.qfrc_applied,
@@ -142,7 +156,7 @@ class Scene:
             self.data.qvel[:] = qdot
             self.data.time += dt
             return
-        self._servo_targets(kernel_array(qdot), float(dt))
+        self._servo_targets(kernel_vector(qdot, self.nq, "qdot"), float(dt))
         mujoco.mj_step2(self.model, self.data)
 
     def servo_to(self, q_target: np.ndarray) -> None:
@@ -182,15 +196,7 @@ class Scene:
 
     def rcm_error(self) -> float:
         """Lateral distance of the trocar from the shaft axis, from MuJoCo [m]."""
-        # Plain floats: this runs every cycle and numpy costs ~1 µs per call on 3-vectors.
-        px, py, pz = self.data.xpos[self.shaft_body_id].tolist()
-        m = self.data.xmat[self.shaft_body_id].tolist()  # row-major: the axis is column 2
-        rx, ry, rz = self._trocar[0] - px, self._trocar[1] - py, self._trocar[2] - pz
-        ax, ay, az = m[2], m[5], m[8]
-        along = rx * ax + ry * ay + rz * az
-        # The lateral vector itself, not |r|^2 - along^2 (that cancels to ~1e-9 m of noise).
-        lx, ly, lz = rx - along * ax, ry - along * ay, rz - along * az
-        return math.sqrt(lx * lx + ly * ly + lz * lz)
+        return self._rcm_error()
 
     def show_fixture(self, name: str, visible: bool = True) -> None:
         """Make the pre-allocated fixture geom ``name`` visible (or hide it)."""
