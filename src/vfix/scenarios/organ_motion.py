@@ -160,7 +160,7 @@ class OrganMotionDef:
         Rc = R @ self.pivot_m
         if self.amplitude_m == 0.0 and self.angle_rad == 0.0:
             return AT_REST
-        return FixtureMotion(R, self.pivot_m - Rc + D, D_dot - np.cross(omega, Rc), omega)
+        return FixtureMotion(R, self.pivot_m - Rc + D, D_dot - _cross(omega, Rc), omega)
 
     def _trajectory_at(self, t: float) -> FixtureMotion:
         s = self.samples
@@ -180,6 +180,15 @@ class OrganMotionDef:
         omega = axis * angle / span
         # the frame point t is the displacement itself here (no pivot)
         return FixtureMotion(R, p, (b[1:4] - a[1:4]) / span, omega)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of two 3-vectors, the same products and differences in the same
+    order (so the same bits), without its ~25 µs of axis handling.
+    """
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def _quat_matrix(q: np.ndarray) -> np.ndarray:
