@@ -312,3 +312,43 @@ def test_the_judge_refuses_geoms_it_cannot_measure(description):
     odometer = CapsuleOdometer(scene)
     with pytest.raises(SimulationError, match="not in the model"):
         PairJudge(scene, odometer, [scene.model.ngeom], ("nothing",))
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copied_scene_judge_and_hand_run_on_their_own_buffers(description, how):
+    """Their compiled kernels are bound to their own buffers (vfix._bound_kernel): a copy
+    binds its own, so it runs as the original did and leaves the original alone."""
+    import copy
+    import pickle
+
+    from vfix.sim import Operator, OperatorParams
+    from vfix.sim.operator import Goal
+
+    duplicate = copy.deepcopy if how == "deepcopy" else lambda x: pickle.loads(pickle.dumps(x))
+    organs = (OrganDef("ball", Sphere(radius=0.01, center_in_base=[0.45, 0.0, 0.09])),)
+    scene = _scene(description, organs)
+    odometer = CapsuleOdometer(scene)
+    judge = PairJudge(scene, odometer, scene.protected_geom_ids, ("ball",), band_m=0.005)
+    tip = scene.tip_position()
+    hand = Operator(OperatorParams(), (Goal(tip + [0.0, 0.0, -0.04], 0.5),), tip, seed=1)
+    world = (scene, odometer, judge, hand)
+
+    def run(world, n):
+        scene, odometer, judge, hand = world
+        for k in range(n):
+            scene.begin_cycle()
+            odometer.update()
+            judge.measure(k * 1e-3)
+            v = hand.command(k * 1e-3, scene.tip_position())
+            scene.end_cycle(np.concatenate([v, np.zeros(scene.nq - 3)]), 1e-3)
+            hand.step(k * 1e-3, np.zeros(3), 1e-3)
+        return judge.report(), scene.rcm_error(), hand.x.copy(), scene.data.qpos.copy()
+
+    twin = duplicate(world)
+    first = run(world, 300)
+    assert first[0].cycles == 300 and np.abs(first[2]).max() > 1e-3  # the hand moved
+    assert twin[2].report().cycles == 0 and not twin[3].x.any()  # the copy saw none of it
+    second = run(twin, 300)
+    assert second[0] == first[0] and second[1] == first[1]
+    np.testing.assert_array_equal(second[2], first[2])
+    np.testing.assert_array_equal(second[3], first[3])

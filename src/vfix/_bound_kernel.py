@@ -98,3 +98,24 @@ def bind_kernel(kernel, bound_args: tuple, *example: object) -> Callable:
     signature = tuple(numba.typeof(a) for a in (bound, *example))
     kernel.compile(signature)
     return partial(kernel.overloads[signature].entry_point, bound)
+
+
+class BoundKernels:
+    """Base of a class whose kernels are bound to its own buffers (:func:`bind_kernel`).
+
+    The bound objects hold native references and do not pickle, so a pickled or copied
+    instance leaves out the attributes named in ``_bound_names`` and binds its own
+    buffers again with :meth:`_bind` (which ``__init__`` calls too).
+    """
+
+    _bound_names: tuple[str, ...] = ()
+
+    def _bind(self) -> None:
+        raise NotImplementedError
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in self._bound_names}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_vector
+from vfix._bound_kernel import BoundKernels, bind_kernel, kernel_vector
 from vfix.errors import InvalidInputError
 from vfix.robot import RobotModel
 from vfix.robot.rcm import rcm_kernel
@@ -90,7 +90,7 @@ class RCMTrackingResult:
     scale: float
 
 
-class RCMTracker:
+class RCMTracker(BoundKernels):
     """:func:`rcm_tracking_qdot` for the control loop: limits prepared once; the RCM
     error, the DLS solve and the limit scaling in one compiled call on the robot's own
     buffers (:func:`~vfix._bound_kernel.bind_kernel`; ~100 µs of small numpy calls
@@ -105,13 +105,19 @@ class RCMTracker:
         p = self.params = params or RCMTrackingParams()
         self.robot = robot
         g, m = p.joint_limit_gain_per_s, p.joint_limit_margin_rad
-        limits = (g * (robot.q_upper - m), g * (robot.q_lower + m), robot.v_max.astype(float))
-        gains = (p.rcm_weight, p.rcm_gain_per_s, p.roll_weight, p.damping, g)
-        J_tip_v, R_tip, _, shaft = robot.tracking_args
+        self._limits = (g * (robot.q_upper - m), g * (robot.q_lower + m), robot.v_max.astype(float))
         self._r, self._J_r = np.empty(3), np.empty((3, robot.nq))
+        self._bind()
+
+    _bound_names = ("_kernel",)
+
+    def _bind(self) -> None:
+        p, robot = self.params, self.robot
+        gains = (p.rcm_weight, p.rcm_gain_per_s, p.roll_weight, p.damping, p.joint_limit_gain_per_s)
+        J_tip_v, R_tip, _, shaft = robot.tracking_args
         q = np.zeros(robot.nq)
         self._kernel = bind_kernel(
-            _tracking_qdot, (shaft, J_tip_v, R_tip, self._r, self._J_r, limits, gains),
+            _tracking_qdot, (shaft, J_tip_v, R_tip, self._r, self._J_r, self._limits, gains),
             np.zeros(3), np.zeros(3), 0.0, q, q,
         )  # fmt: skip
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_array
+from vfix._bound_kernel import BoundKernels, bind_kernel, kernel_array
 from vfix._numbers import finite_vector
 from vfix.errors import InvalidInputError, RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
@@ -34,7 +34,7 @@ with warnings.catch_warnings():
     import pinocchio as pin
 
 
-class RobotModel:
+class RobotModel(BoundKernels):
     """Kinematics of one arm from a :class:`RobotDescription`.
 
     Attributes:
@@ -100,17 +100,10 @@ class RobotModel:
         home = description.home_q
         self.home_q = None if home is None else self.check_q(home)
 
+    _bound_names = ("_update",)
+
     def _bind(self) -> None:
         self._update = bind_kernel(_update_bound, self._kinematics, np.zeros(self.nq))
-
-    # The bound kernel holds native references to this model's own buffers: a pickled or
-    # copied model binds its own again.
-    def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k != "_update"}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._bind()
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RobotModel:

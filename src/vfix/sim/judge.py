@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel
+from vfix._bound_kernel import BoundKernels, bind_kernel
 from vfix.errors import InvalidInputError
 from vfix.sim import judge_kernels as jk
 from vfix.sim.judge_kernels import DISTMAX_M
@@ -87,7 +87,7 @@ def _target_step(bound):  # pragma: no cover
         total[k] += math.sqrt(dc2) + rbound[k] * math.acos(cos_angle)
 
 
-class TargetOdometer:
+class TargetOdometer(BoundKernels):
     """Upper bound [m] of how far any point of each moving target geom has moved (module
     docstring); still targets stay at 0. Reads MuJoCo's kinematics.
     """
@@ -100,7 +100,12 @@ class TargetOdometer:
         self._rbound = scene.model.geom_rbound[self._ids].copy()
         self._moved = np.zeros(self._index.size)
         self._pos, self._mat = np.zeros((self._index.size, 3)), np.zeros((self._index.size, 9))
-        d = scene.data  # its arrays stay the same for the scene's life
+        self._bind()
+
+    _bound_names = ("_step",)
+
+    def _bind(self) -> None:
+        d = self.scene.data  # its arrays stay the same for the scene's life
         self._step = bind_kernel(
             _target_step, (d.geom_xpos, d.geom_xmat, self._ids, self._rbound, self._pos,
                            self._mat, self._moved),
@@ -125,7 +130,7 @@ class TargetOdometer:
             self.total[self._index] = self._moved
 
 
-class CapsuleOdometer:
+class CapsuleOdometer(BoundKernels):
     """Upper bound [m] of the distance each robot capsule has moved (see module docstring)."""
 
     def __init__(self, scene: Scene) -> None:
@@ -134,12 +139,17 @@ class CapsuleOdometer:
         self.half_length = scene.model.geom_size[self.ids, 1].copy()
         self.total = np.zeros(self.ids.size)
         self._ends = np.zeros((self.ids.size, 2, 3))
-        d = scene.data  # its arrays stay the same for the scene's life
+        self._bind()
+        self.reset()
+
+    _bound_names = ("_step",)
+
+    def _bind(self) -> None:
+        d = self.scene.data  # its arrays stay the same for the scene's life
         self._step = bind_kernel(
             _odometer_step, (d.geom_xpos, d.geom_xmat, self.ids, self.half_length, self._ends,
                              self.total),
         )  # fmt: skip
-        self.reset()
 
     def reset(self) -> None:
         """Start counting from the current kinematics."""
@@ -179,7 +189,7 @@ class JudgeReport:
     band_m: float
 
 
-class PairJudge:
+class PairJudge(BoundKernels):
     """Signed distances between the robot capsules and a set of target geoms.
 
     Args:
@@ -229,16 +239,21 @@ class PairJudge:
         self._pair_min = np.empty(shape)
         self._counts = np.zeros(jk.N_COUNTS, dtype=np.int64)
         self._reals = np.zeros(jk.N_REALS)
-        pairs = np.zeros((shape[0] * shape[1], 2), dtype=np.int64)
-        schedule = (self._odo_at, odometer.total, self._tgt_at, self.targets.total, self._d,
-                    self.active, self._lb, pairs, self._fresh)  # fmt: skip
+        self._pairs = np.zeros((shape[0] * shape[1], 2), dtype=np.int64)
+        self._bind()
+        self.reset()
+
+    _bound_names = ("_measure",)
+
+    def _bind(self) -> None:
+        schedule = (self._odo_at, self.odometer.total, self._tgt_at, self.targets.total,
+                    self._d, self.active, self._lb, self._pairs, self._fresh)  # fmt: skip
         books = (self._pair_min, self._contact, self._counts, self._reals)
         ids = [np.array(i, dtype=np.int64) for i in (self.capsule_ids, self.target_ids)]
         geoms = (*ids, addresses(GEOM_DISTANCE, self.model, self.data))
         self._measure = bind_kernel(
             jk.measure_cycle, (schedule, books, geoms, self.band_m, self.full_every), 0.0
         )
-        self.reset()
 
     def reset(self) -> None:
         """Forget everything measured (call after the odometer's reset)."""

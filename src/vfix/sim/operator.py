@@ -31,7 +31,7 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_vector
+from vfix._bound_kernel import BoundKernels, bind_kernel, kernel_vector
 from vfix._numbers import finite_vector
 from vfix._numpy_dot import dot3
 from vfix.errors import InvalidInputError
@@ -116,7 +116,7 @@ class Hand(Protocol):
         """Where the hand asks the tip to be at ``t`` [s] [m], (3,)."""
 
 
-class Operator:
+class Operator(BoundKernels):
     """The hand; call :meth:`command` then :meth:`step` once per cycle.
 
     Args:
@@ -160,15 +160,20 @@ class Operator:
         self.x = np.zeros(3)  # hand position [m] (hand coordinates, base-frame axes)
         self.v = np.zeros(3)  # hand velocity [m/s]
         self._segment = 0
-        gains = (params.stiffness_n_per_m, params.damping_ns_per_m, params.force_gain,
-                 params.mass_kg)  # fmt: skip
+        self._bind()
+
+    _bound_names = ("_step", "_reference", "_command")
+
+    def _bind(self) -> None:
         # x and v change in place only: the compiled steps hold them.
+        p = self.params
+        gains = (p.stiffness_n_per_m, p.damping_ns_per_m, p.force_gain, p.mass_kg)
         self._step = bind_kernel(
             _hand_step, (self._waypoints, self.x, self.v, gains), 0, 0.0, self.x, self.x, 0.0
         )
         settings = (
-            params.mode == "position", params.tremor_amplitude_m > 0.0, params.motion_scale,
-            params.tracking_gain_per_s, params.max_speed_m_s,
+            p.mode == "position", p.tremor_amplitude_m > 0.0, p.motion_scale,
+            p.tracking_gain_per_s, p.max_speed_m_s,
         )  # fmt: skip
         hand = (self.p0, self.x, self.v, self._tremor_dir, settings)
         self._reference = bind_kernel(_reference_into, hand, 0.0, self.x)

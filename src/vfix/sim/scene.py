@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_vector
+from vfix._bound_kernel import BoundKernels, bind_kernel, kernel_vector
 from vfix.errors import SimulationError
 from vfix.fixtures import FixtureMotion
 from vfix.robot import RobotDescription
@@ -53,7 +53,7 @@ def _rcm_error(bound):  # pragma: no cover  (compiled)
     return math.sqrt(lx * lx + ly * ly + lz * lz)
 
 
-class Scene:
+class Scene(BoundKernels):
     """A compiled scene and the ids the simulation needs (looked up by name).
 
     Attributes:
@@ -110,7 +110,12 @@ class Scene:
                 f"the scene must have one dof and two servos (position, velocity) per joint; "
                 f"it has nq={m.nq}, nv={m.nv}, nu={m.nu}"
             )
-        d = self.data  # its arrays stay the same for the scene's life
+        self._bind()
+
+    _bound_names = ("_rcm_error", "_servo_targets")
+
+    def _bind(self) -> None:
+        m, d = self.model, self.data  # d's arrays stay the same for the scene's life
         self._rcm_error = bind_kernel(
             _rcm_error, (d.xpos, d.xmat, self.shaft_body_id, self.trocar_in_base)
         )
