@@ -93,8 +93,8 @@ class RCMTrackingResult:
 class RCMTracker(BoundKernels):
     """:func:`rcm_tracking_qdot` for the control loop: limits prepared once; the RCM
     error, the DLS solve and the limit scaling in one compiled call on the robot's own
-    buffers (:func:`~vfix._bound_kernel.bind_kernel`; ~100 µs of small numpy calls
-    otherwise).
+    buffers (:func:`~vfix._bound_kernel.bind_kernel`; ~20 µs of small numpy calls and
+    argument passing otherwise).
 
     Args:
         robot: Kinematic model.

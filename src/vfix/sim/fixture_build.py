@@ -55,7 +55,7 @@ def build_fixture(
 ) -> BuiltFixture:
     """The fixture of ``fdef``, with its marks and what marking skipped when marked.
 
-    The last :data:`BUILT_FIXTURES` built in this process are kept by their inputs
+    The fixtures built in this process are kept in :data:`BUILT_FIXTURES` by their inputs
     (:mod:`vfix.sim.input_cache`): all of the scenario this reads but its name, which
     only errors quote.
 
