@@ -131,6 +131,44 @@ def test_signed_distance_matches_qp_projection_and_surface_sampling(points):
     assert np.all(brute - np.abs(sd) < 0.1 * np.linalg.norm(scale))
 
 
+def _numpy_min_sq_distance(x: np.ndarray, hull: ConvexHull) -> np.ndarray:
+    """The numpy formula the compiled distance replaced: the reference for its bits."""
+    tri = hull.vertices[hull.triangles]
+    a, ab, ac = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    n = np.cross(ab, ac)
+    nn = np.einsum("ij,ij->i", n, n)
+    good = nn > 0.0
+    nn = np.where(good, nn, 1.0)
+    ap = x[:, None, :] - a
+    v = np.einsum("pfk,fk->pf", ap, np.cross(ac, n) / nn[:, None])
+    w = np.einsum("pfk,fk->pf", ap, np.cross(n, ab) / nn[:, None])
+    inside = good & (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
+    best = np.where(inside, np.einsum("pfk,fk->pf", ap, n) ** 2 / nn, np.inf)
+    for p0, e in ((tri[:, 0], ab), (tri[:, 1], tri[:, 2] - tri[:, 1]), (tri[:, 2], -ac)):
+        q = x[:, None, :] - p0
+        ee = np.einsum("ij,ij->i", e, e)
+        t = np.clip(np.einsum("pfk,fk->pf", q, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+        r = q - t[..., None] * e
+        best = np.minimum(best, np.einsum("pfk,pfk->pf", r, r))
+    return best.min(axis=1)
+
+
+def test_signed_distance_outside_is_the_numpy_formula_to_the_bit():
+    """Fixtures built from marks, and the episodes on them, keep their bits only if the
+    compiled distance is the numpy one's arithmetic: equal, not close."""
+    rng = np.random.default_rng(5)
+    compared = 0
+    for points in [*CLOUDS, *(rng.normal(size=(30, 3)) * 10.0**k for k in range(-3, 2))]:
+        hull = ConvexHull.from_points(points)
+        scale = np.ptp(points, axis=0)
+        x = hull.centroid + rng.uniform(-2.0, 2.0, size=(400, 3)) * scale
+        outside = x[hull.plane_distance(x) > 0.0]
+        compared += len(outside)
+        expected = np.sqrt(_numpy_min_sq_distance(outside, hull))
+        np.testing.assert_array_equal(hull.signed_distance(outside), expected)
+    assert compared > 2000
+
+
 @pytest.mark.parametrize("factor, margin", [(1.15, 0.0), (1.1, 0.002), (1.0, 0.01), (1.2, 0.05)])
 def test_inflated_hull_strictly_contains_the_hull(factor, margin):
     points = CLOUDS[2]

@@ -1,6 +1,6 @@
-"""Set-up results kept per process (:mod:`vfix.sim.input_cache`): built fixtures and
-marking plans. The same inputs give the kept result, any changed input builds anew, and
-what is kept is exactly what a fresh build gives."""
+"""Set-up results kept per process (:mod:`vfix.sim.input_cache`): built fixtures,
+marking plans and marking phases. The same inputs give the kept result, any changed input
+builds anew, and what is kept is exactly what a fresh build gives."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from vfix.scenarios import load_scenario
-from vfix.sim import fixture_build, marking_phase
+from vfix.sim import fixture_build, marking_phase, run_episode
+from vfix.sim.episode import EpisodeRunner
 from vfix.sim.episode_scene import build_scene
 from vfix.sim.fixture_build import build_fixture, fixture_seed
 from vfix.sim.input_cache import InputCache
@@ -22,13 +23,16 @@ def scenario():
     return load_scenario("scenarios/paper_box.toml")
 
 
+CACHES = (fixture_build.BUILT_FIXTURES, marking_phase.MARKING_PLANS, marking_phase.MARKING_OUTCOMES)
+
+
 @pytest.fixture(autouse=True)
 def nothing_kept():
-    fixture_build.BUILT_FIXTURES.clear()
-    marking_phase.MARKING_PLANS.clear()
+    for cache in CACHES:
+        cache.clear()
     yield
-    fixture_build.BUILT_FIXTURES.clear()
-    marking_phase.MARKING_PLANS.clear()
+    for cache in CACHES:
+        cache.clear()
 
 
 def _build(scenario, robot, index=0, seed=None):
@@ -126,6 +130,56 @@ def test_the_marking_plan_is_kept_and_is_what_planning_gives(scenario, robot):
             assert not path.flags.writeable
     moved = {**marks, plan[0][0].name: marks[plan[0][0].name] + 1e-4}
     assert marking_phase.marking_plan(scenario, robot, moved) is not plan
+
+
+def _same_episode(a, b) -> None:
+    """Two episode results equal in everything but their wall times."""
+    timing = {"step_time_us", "step_cpu_us", "cycle_time_us"}
+    for field in dataclasses.fields(a.log):
+        if field.name not in timing:
+            np.testing.assert_array_equal(getattr(a.log, field.name), getattr(b.log, field.name))
+    assert (a.judge, a.fixture_judge, a.marking) == (b.judge, b.fixture_judge, b.marking)
+    assert [f.name for f in a.fixtures] == [f.name for f in b.fixtures]
+    for name in ("qpos", "qvel", "qacc_warmstart", "ctrl", "qfrc_applied", "xpos", "time"):
+        np.testing.assert_array_equal(getattr(a.scene.data, name), getattr(b.scene.data, name))
+
+
+def test_a_kept_marking_phase_gives_the_episode_that_marking_gives():
+    """A marking phase restored from the kept one (same scenario and seed, another
+    controller or the same) leaves the episode to run, to the bit, as marking in the loop
+    does; another seed marks anew."""
+    s = dataclasses.replace(load_scenario("scenarios/narrow_gap.toml"), duration_s=0.4)
+    marked = {c: run_episode(s, c) for c in ("qp", "apf")}  # the second restores
+    assert len(marking_phase.MARKING_OUTCOMES) == 1 and marked["qp"].marking.cycles > 1000
+    kept = run_episode(s, "qp")
+    marking_phase.MARKING_OUTCOMES.clear()
+    fresh_apf = run_episode(s, "apf")
+    for a, b in ((marked["qp"], kept), (marked["apf"], fresh_apf)):
+        _same_episode(a, b)
+    run_episode(s, "qp", seed=s.seed + 1)
+    assert len(marking_phase.MARKING_OUTCOMES) == 2
+
+
+def test_a_kept_marking_phase_adds_the_fixtures_and_leaves_the_scene_as_marking_does():
+    s = load_scenario("scenarios/narrow_gap.toml")
+    outcomes = []
+    for _ in range(2):  # marks, then restores
+        runner = EpisodeRunner(s, "qp", s.seed)
+        runner.scene.begin_cycle()
+        runner.organ_judge.measure(0.0)  # a judge that has measured before
+        added: list[str] = []
+        summary = marking_phase.run_marking_phase(
+            s, runner.robot, runner.scene, runner.odometer, runner.organ_judge, runner.marks,
+            added.append,
+        )  # fmt: skip
+        outcomes.append((added, summary, runner.scene.state(), runner.organ_judge.report()))
+    (added, summary, state, report), kept = outcomes
+    assert kept[0] == added and len(added) == 2 and kept[1] == summary
+    assert report.cycles == summary.cycles and kept[3].cycles == 0  # reset, as at the start
+    for name in ("qpos", "qvel", "qacc_warmstart", "ctrl", "qfrc_applied", "xpos", "time"):
+        np.testing.assert_array_equal(getattr(kept[2].data, name), getattr(state.data, name))
+    for name in ("q_ref", "qdot_cmd", "accel_cmd"):
+        np.testing.assert_array_equal(getattr(kept[2], name), getattr(state, name))
 
 
 def test_the_cache_keeps_the_most_recent_and_never_what_does_not_pickle():

@@ -19,7 +19,8 @@ import pytest
 from vfix.cli import main as cli_main
 from vfix.errors import InvalidStartError, MarkingError
 from vfix.fixtures import coverage
-from vfix.fixtures.marking import MAX_STANDOFF_M, arm_contact
+from vfix.fixtures.arm_contact import arm_contact
+from vfix.fixtures.marking import MAX_STANDOFF_M
 from vfix.geometry.convex_hull import ConvexHull
 from vfix.scenarios import load_scenario
 from vfix.sim import compute_metrics, run_episode

@@ -352,3 +352,33 @@ def test_a_copied_scene_judge_and_hand_run_on_their_own_buffers(description, how
     assert second[0] == first[0] and second[1] == first[1]
     np.testing.assert_array_equal(second[2], first[2])
     np.testing.assert_array_equal(second[3], first[3])
+
+
+def test_a_restored_state_runs_on_as_the_scene_it_was_taken_from(description):
+    """Scene.state / Scene.restore: a second scene of the same model, put into the first's
+    state mid-motion, runs the same commands to the same bits; a scene of another model
+    refuses it."""
+    organs = (OrganDef("ball", Sphere(radius=0.01, center_in_base=[0.45, 0.0, 0.09])),)
+    first, second = _scene(description, organs), _scene(description, organs)
+    rng = np.random.default_rng(4)
+    commands = rng.normal(scale=0.3, size=(400, first.nq))
+
+    def run(scene, rows):
+        out = []
+        for qdot in rows:
+            scene.begin_cycle()
+            scene.end_cycle(qdot, 1e-3)
+            out.append(np.concatenate([scene.data.qpos, scene.data.qvel, scene.data.ctrl]))
+        return np.array(out)
+
+    run(first, commands[:200])
+    state = first.state()
+    run(second, commands[:50])  # elsewhere, with other servo memory
+    second.restore(state)
+    np.testing.assert_array_equal(run(second, commands[200:]), run(first, commands[200:]))
+    other = _scene(
+        description,
+        (*organs, OrganDef("box", Box(half_extents=[0.01] * 3, center_in_base=[0.4, 0.1, 0.1]))),
+    )
+    with pytest.raises(SimulationError, match="same model"):
+        other.restore(state)

@@ -29,7 +29,7 @@ CONVEX_RTOL = 1e-7  #: Largest vertex height above a face plane in from_mesh, x 
 # coplanar facet can create such slivers; they take a neighbour's orientation and normal.
 _SLIVER_RTOL = 1e-12
 _HINT = "mark points at different depths around the organ."
-_BLOCK = 1 << 16  # points x faces per block in signed_distance, bounds temporary memory
+_BLOCK = 1 << 16  # vertices x faces per block in from_mesh, bounds temporary memory
 
 
 def _readonly(a: NDArray) -> NDArray:
@@ -324,17 +324,19 @@ class ConvexHull:
         r"""Signed Euclidean distance [m] to the hull surface, shape (N,) or ().
 
         Inside, :math:`-\min_f (o_f - n_f \cdot x)` (exact for a convex polytope). Outside,
-        the exact distance to the closest point over all triangles (vectorised numpy, meant
-        for set-up and tests, not for the control loop).
+        the exact distance to the closest point over all triangles
+        (:mod:`vfix.geometry.hull_distance`, meant for set-up and tests, not for the control
+        loop).
         """
+        from vfix.geometry.hull_distance import min_sq_distance  # compiled: loaded when used
+
         p = _check_points(points, "points", InvalidInputError)
         flat = np.atleast_2d(p)
         sd = np.atleast_1d(self.plane_distance(flat)).copy()
         out = np.flatnonzero(sd > 0.0)
-        step = max(1, _BLOCK // len(self.triangles))
-        for i in range(0, len(out), step):
-            idx = out[i : i + step]
-            sd[idx] = np.sqrt(_min_sq_distance_to_triangles(flat[idx], self))
+        if len(out):
+            outside = np.ascontiguousarray(flat[out], dtype=np.float64)
+            sd[out] = np.sqrt(min_sq_distance(outside, self.vertices, self.triangles))
         return sd.reshape(p.shape[:-1])
 
 
@@ -360,26 +362,3 @@ def _merge_close(points: FloatArray, rtol: float) -> FloatArray:
     sums = np.zeros((label.max() + 1, 3))
     np.add.at(sums, label, points)
     return sums / np.bincount(label)[:, None]
-
-
-def _min_sq_distance_to_triangles(x: FloatArray, hull: ConvexHull) -> FloatArray:
-    """Squared distance from each point (P, 3) [m] to its closest hull triangle, (P,) [m^2]."""
-    tri = hull.vertices[hull.triangles]  # (F, 3 corners, 3)
-    a, ab, ac = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    n = np.cross(ab, ac)
-    nn = np.einsum("ij,ij->i", n, n)
-    good = nn > 0.0  # a zero-area triangle has no interior: only its edges count
-    nn = np.where(good, nn, 1.0)
-    ap = x[:, None, :] - a  # (P, F, 3)
-    # Barycentric weights of the projection: ap = v ab + w ac + h n  =>  v = ap.(ac x n)/|n|^2.
-    v = np.einsum("pfk,fk->pf", ap, np.cross(ac, n) / nn[:, None])
-    w = np.einsum("pfk,fk->pf", ap, np.cross(n, ab) / nn[:, None])
-    inside = good & (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
-    best = np.where(inside, np.einsum("pfk,fk->pf", ap, n) ** 2 / nn, np.inf)
-    for p0, e in ((tri[:, 0], ab), (tri[:, 1], tri[:, 2] - tri[:, 1]), (tri[:, 2], -ac)):
-        q = x[:, None, :] - p0
-        ee = np.einsum("ij,ij->i", e, e)
-        t = np.clip(np.einsum("pfk,fk->pf", q, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
-        r = q - t[..., None] * e
-        best = np.minimum(best, np.einsum("pfk,pfk->pf", r, r))
-    return best.min(axis=1)

@@ -14,6 +14,7 @@ home configurations; not in the control loop.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,14 +57,16 @@ def solve_tip_ik(
         raise InvalidInputError("goal and trocar must be finite 3-vectors [m]")
     q = robot.check_q(q_start).copy()
     tip_err = rcm_err = np.inf
+    damped = damping * np.eye(5)
     for _ in range(max_iterations):
         robot.update(q)
         r, J_r = robot.rcm(trocar)
         e = np.concatenate([goal - robot.tip_position(), -r[:2]])
-        tip_err, rcm_err = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        tip, lateral = e[:3], e[3:]
+        tip_err, rcm_err = math.sqrt(tip @ tip), math.sqrt(lateral @ lateral)  # np.linalg.norm
         if tip_err < tolerance_m and rcm_err < tolerance_m:
             break
         J = np.vstack([robot.tip_linear_jacobian, J_r[:2]])
-        dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(5), e)
+        dq = J.T @ np.linalg.solve(J @ J.T + damped, e)
         q = np.clip(q + dq, robot.q_lower, robot.q_upper)
     return IKResult(q, tip_err, rcm_err, bool(tip_err < tolerance_m and rcm_err < tolerance_m))

@@ -11,18 +11,20 @@ the organ on purpose) are reported apart from the task's.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 
 from vfix._log import logger
 from vfix.errors import MarkingError
-from vfix.fixtures.marking import TIP_CONTACT_M, arm_contact
+from vfix.fixtures.arm_contact import TIP_CONTACT_M, arm_contact
 from vfix.robot import RobotModel, solve_tip_ik
 from vfix.sim.input_cache import InputCache, robot_inputs
 from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.results import MarkingSummary
-from vfix.sim.scene import Scene
+from vfix.sim.scene import Scene, SceneState
 
 if TYPE_CHECKING:
     from vfix.scenarios.schema import FixtureDef, Scenario
@@ -123,7 +125,7 @@ _LIFT_FACTORS = (1.0, 2.0, 3.0, 5.0, 8.0)
 def _lifted_legs(scenario, robot, q_from, q_to, organs, marked) -> list[np.ndarray]:
     """Lift-off from ``q_from`` toward the trocar, straight tip transit, descent to
     ``q_to``: with the smallest lift-off of :data:`_LIFT_FACTORS` for which no arm
-    capsule touches an organ (:func:`~vfix.fixtures.marking.arm_contact`; the tip may
+    capsule touches an organ (:func:`~vfix.fixtures.arm_contact.arm_contact`; the tip may
     touch ``marked[0]`` while lifting and ``marked[1]`` while descending).
     """
     trocar, contact, lift = scenario.trocar_in_base, None, 0.0
@@ -148,7 +150,7 @@ def _lifted_legs(scenario, robot, q_from, q_to, organs, marked) -> list[np.ndarr
 
 
 def _first_contact(robot, path, organs, marked) -> str | None:
-    """The first arm contact (:func:`~vfix.fixtures.marking.arm_contact`) along ``path``
+    """The first arm contact (:func:`~vfix.fixtures.arm_contact.arm_contact`) along ``path``
     (M, nq) [rad], or None.
     """
     for q in path:
@@ -198,6 +200,21 @@ def _plan(scenario, robot, marked, marks):
     return tuple(plan)
 
 
+#: The marking phases :func:`run_marking_phase` keeps per process.
+MARKING_OUTCOMES = InputCache(keep=8)
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """A marking phase's effect: the scene after it, the fixtures it added (in order) and
+    its summary.
+    """
+
+    scene: SceneState
+    added: tuple[str, ...]
+    summary: MarkingSummary
+
+
 def run_marking_phase(
     scenario: Scenario,
     robot: RobotModel,
@@ -208,6 +225,15 @@ def run_marking_phase(
     add_fixture: Callable[[str], None],
 ) -> MarkingSummary:
     """Visit the marks of every marked initial fixture, then return home.
+
+    No controller runs while marking, so every episode of a scene and seed marks alike.
+    The phase's outcome is kept per process (:mod:`vfix.sim.input_cache`) by everything
+    it reads: the scenario, the scene's model and state at the start, the marks, the
+    judge's schedule and the robot. A later phase with the same inputs restores the
+    scene's state after it (:meth:`~vfix.sim.scene.Scene.restore`, MuJoCo's data to the
+    bit), adds the same fixtures in the same order and returns the same summary; its
+    odometer and judge are reset, as the phase's start would, and its report is the
+    summary's.
 
     Args:
         scenario: The scenario (``sim.marking_*`` timing, ``home_q``).
@@ -222,6 +248,29 @@ def run_marking_phase(
     s = scenario
     if not s.sim.marking_phase:
         return MarkingSummary(0.0, 0, None, 0.0, 0)
+    m, d = scene.model, scene.data
+    start = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION))
+    mujoco.mj_getState(m, d, start, mujoco.mjtState.mjSTATE_INTEGRATION)
+    inputs = (s, scene.description, scene.config, start, scene.servo_memory,
+              tuple(marks.items()), judge.target_ids, judge.active, judge.band_m,
+              judge.full_every, robot_inputs(robot))  # fmt: skip
+    outcome, kept = MARKING_OUTCOMES.get_or_build(
+        inputs, lambda: _marked(s, robot, scene, odometer, judge, marks, add_fixture)
+    )
+    if kept:
+        for name in outcome.added:
+            add_fixture(name)
+        scene.restore(outcome.scene)
+        odometer.reset()
+        judge.reset()
+    unintended = outcome.summary.unintended_contacts
+    if unintended:
+        logger.warning("marking phase of %s: %s", s.name, "; ".join(unintended))
+    return outcome.summary
+
+
+def _marked(s, robot, scene, odometer, judge, marks, add_fixture) -> _Outcome:
+    """Run the marking phase (:func:`run_marking_phase`) in the loop; its outcome."""
     odometer.reset()
     judge.reset()
     dt, cycles, rcm = s.dt_s, 0, 0.0
@@ -247,7 +296,6 @@ def run_marking_phase(
         unintended += [f"{c} while marking {name}" for c in touched]
         previous = fdef.organ
     scene.begin_cycle()
-    if unintended:
-        logger.warning("marking phase of %s: %s", s.name, "; ".join(unintended))
     n_marks = sum(len(marks[fdef.name]) for fdef, _ in plan)
-    return MarkingSummary(cycles * dt, cycles, judge.report(), rcm, n_marks, tuple(unintended))
+    summary = MarkingSummary(cycles * dt, cycles, judge.report(), rcm, n_marks, tuple(unintended))
+    return _Outcome(scene.state(), tuple(fdef.name for fdef, _ in plan), summary)

@@ -6,7 +6,9 @@ fixtures) is in :mod:`vfix.sim.scene_spec`.
 
 from __future__ import annotations
 
+import copy
 import math
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -51,6 +53,23 @@ def _rcm_error(bound):  # pragma: no cover  (compiled)
     # The lateral vector itself, not |r|^2 - along^2 (that cancels to ~1e-9 m of noise).
     lx, ly, lz = rx - along * ax, ry - along * ay, rz - along * az
     return math.sqrt(lx * lx + ly * ly + lz * lz)
+
+
+@dataclass(frozen=True)
+class SceneState:
+    """Everything a scene's next cycle reads of its past (:meth:`Scene.state`).
+
+    Attributes:
+        data: A copy of MuJoCo's ``MjData`` (state, warm start and derived quantities).
+        q_ref: The position servos' reference [rad], (nq,).
+        qdot_cmd: The last commanded joint velocity [rad/s], (nq,).
+        accel_cmd: The last commanded joint acceleration [rad/s^2], (nq,).
+    """
+
+    data: mujoco.MjData
+    q_ref: np.ndarray
+    qdot_cmd: np.ndarray
+    accel_cmd: np.ndarray
 
 
 class Scene(BoundKernels):
@@ -135,6 +154,36 @@ class Scene(BoundKernels):
         self.data.qfrc_applied[:] = 0.0
         self.data.ctrl[:] = np.concatenate([q, np.zeros(self.nq)])
         mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def servo_memory(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the servo step remembers: the position reference [rad] and the last
+        commanded velocity [rad/s], both (nq,) (copies).
+        """
+        return self.q_ref.copy(), self._qdot_cmd.copy()
+
+    def state(self) -> SceneState:
+        """A copy of the scene's state: :meth:`restore` puts this scene, or another built
+        from the same model, back into it, and its cycles then run as this one's would.
+        """
+        return SceneState(
+            copy.copy(self.data), self.q_ref.copy(), self._qdot_cmd.copy(), self._accel_cmd.copy()
+        )
+
+    def restore(self, state: SceneState) -> None:
+        """Put the scene into ``state`` (:meth:`state` of a scene of the same model), in
+        place: the arrays the bound kernels read stay where they are.
+        """
+        d = state.data
+        if d.nbuffer != self.data.nbuffer or d.qpos.shape != self.data.qpos.shape:
+            raise SimulationError(
+                "a scene's state restores only into a scene of the same model; build both "
+                "from the same scenario and seed"
+            )
+        mujoco.mj_copyData(self.data, self.model, d)
+        self.q_ref[:] = state.q_ref
+        self._qdot_cmd[:] = state.qdot_cmd
+        self._accel_cmd[:] = state.accel_cmd
 
     def begin_cycle(self) -> None:
         """Compute the kinematics of the current state (MuJoCo's ``mj_step1``): after it,
