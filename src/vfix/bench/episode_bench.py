@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from vfix.scenarios import load_scenario, shipped_scenarios
 from vfix.sim import run_episode
+from vfix.sim.marking_phase import MARKING_OUTCOMES
 
 
 def _short(scenario):
@@ -46,6 +47,7 @@ def run_episode_bench(
     if quick:
         scenarios = [_short(s) for s in scenarios]
     run_episode(scenarios[0], controller)  # warm-up: compiled kernels, caches
+    MARKING_OUTCOMES.clear()  # every scenario's marking_wall_s is its own marking phase's
     per: dict[str, dict] = {}
     for s in tqdm(scenarios, desc=f"episodes ({controller})", unit="scenario"):
         result = run_episode(s, controller)

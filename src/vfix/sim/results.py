@@ -92,7 +92,9 @@ class EpisodeResult:
         marking: Marking-phase summary.
         fixtures: Every fixture of the episode, in the order they were added.
         fixture_events: (task time [s], name) of fixtures added during the task.
-        wall_time_s: Wall time of the task loop [s]; ``marking_wall_time_s`` of marking.
+        wall_time_s: Wall time of the task loop [s]; ``marking_wall_time_s`` of marking
+            (a few ms where the phase was restored: another episode of the same scenario
+            and seed in this process had marked, :func:`~vfix.sim.run_marking_phase`).
         scene: The scene in its final state (for rendering).
         messages: The controller's ``diagnostics.message`` texts -> number of task cycles
             that carried each (what its fallbacks did).
