@@ -87,10 +87,24 @@ def _target_step(bound):  # pragma: no cover
         total[k] += math.sqrt(dc2) + rbound[k] * math.acos(cos_angle)
 
 
-class TargetOdometer(BoundKernels):
+class _GeomOdometer(BoundKernels):
+    """An odometer whose compiled step reads MuJoCo's geom poses: ``_kernel`` is bound to
+    ``(geom_xpos, geom_xmat, *self._kernel_state())``.
+    """
+
+    _bound_names = ("_step",)
+
+    def _bind(self) -> None:
+        d = self.scene.data  # its arrays stay the same for the scene's life
+        self._step = bind_kernel(self._kernel, (d.geom_xpos, d.geom_xmat, *self._kernel_state()))
+
+
+class TargetOdometer(_GeomOdometer):
     """Upper bound [m] of how far any point of each moving target geom has moved (module
     docstring); still targets stay at 0. Reads MuJoCo's kinematics.
     """
+
+    _kernel = staticmethod(_target_step)
 
     def __init__(self, scene: Scene, target_ids, moving) -> None:
         self.scene = scene
@@ -102,14 +116,8 @@ class TargetOdometer(BoundKernels):
         self._pos, self._mat = np.zeros((self._index.size, 3)), np.zeros((self._index.size, 9))
         self._bind()
 
-    _bound_names = ("_step",)
-
-    def _bind(self) -> None:
-        d = self.scene.data  # its arrays stay the same for the scene's life
-        self._step = bind_kernel(
-            _target_step, (d.geom_xpos, d.geom_xmat, self._ids, self._rbound, self._pos,
-                           self._mat, self._moved),
-        )  # fmt: skip
+    def _kernel_state(self) -> tuple:
+        return self._ids, self._rbound, self._pos, self._mat, self._moved
 
     @property
     def any_moving(self) -> bool:
@@ -130,8 +138,10 @@ class TargetOdometer(BoundKernels):
             self.total[self._index] = self._moved
 
 
-class CapsuleOdometer(BoundKernels):
+class CapsuleOdometer(_GeomOdometer):
     """Upper bound [m] of the distance each robot capsule has moved (see module docstring)."""
+
+    _kernel = staticmethod(_odometer_step)
 
     def __init__(self, scene: Scene) -> None:
         self.scene = scene
@@ -142,14 +152,8 @@ class CapsuleOdometer(BoundKernels):
         self._bind()
         self.reset()
 
-    _bound_names = ("_step",)
-
-    def _bind(self) -> None:
-        d = self.scene.data  # its arrays stay the same for the scene's life
-        self._step = bind_kernel(
-            _odometer_step, (d.geom_xpos, d.geom_xmat, self.ids, self.half_length, self._ends,
-                             self.total),
-        )  # fmt: skip
+    def _kernel_state(self) -> tuple:
+        return self.ids, self.half_length, self._ends, self.total
 
     def reset(self) -> None:
         """Start counting from the current kinematics."""
