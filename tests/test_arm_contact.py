@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from vfix.fixtures.arm_contact import AXIS_STEP_M, TIP_CONTACT_M, arm_contact, axis_points
-from vfix.geometry import Box, Capsule, Ellipsoid, Sphere
-from vfix.geometry.shapes import rotation_from_quaternion
+from vfix.stress.random_scene import SHAPES
+from vfix.stress.random_scene import _random_shape as random_shape
 
 
 def _configurations(robot, n: int, seed: int) -> list[np.ndarray]:
@@ -45,35 +45,19 @@ def _numpy_contact(robot, organs, marked) -> str | None:
     return None
 
 
-KINDS = ("box", "sphere", "ellipsoid", "capsule")
-
-
-def _organ(rng: np.random.Generator, kind: str, points: np.ndarray):
-    """An organ of ``kind``, 5-40 mm, centred within ~12 cm of one of ``points``."""
-    quat = rng.normal(size=4)
-    pose = {
-        "center_in_base": points[rng.integers(len(points))] + rng.normal(size=3) * 0.12,
-        "R_base_shape": rotation_from_quaternion(quat / np.linalg.norm(quat)),
-    }
-    size = rng.uniform(0.005, 0.04)
-    if kind == "box":
-        return Box(half_extents=size * rng.uniform(0.3, 1.0, 3), **pose)
-    if kind == "sphere":
-        return Sphere(radius=size, **pose)
-    if kind == "ellipsoid":
-        return Ellipsoid(radii=size * rng.uniform(0.3, 1.0, 3), **pose)
-    return Capsule(radius=size / 2, half_length=size, **pose)
-
-
 def test_arm_contact_is_the_numpy_test(robot):
-    """Organs around the arm's own test points, some touching it and some not:
-    the same first contact as the numpy test."""
+    """Organs of every shape around the arm's own test points, some touching it and some
+    not: the same first contact as the numpy test."""
     rng = np.random.default_rng(2)
     found = {True: 0, False: 0}
+
     for q in _configurations(robot, 60, seed=3):
         robot.update(q)
         points = axis_points(robot)[0]
-        organs = {f"{kind}{i}": _organ(rng, kind, points) for i, kind in enumerate(KINDS)}
+        organs = {}
+        for i, kind in enumerate(SHAPES):  # the stress generator's, within ~12 cm of the arm
+            centre = points[rng.integers(len(points))] + rng.normal(size=3) * 0.12
+            organs[f"{kind}{i}"] = random_shape(rng, kind, centre)
         marked = str(rng.choice(list(organs)))
         expected = _numpy_contact(robot, organs, marked)
         assert arm_contact(robot, organs, marked) == expected
