@@ -163,8 +163,9 @@ def test_a_kept_marking_phase_gives_the_episode_that_marking_gives():
 def test_a_kept_marking_phase_adds_the_fixtures_and_leaves_the_scene_as_marking_does():
     s = load_scenario("scenarios/narrow_gap.toml")
     outcomes = []
-    for _ in range(2):  # marks, then restores
+    for damping in (0.0, 0.0, 0.5):  # marks, restores, marks again on a changed model
         runner = EpisodeRunner(s, "qp", s.seed)
+        runner.scene.model.dof_damping[0] += damping
         runner.scene.begin_cycle()
         runner.organ_judge.measure(0.0)  # a judge that has measured before
         added: list[str] = []
@@ -173,7 +174,9 @@ def test_a_kept_marking_phase_adds_the_fixtures_and_leaves_the_scene_as_marking_
             added.append,
         )  # fmt: skip
         outcomes.append((added, summary, runner.scene.state(), runner.organ_judge.report()))
-    (added, summary, state, report), kept = outcomes
+    (added, summary, state, report), kept, changed = outcomes
+    assert len(marking_phase.MARKING_OUTCOMES) == 2  # the changed model missed
+    assert changed[1].max_rcm_error_m != summary.max_rcm_error_m
     assert kept[0] == added and len(added) == 2 and kept[1] == summary
     assert report.cycles == summary.cycles and kept[3].cycles == 0  # reset, as at the start
     for name in ("qpos", "qvel", "qacc_warmstart", "ctrl", "qfrc_applied", "xpos", "time"):

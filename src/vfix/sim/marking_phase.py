@@ -10,6 +10,7 @@ the organ on purpose) are reported apart from the task's.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -228,12 +229,12 @@ def run_marking_phase(
 
     No controller runs while marking, so every episode of a scene and seed marks alike.
     The phase's outcome is kept per process (:mod:`vfix.sim.input_cache`) by everything
-    it reads: the scenario, the scene's model and state at the start, the marks, the
-    judge's schedule and the robot. A later phase with the same inputs restores the
-    scene's state after it (:meth:`~vfix.sim.scene.Scene.restore`, MuJoCo's data to the
-    bit), adds the same fixtures in the same order and returns the same summary; its
-    odometer and judge are reset, as the phase's start would, and its report is the
-    summary's.
+    it reads: the scenario, the scene's model (MuJoCo's bytes of it, as it is now) and
+    state at the start, the marks, the judge's schedule and the robot. A later phase with
+    the same inputs restores the scene's state after it
+    (:meth:`~vfix.sim.scene.Scene.restore`, MuJoCo's data to the bit), adds the same
+    fixtures in the same order and returns the same summary; its odometer and judge are
+    reset, as the phase's start would, and its report is the summary's.
 
     Args:
         scenario: The scenario (``sim.marking_*`` timing, ``home_q``).
@@ -249,11 +250,13 @@ def run_marking_phase(
     if not s.sim.marking_phase:
         return MarkingSummary(0.0, 0, None, 0.0, 0)
     m, d = scene.model, scene.data
+    model = np.empty(mujoco.mj_sizeModel(m), dtype=np.uint8)  # as changed since compiled
+    mujoco.mj_saveModel(m, None, model)
     start = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION))
     mujoco.mj_getState(m, d, start, mujoco.mjtState.mjSTATE_INTEGRATION)
-    inputs = (s, scene.description, scene.config, start, scene.servo_memory,
-              tuple(marks.items()), judge.target_ids, judge.active, judge.band_m,
-              judge.full_every, robot_inputs(robot))  # fmt: skip
+    inputs = (s, scene.description, scene.config, hashlib.sha256(model).digest(), start,
+              scene.servo_memory, tuple(marks.items()), judge.target_ids, judge.active,
+              judge.band_m, judge.full_every, robot_inputs(robot))  # fmt: skip
     outcome, kept = MARKING_OUTCOMES.get_or_build(
         inputs, lambda: _marked(s, robot, scene, odometer, judge, marks, add_fixture)
     )
