@@ -4,7 +4,9 @@ nothing but its speed (vfix.fixtures.arm_contact)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from vfix.errors import InvalidInputError
 from vfix.fixtures.arm_contact import AXIS_STEP_M, TIP_CONTACT_M, arm_contact, axis_points
 from vfix.stress.random_scene import SHAPES
 from vfix.stress.random_scene import _random_shape as random_shape
@@ -63,3 +65,16 @@ def test_arm_contact_is_the_numpy_test(robot):
         assert arm_contact(robot, organs, marked) == expected
         found[expected is None] += 1
     assert found[True] >= 10 and found[False] >= 10  # both outcomes were tested
+
+
+def test_an_organ_centre_that_is_not_a_3_vector_is_refused(robot):
+    class Flat:  # a user's shape with a 2-D centre: the compiled filter must not read it
+        center_in_base = np.zeros(2)
+        bounding_radius = 0.01
+
+        def signed_distance(self, points):
+            return np.ones(len(points))
+
+    robot.update(robot.home_q)
+    with pytest.raises(InvalidInputError, match="3-vector"):
+        arm_contact(robot, {"flat": Flat()})
