@@ -132,6 +132,12 @@ def test_the_marking_plan_is_kept_and_is_what_planning_gives(scenario, robot):
     assert marking_phase.marking_plan(scenario, robot, moved) is not plan
 
 
+def _same_data(a, b) -> None:
+    """Two MuJoCo ``MjData`` equal in what the next step reads and what it computed."""
+    for name in ("qpos", "qvel", "qacc_warmstart", "ctrl", "qfrc_applied", "xpos", "time"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
 def _same_episode(a, b) -> None:
     """Two episode results equal in everything but their wall times."""
     timing = {"step_time_us", "step_cpu_us", "cycle_time_us"}
@@ -140,8 +146,7 @@ def _same_episode(a, b) -> None:
             np.testing.assert_array_equal(getattr(a.log, field.name), getattr(b.log, field.name))
     assert (a.judge, a.fixture_judge, a.marking) == (b.judge, b.fixture_judge, b.marking)
     assert [f.name for f in a.fixtures] == [f.name for f in b.fixtures]
-    for name in ("qpos", "qvel", "qacc_warmstart", "ctrl", "qfrc_applied", "xpos", "time"):
-        np.testing.assert_array_equal(getattr(a.scene.data, name), getattr(b.scene.data, name))
+    _same_data(a.scene.data, b.scene.data)
 
 
 def test_a_kept_marking_phase_gives_the_episode_that_marking_gives():
@@ -179,9 +184,8 @@ def test_a_kept_marking_phase_adds_the_fixtures_and_leaves_the_scene_as_marking_
     assert changed[1].max_rcm_error_m != summary.max_rcm_error_m
     assert kept[0] == added and len(added) == 2 and kept[1] == summary
     assert report.cycles == summary.cycles and kept[3].cycles == 0  # reset, as at the start
-    for name in ("qpos", "qvel", "qacc_warmstart", "ctrl", "qfrc_applied", "xpos", "time"):
-        np.testing.assert_array_equal(getattr(kept[2].data, name), getattr(state.data, name))
-    for name in ("q_ref", "qdot_cmd", "accel_cmd"):
+    _same_data(kept[2].data, state.data)
+    for name in ("q_ref", "qdot_cmd"):
         np.testing.assert_array_equal(getattr(kept[2], name), getattr(state, name))
 
 

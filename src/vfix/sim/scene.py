@@ -63,13 +63,11 @@ class SceneState:
         data: A copy of MuJoCo's ``MjData`` (state, warm start and derived quantities).
         q_ref: The position servos' reference [rad], (nq,).
         qdot_cmd: The last commanded joint velocity [rad/s], (nq,).
-        accel_cmd: The last commanded joint acceleration [rad/s^2], (nq,).
     """
 
     data: mujoco.MjData
     q_ref: np.ndarray
     qdot_cmd: np.ndarray
-    accel_cmd: np.ndarray
 
 
 class Scene(BoundKernels):
@@ -158,7 +156,8 @@ class Scene(BoundKernels):
     @property
     def servo_memory(self) -> tuple[np.ndarray, np.ndarray]:
         """What the servo step remembers: the position reference [rad] and the last
-        commanded velocity [rad/s], both (nq,) (copies).
+        commanded velocity [rad/s], both (nq,) (copies). The commanded acceleration is
+        not memory: each step writes it before it reads it.
         """
         return self.q_ref.copy(), self._qdot_cmd.copy()
 
@@ -166,9 +165,7 @@ class Scene(BoundKernels):
         """A copy of the scene's state: :meth:`restore` puts this scene, or another built
         from the same model, back into it, and its cycles then run as this one's would.
         """
-        return SceneState(
-            copy.copy(self.data), self.q_ref.copy(), self._qdot_cmd.copy(), self._accel_cmd.copy()
-        )
+        return SceneState(copy.copy(self.data), *self.servo_memory)
 
     def restore(self, state: SceneState) -> None:
         """Put the scene into ``state`` (:meth:`state` of a scene of the same model), in
@@ -183,7 +180,6 @@ class Scene(BoundKernels):
         mujoco.mj_copyData(self.data, self.model, d)
         self.q_ref[:] = state.q_ref
         self._qdot_cmd[:] = state.qdot_cmd
-        self._accel_cmd[:] = state.accel_cmd
 
     def begin_cycle(self) -> None:
         """Compute the kinematics of the current state (MuJoCo's ``mj_step1``): after it,
