@@ -3,6 +3,10 @@ moved fixture against the same hull built where it now is."""
 
 from __future__ import annotations
 
+import math
+import re
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -99,6 +103,14 @@ def test_point_velocity_is_the_derivative_of_the_placement() -> None:
     np.testing.assert_allclose(motion.point_velocity(motion.place(x_rest)), fd, atol=1e-7)
 
 
+_AT_REST = {
+    "rotation": np.eye(3),
+    "translation_m": np.zeros(3),
+    "linear_velocity_mps": np.zeros(3),
+    "angular_velocity_rad_s": np.zeros(3),
+}
+
+
 def test_the_set_keeps_motions_by_name_and_rejects_bad_ones() -> None:
     rng = np.random.default_rng(0)
     fs = FixtureSet([blob(rng, "a", [0, 0, 0]), blob(rng, "b", [0.1, 0, 0])])
@@ -123,6 +135,61 @@ def test_the_set_keeps_motions_by_name_and_rejects_bad_ones() -> None:
     with pytest.raises(InvalidInputError, match="translation_m"):
         FixtureMotion(translation_m=[0.0, np.inf, 0.0])
     assert fs.motion_version == 2  # nothing half-applied
+
+
+def _numpy_rotation(axis, angle):
+    """The Rodrigues expression in numpy, as the records were made with."""
+    x, y, z = axis
+    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+def test_an_organ_s_rotation_is_the_numpy_rodrigues_expression_to_the_bit() -> None:
+    from vfix.scenarios.organ_motion import OrganMotionDef, axis_angle
+
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = float(rng.uniform(-np.pi, np.pi))
+        assert axis_angle(axis, angle).tobytes() == _numpy_rotation(axis, angle).tobytes()
+        motion = OrganMotionDef(
+            "breathing", axis=axis, angle_rad=float(rng.uniform(-0.7, 0.7)),
+            amplitude_m=0.01, pivot_m=rng.normal(size=3),
+        )  # fmt: skip
+        t = float(rng.uniform(0.0, 4.0))
+        s = math.sin(math.pi * motion.frequency_hz * t) ** (2 * motion.profile_power)
+        expected = _numpy_rotation(motion.axis, motion.angle_rad * s)
+        assert motion.motion_at(t).rotation.tobytes() == expected.tobytes()
+
+
+def test_a_motion_s_one_call_check_accepts_exactly_what_the_named_checks_accept() -> None:
+    rng = np.random.default_rng(8)
+    turn = _numpy_rotation(np.array([0.0, 0.6, 0.8]), 0.3)
+    rotations = [turn, turn * (1 + 2e-10), turn * (1 + 2e-9), np.diag([1.0, 1.0, -1.0]),
+                 np.where(np.eye(3) > 0, np.inf, turn), turn[:2], turn.tolist(), "eye"]  # fmt: skip
+    vectors = [rng.normal(size=3), [0.0, 1.0, 2.0], [0.0, np.nan, 0.0], [1.0, 2.0], np.ones((1, 3))]
+    outcomes = {"accepted": 0, "refused": 0}
+    for rotation in rotations:
+        for field in ("translation_m", "linear_velocity_mps", "angular_velocity_rad_s"):
+            for vector in vectors:
+                given = {"rotation": rotation, field: vector}
+                try:
+                    expected = FixtureMotion._checked(SimpleNamespace(**{**_AT_REST, **given}))
+                except InvalidInputError as e:
+                    with pytest.raises(InvalidInputError, match=re.escape(str(e))):
+                        FixtureMotion(**given)
+                    outcomes["refused"] += 1
+                    continue
+                outcomes["accepted"] += 1
+                motion = FixtureMotion(**given)
+                got = (motion.rotation, motion.translation_m, motion.linear_velocity_mps,
+                       motion.angular_velocity_rad_s)  # fmt: skip
+                for a, b in zip(got, expected, strict=True):
+                    assert a.tobytes() == b.tobytes() and not a.flags.writeable
+                twist = np.concatenate([*expected[2:], expected[1]])  # (v, w, t)
+                assert motion.twist.tobytes() == twist.tobytes()
+    assert outcomes["accepted"] >= 12 and outcomes["refused"] >= 12, outcomes
 
 
 def test_set_motions_moves_all_in_one_version_step_or_none() -> None:

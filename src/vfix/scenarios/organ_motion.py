@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from vfix._numbers import check_numbers
 from vfix.errors import ScenarioError
@@ -44,9 +45,27 @@ MOTION_KINDS = ("breathing", "pulse", "trajectory")
 
 def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation matrix of ``angle`` [rad] about the unit ``axis`` (Rodrigues)."""
+    K = _skew(axis)
+    return _rodrigues(K, K @ K, math.sin(angle), 1.0 - math.cos(angle))
+
+
+def _skew(axis: np.ndarray) -> np.ndarray:
+    r""":math:`[a]_\times`, the cross-product matrix of the 3-vector ``axis``."""
     x, y, z = axis
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+@njit(cache=True)
+def _rodrigues(K, KK, sin_angle, one_minus_cos):  # pragma: no cover  (compiled)
+    r""":math:`I + \sin\theta\, K + (1 - \cos\theta) K^2`, each entry summed in numpy's
+    order (so the same bits as the three-array expression); compiled because a breathing
+    organ's rotation is built every cycle.
+    """
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = ((1.0 if i == j else 0.0) + sin_angle * K[i, j]) + one_minus_cos * KK[i, j]
+    return out
 
 
 def _unit(v, what: str) -> np.ndarray:
@@ -122,6 +141,9 @@ class OrganMotionDef:
             )
         if self.kind == "trajectory":
             self._check_samples()
+        K = _skew(self.axis)  # the breathing rotation's fixed axis: K^2 once, not each cycle
+        object.__setattr__(self, "_K", K)
+        object.__setattr__(self, "_KK", K @ K)
 
     def _check_samples(self) -> None:
         s = None if self.samples is None else np.asarray(self.samples, dtype=float)
@@ -154,7 +176,8 @@ class OrganMotionDef:
         c, s_ = math.cos(x), math.sin(x)
         s = s_ ** (2 * n)
         s_dot = 2 * n * w * s_ ** (2 * n - 1) * c
-        R = axis_angle(self.axis, self.angle_rad * s)
+        angle = self.angle_rad * s
+        R = _rodrigues(self._K, self._KK, math.sin(angle), 1.0 - math.cos(angle))
         D, D_dot = self.amplitude_m * s * self.direction, self.amplitude_m * s_dot * self.direction
         omega = self.angle_rad * s_dot * self.axis
         Rc = R @ self.pivot_m
