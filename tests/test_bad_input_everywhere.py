@@ -187,6 +187,38 @@ def test_step_never_raises_never_returns_nan_and_a_rejected_step_changes_nothing
             assert np.allclose(c.step(q0, v, 1e-3).qdot, expected, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_every_command_stays_within_the_velocity_limits_and_the_rate_limit(name) -> None:
+    """An adversarial command stream (speeds from 1 cm/s to 1e6 m/s, periods from 1 µs to
+    0.1 s, bad cycles in between) against a fixture under the tip: every command within
+    ``v_max``, and within the controller's rate limit over the period it was made for
+    (a rejected cycle's stop: the last valid one). Before their commands were clipped to
+    the limits, placo's went up to 3e-7 beyond them (its solver's tolerance) and the APF
+    tracker's one ulp (a joint scaled onto its limit by ``x * (v_max / x)``).
+    """
+    rng = np.random.default_rng(11)
+    ROBOT.update(ROBOT.home_q)
+    marks = ROBOT.tip_position() + [0.0, 0.0, -0.03] + rng.normal(scale=0.01, size=(30, 3))
+    organ = Fixture.from_points(marks, merge_radius=0.003, inflation=1.15, name="organ")
+    c = make_controller(name, ROBOT, FixtureSet([organ]), TROCAR)
+    q, previous, period = ROBOT.home_q.copy(), np.zeros(7), 1e-3
+    for k in range(400):
+        dt = 1e-3 if k % 5 else float(rng.choice([1e-6, 1e-2, 0.1, -1e-3, math.nan]))
+        v = rng.normal(scale=10.0 ** rng.integers(-2, 7), size=3)
+        if k % 7 == 0:
+            v[k % 3] = math.nan
+        out = c.step(q, v, dt)
+        if out.status is not ControlStatus.INVALID_INPUT:
+            period = dt
+        assert np.all(np.abs(out.qdot) <= ROBOT.v_max), (k, out.status)
+        if c.rate_limit_rad_s2 is not None:
+            change = np.max(np.abs(out.qdot - previous))
+            assert change <= c.rate_limit_rad_s2 * period * (1 + 1e-9) + 1e-15, (k, out.status)
+        previous = out.qdot
+        if out.status is not ControlStatus.INVALID_INPUT:
+            q = np.clip(q + out.qdot * min(dt, 1e-2), ROBOT.q_lower, ROBOT.q_upper)
+
+
 # --- scenario files -------------------------------------------------------------------------
 BASE = {
     "name": "base", "seed": 1, "duration_s": 1.0, "dt_s": 0.001,

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vfix.control import CONTROLLER_NAMES
+from vfix.robot import RobotDescription, RobotModel, solve_tip_ik
 from vfix.scenarios import load_scenario
 from vfix.sim import compute_metrics, run_episode
 
-SCENE = Path(__file__).parent / "data" / "own_arm" / "scene.toml"
+DATA = Path(__file__).parent / "data" / "own_arm"
+SCENE = DATA / "scene.toml"
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +35,36 @@ def test_the_scene_keeps_every_capsule_and_tool_frame_of_a_plain_urdf(scenario):
 @pytest.mark.parametrize("controller", CONTROLLER_NAMES)
 def test_a_users_six_dof_arm_runs_end_to_end(scenario, controller):
     m = compute_metrics(run_episode(scenario, controller))
+    assert m.rate_limit_violations in (0, None)
+    if controller == "qp":
+        assert m.judge_collisions == 0 and m.max_fixture_penetration_m == 0.0
+        assert m.goal_reached and m.max_rcm_error_m < 1e-4
+        assert m.fallback_cycles == 0
+
+
+def test_ik_reaches_through_a_prismatic_insertion_axis_at_its_limit() -> None:
+    """The same arm with a prismatic insertion joint (+-5 cm) before the shaft: it reaches
+    every goal the 6-DOF arm reaches. The insertion axis is cheap per metre, so damped
+    least squares drives it to its limit first; clamped there, the step used to stall
+    0.4-7.5 mm short of goals 5-6 cm below the home tip.
+    """
+    six = RobotModel(RobotDescription.from_toml(DATA / "robot.toml"))
+    seven = RobotModel(RobotDescription.from_toml(DATA / "robot_seven.toml"))
+    trocar = six.description.trocar_in_base
+    rng = np.random.default_rng(3)
+    at_limit = 0
+    offsets = rng.uniform([-0.03, -0.03, -0.04], [0.03, 0.03, 0.0], (8, 3))
+    for goal in np.array([0.283, 0.0, 0.03]) + np.vstack([np.zeros(3), offsets]):
+        assert solve_tip_ik(six, goal, trocar, six.home_q, tolerance_m=1e-7).converged
+        ik = solve_tip_ik(seven, goal, trocar, seven.home_q, tolerance_m=1e-7)
+        assert ik.converged, (goal, ik.tip_error)
+        at_limit += ik.q[6] in (seven.q_lower[6], seven.q_upper[6])
+    assert at_limit  # the case that stalled occurs: the insertion axis ends on its limit
+
+
+@pytest.mark.parametrize("controller", ["qp", "apf"])
+def test_an_arm_with_a_prismatic_insertion_axis_marks_and_runs(controller) -> None:
+    m = compute_metrics(run_episode(DATA / "scene_seven.toml", controller))
     assert m.rate_limit_violations in (0, None)
     if controller == "qp":
         assert m.judge_collisions == 0 and m.max_fixture_penetration_m == 0.0

@@ -235,7 +235,9 @@ class PlacoController(Controller):
             status, dq = ControlStatus.RCM_RELAXED, self._solve()
         if dq is None:
             return self._hold(ControlStatus.HOLD, "placo QP infeasible: holding", t0)
-        qdot = dq[_FBASE_V:] / dt
+        # placo keeps its velocity limits to its solver's tolerance (commands up to 3e-7
+        # beyond them under adversarial commands): the command is held to the limits.
+        qdot = np.clip(dq[_FBASE_V:] / dt, -self.robot.v_max, self.robot.v_max)
         n_active, min_d = 0, math.inf
         if p.compute_min_distance and self._fixture_ids:
             distances = [x.min_distance for x in pr.distances()]

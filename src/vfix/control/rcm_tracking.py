@@ -173,16 +173,26 @@ def _tracking_qdot(bound, trocar, v, roll, q, out):  # pragma: no cover  (compil
         for i in range(n):
             x += J[i, j] * y[i]
         out[j] = x
-        # The box always contains 0, so s >= 0.
-        hi = min(max(hi0[j] - g * q[j], 0.0), vmax[j])
-        lo = max(min(lo0[j] - g * q[j], 0.0), -vmax[j])
+        lo, hi = _joint_box(hi0, lo0, vmax, g, q, j)  # it contains 0, so s >= 0
         if x > hi:
             s = min(s, hi / x)
         elif x < lo:
             s = min(s, lo / x)
     for j in range(nq):
-        out[j] *= s
+        # x (lo / x) can land one ulp beyond lo: the bound itself is the command then.
+        lo, hi = _joint_box(hi0, lo0, vmax, g, q, j)
+        out[j] = min(max(out[j] * s, lo), hi)
     return s
+
+
+@njit(cache=True)
+def _joint_box(hi0, lo0, vmax, g, q, j):  # pragma: no cover  (compiled)
+    """Joint ``j``'s velocity bounds (lo, hi) [rad/s]: ``v_max`` tightened near the
+    position limits (module docstring).
+    """
+    hi = min(max(hi0[j] - g * q[j], 0.0), vmax[j])
+    lo = max(min(lo0[j] - g * q[j], 0.0), -vmax[j])
+    return lo, hi
 
 
 def rcm_tracking_qdot(

@@ -68,5 +68,14 @@ def solve_tip_ik(
             break
         J = np.vstack([robot.tip_linear_jacobian, J_r[:2]])
         dq = J.T @ np.linalg.solve(J @ J.T + damped, e)
+        # A joint at a limit that the step pushes further out would be clamped back and
+        # the others would move as if it had not been: the step stalls (a prismatic
+        # insertion axis, cheap per metre, saturates first). Such joints are locked and
+        # the step found again without them.
+        out = ((q >= robot.q_upper) & (dq > 0)) | ((q <= robot.q_lower) & (dq < 0))
+        while out.any():
+            J[:, out] = 0.0
+            dq = J.T @ np.linalg.solve(J @ J.T + damped, e)
+            out = ((q >= robot.q_upper) & (dq > 0)) | ((q <= robot.q_lower) & (dq < 0))
         q = np.clip(q + dq, robot.q_lower, robot.q_upper)
     return IKResult(q, tip_err, rcm_err, bool(tip_err < tolerance_m and rcm_err < tolerance_m))
