@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from vfix.control import CONTROLLER_NAMES
+from vfix.errors import RobotModelError
 from vfix.robot import RobotDescription, RobotModel, solve_tip_ik
 from vfix.scenarios import load_scenario
 from vfix.sim import compute_metrics, run_episode
@@ -70,3 +71,15 @@ def test_an_arm_with_a_prismatic_insertion_axis_marks_and_runs(controller) -> No
         assert m.judge_collisions == 0 and m.max_fixture_penetration_m == 0.0
         assert m.goal_reached and m.max_rcm_error_m < 1e-4
         assert m.fallback_cycles == 0
+
+
+def test_a_continuous_joint_is_refused_naming_it(tmp_path) -> None:
+    urdf = (DATA / "six.urdf").read_text()
+    continuous = urdf.replace(
+        '<joint name="j6" type="revolute">', '<joint name="j6" type="continuous">'
+    )
+    assert continuous != urdf
+    (tmp_path / "six.urdf").write_text(continuous)
+    (tmp_path / "robot.toml").write_text((DATA / "robot.toml").read_text())
+    with pytest.raises(RobotModelError, match=r"joints 'j6' .*make it revolute"):
+        RobotModel(RobotDescription.from_toml(tmp_path / "robot.toml"))

@@ -53,7 +53,16 @@ class RobotModel(BoundKernels):
         except Exception as e:  # pinocchio raises plain RuntimeError / ValueError
             raise RobotModelError(f"could not load URDF {description.urdf_path}: {e}") from e
         if self.model.nq != self.model.nv:
-            raise RobotModelError("only revolute/prismatic joints are supported (nq == nv)")
+            others = [
+                f"{name!r} ({joint.shortname()})"
+                for name, joint in zip(self.model.names[1:], self.model.joints[1:], strict=True)
+                if joint.nq != joint.nv
+            ]
+            raise RobotModelError(
+                f"{description.urdf_path}: joints {', '.join(others)} have more coordinates "
+                "than velocities; only revolute and prismatic joints with limits are supported "
+                "(a continuous joint: make it revolute with a lower and upper limit)"
+            )
         self.data = self.model.createData()
         self.nq = int(self.model.nq)
         self._q_shape = (self.nq,)
