@@ -43,14 +43,49 @@ def test_a_users_six_dof_arm_runs_end_to_end(scenario, controller):
         assert m.fallback_cycles == 0
 
 
-def test_ik_reaches_through_a_prismatic_insertion_axis_at_its_limit() -> None:
-    """The same arm with a prismatic insertion joint (+-5 cm) before the shaft: it reaches
-    every goal the 6-DOF arm reaches. The insertion axis is cheap per metre, so damped
-    least squares drives it to its limit first; clamped there, the step used to stall
-    0.4-7.5 mm short of goals 5-6 cm below the home tip.
+_FIXED_SHAFT = """  <joint name="f1" type="fixed">
+    <parent link="l6"/>
+    <child link="sb"/>
+    <origin xyz="0 0 0"/>
+  </joint>"""
+_INSERTION = """  <joint name="j7" type="prismatic">
+    <parent link="l6"/>
+    <child link="sb"/>
+    <origin xyz="0 0 0"/>
+    <axis xyz="0 0 -1"/>
+    <limit lower="-0.05" upper="0.05" velocity="0.2" effort="50"/>
+  </joint>"""
+
+
+def _edited(tmp: Path, urdf_edit: tuple[str, str], toml_edit: tuple[str, str] | None) -> Path:
+    """The own arm's three files in ``tmp``, its URDF and ``robot.toml`` edited (each
+    replacement checked to apply); returns the scene's path.
+    """
+    for name, edit in (("six.urdf", urdf_edit), ("robot.toml", toml_edit), ("scene.toml", None)):
+        text = (DATA / name).read_text()
+        if edit is not None:
+            assert edit[0] in text
+            text = text.replace(*edit)
+        (tmp / name).write_text(text)
+    return tmp / "scene.toml"
+
+
+@pytest.fixture(scope="module")
+def insertion_scene(tmp_path_factory) -> Path:
+    """The own arm with a prismatic insertion axis (+-5 cm) before the shaft: 7 joints."""
+    home = "home_q_rad = [0.0, 0.3, 1.2, -1.5, 0.0, 0.0"
+    return _edited(tmp_path_factory.mktemp("insertion"), (_FIXED_SHAFT, _INSERTION),
+                   (home + "]", home + ", 0.0]"))  # fmt: skip
+
+
+def test_ik_reaches_through_a_prismatic_insertion_axis_at_its_limit(insertion_scene) -> None:
+    """The arm with an insertion axis reaches every goal the 6-DOF arm reaches. The axis
+    is cheap per metre, so damped least squares drives it to its limit first; clamped
+    there, the step used to stall 0.4-7.5 mm short of goals 5-6 cm below the home tip.
     """
     six = RobotModel(RobotDescription.from_toml(DATA / "robot.toml"))
-    seven = RobotModel(RobotDescription.from_toml(DATA / "robot_seven.toml"))
+    seven = RobotModel(RobotDescription.from_toml(insertion_scene.parent / "robot.toml"))
+    assert seven.nq == 7
     trocar = six.description.trocar_in_base
     rng = np.random.default_rng(3)
     at_limit = 0
@@ -64,8 +99,8 @@ def test_ik_reaches_through_a_prismatic_insertion_axis_at_its_limit() -> None:
 
 
 @pytest.mark.parametrize("controller", ["qp", "apf"])
-def test_an_arm_with_a_prismatic_insertion_axis_marks_and_runs(controller) -> None:
-    m = compute_metrics(run_episode(DATA / "scene_seven.toml", controller))
+def test_an_arm_with_a_prismatic_insertion_axis_marks_and_runs(insertion_scene, controller):
+    m = compute_metrics(run_episode(insertion_scene, controller))
     assert m.rate_limit_violations in (0, None)
     if controller == "qp":
         assert m.judge_collisions == 0 and m.max_fixture_penetration_m == 0.0
@@ -74,12 +109,7 @@ def test_an_arm_with_a_prismatic_insertion_axis_marks_and_runs(controller) -> No
 
 
 def test_a_continuous_joint_is_refused_naming_it(tmp_path) -> None:
-    urdf = (DATA / "six.urdf").read_text()
-    continuous = urdf.replace(
-        '<joint name="j6" type="revolute">', '<joint name="j6" type="continuous">'
-    )
-    assert continuous != urdf
-    (tmp_path / "six.urdf").write_text(continuous)
-    (tmp_path / "robot.toml").write_text((DATA / "robot.toml").read_text())
+    revolute = '<joint name="j6" type="revolute">'
+    scene = _edited(tmp_path, (revolute, revolute.replace("revolute", "continuous")), None)
     with pytest.raises(RobotModelError, match=r"joints 'j6' .*make it revolute"):
-        RobotModel(RobotDescription.from_toml(tmp_path / "robot.toml"))
+        RobotModel(RobotDescription.from_toml(scene.parent / "robot.toml"))
