@@ -10,6 +10,7 @@ import pytest
 
 from vfix._bound_kernel import kernel_array
 from vfix.control import ControlStatus, QPFilter, QPFilterParams
+from vfix.control.qp_filter import BREACH_TOLERANCE_M
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError, UnknownBackendError
 from vfix.fixtures import Fixture, FixtureSet
@@ -273,6 +274,72 @@ def test_a_fixture_added_mid_motion_is_respected_next_cycle(robot) -> None:
         q = q + out.qdot * DT
     assert out.diagnostics.active_constraints > 0
     assert out.diagnostics.min_distance_m > 0.0
+
+
+def test_every_pair_in_reach_keeps_its_safety_row_whatever_the_row_budget(robot) -> None:
+    """Tens of small fixtures around the instrument, most added mid-run, and a budget of 2
+    distance rows: more pairs need a closest-point row than the budget holds, and each
+    gets one (the capacity grows with the pairs), so no capsule comes closer than the
+    safety distance (brute-force judged every cycle). When the closest candidates took the
+    budget, the shaft went 9 mm into a fixture left without a row.
+    """
+    rng = np.random.default_rng(4)
+    robot.update(robot.home_q)
+    tip = robot.tip_position()
+
+    def blob(i: int) -> Fixture:
+        while True:
+            c = tip + rng.uniform([-0.06, -0.06, -0.08], [0.06, 0.06, 0.02])
+            if np.linalg.norm(c[:2] - tip[:2]) > 0.015:  # clear of the shaft at home
+                points = c + rng.normal(scale=0.004, size=(12, 3))
+                return Fixture.from_points(points, merge_radius=1e-4, inflation=1.1, name=f"f{i}")
+
+    fixtures = FixtureSet([blob(i) for i in range(10)])
+    params = QPFilterParams(max_distance_rows=2)
+    qp = QPFilter(robot, fixtures, robot.description.trocar_in_base, params=params)
+    judge = DistanceEngine(fixtures, backend="brute")
+    q, goal, most_rows, closest = robot.home_q.copy(), tip, 0, np.inf
+    for k in range(3000):
+        if k == 200:  # during the surgery: 50 more, in one change
+            for i in range(10, 60):
+                fixtures.add(blob(i))
+        if k % 300 == 0:
+            goal = tip + rng.uniform([-0.07, -0.07, -0.09], [0.07, 0.07, 0.03])
+        robot.update(q)
+        out = qp.step(q, np.clip(8.0 * (goal - robot.tip_position()), -0.3, 0.3), DT)
+        assert not out.status.is_fallback, out.diagnostics.message
+        most_rows = max(most_rows, qp.damper.safety_rows)
+        q = q + out.qdot * DT
+        robot.update(q)
+        pairs = judge.query(robot.capsule_segments(), robot.capsule_radii)
+        closest = min(closest, float(pairs.distance.min()))
+    assert most_rows > params.max_distance_rows  # the budget was exceeded
+    assert closest >= params.safety_distance_m - BREACH_TOLERANCE_M
+
+
+def test_fixtures_added_while_a_step_runs_stop_that_step_and_the_next_one_grows(robot):
+    """Fixtures added between the filter's size check and the damper's query (another
+    thread): that cycle holds, reported, instead of writing rows past the buffer; the next
+    cycle sizes the problem for every pair and runs.
+    """
+    fixtures = FixtureSet([box_fixture("below", [0.40, -0.05, 0.0], [0.50, 0.05, 0.105])])
+    qp = QPFilter(robot, fixtures, robot.description.trocar_in_base)
+    q, v = robot.home_q.copy(), np.array([0.0, 0.0, -0.05])
+    assert qp.step(q, v, DT).status is ControlStatus.CONSTRAINED
+    engine, query = qp.damper.engine, qp.damper.engine.query
+
+    def racing_query(*args):  # the other thread adds its fixtures just before this query
+        engine.query = query
+        for i in range(12):  # 8 capsules x 13 fixtures: more rows than the 3 x 24 reserved
+            x = 0.3 + 0.02 * i
+            fixtures.add(box_fixture(f"b{i}", [x, 0.1, 0.0], [x + 0.01, 0.11, 0.01]))
+        return query(*args)
+
+    engine.query = racing_query
+    out = qp.step(q, v, DT)
+    assert out.status is ControlStatus.HOLD and "were added after" in out.diagnostics.message
+    out = qp.step(q, v, DT)
+    assert out.status is ControlStatus.CONSTRAINED and qp.damper.capacity == 3 * 8 * 13
 
 
 def test_build_is_pure_and_step_is_build_then_solve(robot, below_tip) -> None:

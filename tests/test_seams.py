@@ -74,6 +74,19 @@ def test_sliding_across_seams_keeps_rows_and_command_smooth(sliding):
     assert accel.max() < 1.6  # m/s^2: the shipped scenes' bound (README)
 
 
-def test_flip_flop_count_detects_a_starved_row_budget():
-    # With room for 3 rows the closest pieces take turns: the metric must see it.
-    assert flip_flops(slide(3)[0]) > 0
+def test_flip_flop_count_counts_each_quick_return():
+    a, b = "closest[shaft,p0]", "closest[shaft,p1]"
+    assert flip_flops([{a}] * 30) == 0
+    assert flip_flops([{a}] * 30 + [set()] * 30 + [{a}] * 30) == 0  # slower than the window
+    assert flip_flops([{a}] * 5 + [{b}] * 5 + [{a}] * 5 + [{b}] * 5) == 4  # turns of two
+
+
+def test_a_row_budget_of_3_no_longer_starves_the_pieces_safety_rows():
+    """With room for 3 rows the closest pieces used to take turns at the rows (the metric
+    counted their flip-flops); every piece in reach now keeps its closest-point row, and
+    the budget only bounds the comfort rows.
+    """
+    rows, _, status, d_min, swept, pieces = slide(3)
+    assert swept > 150.0 and len(pieces) >= 3 and d_min < 0.004
+    assert max(len(r) for r in rows) > 3  # more safety rows than the budget
+    assert flip_flops(rows) == 0 and not any(s.is_fallback for s in status)

@@ -146,30 +146,7 @@ class QPFilter(Controller):
         )
         self._equalities = (self.rcm,) if equality else ()
         self._inequalities = (self.damper,) if equality else (self.rcm, self.damper)
-        n_eq = sum(f.capacity for f in self._equalities)
-        n_in = sum(f.capacity for f in self._inequalities)
         self._counts = [f.capacity for f in self._inequalities[:-1]] + [0]  # the damper's vary
-        self._qp = StackedQP(
-            np.zeros((n, n)), np.zeros(n), np.zeros((n_eq + n_in, n)),
-            np.full(n + n_eq + n_in, -NO_BOUND), np.full(n + n_eq + n_in, NO_BOUND), n_eq, 0,
-        )  # fmt: skip
-        # Every family but the last (the damper) fills its capacity, so each one's slice of
-        # the stacked problem is fixed: views taken once (slicing them per cycle cost ~2 µs).
-        qp, row, slices = self._qp, 0, []
-        for family in (*self._equalities, *self._inequalities):
-            end = row + family.capacity
-            rows = slice(n + row, n + end)
-            slices.append((qp.M[row:end], qp.lo[rows], qp.hi[rows]))
-            row = end
-        # fixed_part writes the RCM's rows (the first family in either mode) and the box;
-        # every other family writes its own, each cycle, in _assemble.
-        rcm_slice = slices[0]
-        self._written = [
-            (i, family, *slices[len(self._equalities) + i])
-            for i, family in enumerate(self._inequalities)
-            if family is not self.rcm
-        ]
-        self.backend = make_backend(solver, n, n_eq, n_in, p.solver_eps_abs)
         self.solver = solver
         self._weights = np.array([getattr(p, name) for name in COST_WEIGHTS], dtype=float)
         self._home = kernel_array(
@@ -180,19 +157,49 @@ class QPFilter(Controller):
             robot, self._home, self.qdot_prev, 1e-3, self.trocar_in_base,
             self._rcm[0][:2], self._rcm[1][:2], np.zeros(n),
         )  # fmt: skip
+        self._allocate()
+        constraints.warm_up()
+        qp_kernels.warm_up()
+        self._warm_up(distance_backend)
+
+    def _allocate(self) -> None:
+        """The stacked problem for the families' capacities, the backend for its size, and
+        the fixed part's kernel bound to it (again when the damper's capacity grows).
+        """
+        n, p = self.robot.nq, self.params
+        n_eq = sum(f.capacity for f in self._equalities)
+        n_in = sum(f.capacity for f in self._inequalities)
+        self._qp = qp = StackedQP(
+            np.zeros((n, n)), np.zeros(n), np.zeros((n_eq + n_in, n)),
+            np.full(n + n_eq + n_in, -NO_BOUND), np.full(n + n_eq + n_in, NO_BOUND), n_eq, 0,
+        )  # fmt: skip
+        # Every family but the last (the damper) fills its capacity, so each one's slice of
+        # the stacked problem is fixed: views taken once (slicing them per cycle cost ~2 µs).
+        row, slices = 0, []
+        for family in (*self._equalities, *self._inequalities):
+            end = row + family.capacity
+            rows = slice(n + row, n + end)
+            slices.append((qp.M[row:end], qp.lo[rows], qp.hi[rows]))
+            row = end
+        # fixed_part writes the RCM's rows (the first family in either mode) and the box;
+        # every other family writes its own, each cycle, in _assemble.
+        self._written = [
+            (i, family, *slices[len(self._equalities) + i])
+            for i, family in enumerate(self._inequalities)
+            if family is not self.rcm
+        ]
+        self.backend = make_backend(self.solver, n, n_eq, n_in, p.solver_eps_abs)
         self._fixed_part = bind_kernel(
             fixed_part,
             (
-                (*robot.kernel_args, self.trocar_in_base), self._rcm,
-                (self._weights, self._home, qp.H, qp.g), self.rcm.kernel_args(*rcm_slice),
+                (*self.robot.kernel_args, self.trocar_in_base), self._rcm,
+                (self._weights, self._home, qp.H, qp.g), self.rcm.kernel_args(*slices[0]),
                 self.box.kernel_args(qp.lo[:n], qp.hi[:n]), self.qdot_prev,
                 self._cycle.qdot_base,
             ),
             self._home, np.zeros(3), 0.0, 1e-3,  # q, v_des, roll rate, dt: as step passes them
         )  # fmt: skip
-        constraints.warm_up()
-        qp_kernels.warm_up()
-        self._warm_up(distance_backend)
+        self._sized_for = self.damper.fixtures.version
 
     # --- state --------------------------------------------------------------------------
     def _reset_state(self, q: np.ndarray) -> None:
@@ -249,6 +256,11 @@ class QPFilter(Controller):
         return sum((f.labels(k) for f, k in zip(self._inequalities, self._counts, strict=True)), ())
 
     def _assemble(self, q, v_des, dt, roll_rate) -> StackedQP:
+        fixtures = self.damper.fixtures
+        if fixtures.version != self._sized_for:  # fixtures added: room for their pairs?
+            self._sized_for = fixtures.version
+            if self.damper.fit(len(fixtures)):
+                self._allocate()
         qp, cycle = self._qp, self._cycle
         cycle.q, cycle.dt = q, dt
         # Kinematics, RCM, cost, the RCM rows and the box: one compiled call.

@@ -60,7 +60,10 @@ class QPFilterParams:
         brake_share: :math:`\beta \in (0, 1]`, the share of the rate limit a row's
             deceleration budget may count on (the rest is left to the RCM and the other
             rows).
-        max_distance_rows: Capacity of distance rows (the closest pairs win).
+        max_distance_rows: Distance rows the problem is built for, the closest first.
+            Every capsule-fixture pair that needs a closest-point (safety) row gets one
+            even beyond it (the problem grows with the pairs); the comfort rows (planes,
+            sliding speeds) take what the safety rows leave of it.
         broad_phase_m: None (default): every capsule-fixture pair is measured exactly
             each cycle. A distance [m] above ``activation_distance_m``: pairs provably
             farther than it (bounding spheres, :mod:`vfix.distance.broad_phase`) are not

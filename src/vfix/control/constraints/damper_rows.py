@@ -200,11 +200,14 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
                     cand_age[n_cand] = (memory_cycles - n_cycles[s, m]) * dt
                     cand_w[n_cand] = _fixture_speed(twists[m], cand_p[n_cand], cand_n[n_cand])
                     n_cand += 1
-    # The closest pairs win the capacity; within it the safety rows come first, so that
-    # the comfort rows (planes, sliding speed) are a suffix the filter can drop.
-    chosen = np.argsort(cand_d[:n_cand], kind="mergesort")[:max_rows]
+    # Every closest-point (safety) row is kept, the closest first: a pair left without one
+    # could approach unbounded, so the capacity follows the pairs (FixtureDamper.fit).
+    # The comfort rows (planes, sliding speed) take what is left of max_rows, the closest
+    # first, as a suffix the filter can drop.
+    chosen = np.argsort(cand_d[:n_cand], kind="mergesort")
     safety = chosen[cand_kind[chosen] == KIND_CLOSEST]
-    order = np.concatenate((safety, chosen[cand_kind[chosen] != KIND_CLOSEST]))
+    comfort = chosen[cand_kind[chosen] != KIND_CLOSEST][: max(max_rows - safety.size, 0)]
+    order = np.concatenate((safety, comfort))
     k = order.size
     for i in range(k):
         c = order[i]

@@ -50,7 +50,10 @@ Which pairs get a row: every pair closer than :math:`d_i`, and every farther pai
 viability bound :math:`\bar v(d - d_s)` could bind within two cycles: where
 :math:`c_{prev} + 2 a\Delta t \|n^T J_p\|_1 \ge \bar v` (the rate limit lets the
 approach grow by :math:`a\Delta t \|n^T J_p\|_1` per cycle), so a fast link is braked
-before it is near; at most ``max_rows``, the closest first.
+before it is near. Every such pair gets its closest-point row, however many there are (a
+pair left out could approach unbounded): the family's capacity follows the number of
+capsule-fixture pairs (:meth:`FixtureDamper.fit`). ``max_rows`` bounds the comfort rows
+below: they take what the closest-point rows leave of it, the closest first.
 
 Plane memory (anti-chatter): when a pair's closest feature switches (face to edge, edge
 to vertex), last cycle's supporting plane :math:`\{x: n^T x = o\}` is kept as a second
@@ -123,6 +126,7 @@ from vfix.control.constraints.damper_rows import (
     damper_scratch,
     fixture_damper_rows,
 )
+from vfix.errors import ControllerError
 
 
 class PairMemory:
@@ -171,7 +175,8 @@ class FixtureDamper(ConstraintFamily):
         activation_distance_m, safety_distance_m, damper_speed_mps: :math:`d_i, d_s, \xi`.
         max_decel_mps2: :math:`\alpha_{max}` [m/s^2].
         decel_per_m: :math:`\beta a` [1/s^2].
-        max_rows: Closest pairs that get rows (each may add a braking and an onset row).
+        max_rows: Rows the closest-point and comfort rows share, the closest first; the
+            closest-point rows are never left out (module docstring).
         onset_time_s: :math:`\tau_o` of the onset rows [s] (0: none).
         fixture_velocity: Account for the fixtures' own motion (module docstring).
     """
@@ -185,7 +190,7 @@ class FixtureDamper(ConstraintFamily):
         self.fixture_velocity = bool(fixture_velocity)
         self._twists = np.zeros((0, 9))
         self._motion_version = -1
-        self.capacity = 3 * int(max_rows)  # each closest-point row may add two comfort rows
+        self._max_rows = int(max_rows)
         self._caps = np.asarray(capsule_indices, dtype=np.int64)
         # Not every capsule, or not in the robot's order: gathered each cycle.
         self._subset = not np.array_equal(self._caps, np.arange(len(capsule_names)))
@@ -198,14 +203,28 @@ class FixtureDamper(ConstraintFamily):
             dtype=float,
         )  # fmt: skip
         self._memory = PairMemory()
-        self._row_pairs = np.zeros((3, self.capacity), np.int64)  # each row's s, m, kind
-        self._s, self._m, self._kind = self._row_pairs
+        self.capacity = 0
+        self.fit(len(fixtures))
         self._fixture_names: tuple[str, ...] = ()
         self._rcm_null = np.zeros((0, 0))  # the RCM null-space projector, sized on use
         self._bound = None  # the engine result, cycle and rows the kernel was bound to
         self._kernel = None
         self.min_distance_m = np.inf
         self.safety_rows = 0  # the first rows of the last write: closest points
+
+    def fit(self, n_fixtures: int) -> bool:
+        """Make room for every pair's rows with ``n_fixtures`` fixtures (pieces); returns
+        whether the capacity grew (the filter then sizes its problem again). Each
+        closest-point row may add two comfort rows (a braking profile and an onset row).
+        """
+        needed = 3 * max(self._max_rows, self._caps.size * int(n_fixtures))
+        if needed <= self.capacity:
+            return False
+        self.capacity = needed
+        self._row_pairs = np.zeros((3, needed), np.int64)  # each row's s, m, kind
+        self._s, self._m, self._kind = self._row_pairs
+        self._bound = None
+        return True
 
     def _bind(self, bound, segments) -> None:
         """Bind the kernel (:func:`~vfix._bound_kernel.bind_kernel`) to the engine's result
@@ -256,6 +275,12 @@ class FixtureDamper(ConstraintFamily):
         if self._subset:
             segments = segments[self._caps]
         res = self.engine.query(segments, self._radii)
+        if 3 * res.distance.size > self.capacity:  # the kernel would write past its rows
+            raise ControllerError(
+                f"{res.distance.shape[1]} fixtures were added after the filter sized its "
+                f"problem for {self.capacity // 3} pairs' rows (another thread?): this cycle "
+                "stops, the next one sizes it again"
+            )
         bound = self._bound
         if (
             bound is None
