@@ -8,8 +8,10 @@ Damped least squares on the stacked task (tip position, RCM lateral error):
     J = \begin{bmatrix} J_{tip,v} \\ J_{r,0:2} \end{bmatrix}, \quad
     e = \begin{bmatrix} p^* - p_{tip} \\ -r_{0:2} \end{bmatrix}
 
-clamped to the joint limits after every step. Used for simulated marking and to find
-home configurations; not in the control loop.
+clamped to the joint limits after every step; a joint at a limit that the step would
+push further out is held there (its column of :math:`J` dropped) and the step solved again
+without it. Used for simulated marking and to find home configurations; not in the
+control loop.
 """
 
 from __future__ import annotations
@@ -67,15 +69,15 @@ def solve_tip_ik(
         if tip_err < tolerance_m and rcm_err < tolerance_m:
             break
         J = np.vstack([robot.tip_linear_jacobian, J_r[:2]])
-        dq = J.T @ np.linalg.solve(J @ J.T + damped, e)
-        # A joint at a limit that the step pushes further out would be clamped back and
-        # the others would move as if it had not been: the step stalls (a prismatic
-        # insertion axis, cheap per metre, saturates first). Such joints are locked and
-        # the step found again without them.
-        out = ((q >= robot.q_upper) & (dq > 0)) | ((q <= robot.q_lower) & (dq < 0))
-        while out.any():
-            J[:, out] = 0.0
+        while True:
             dq = J.T @ np.linalg.solve(J @ J.T + damped, e)
+            # A joint at a limit that the step pushes further out would be clamped back
+            # while the others moved as if it had not been: the step stalls (a prismatic
+            # insertion axis, cheap per metre, saturates first). Such a joint is held
+            # (its column dropped) and the step found again without it.
             out = ((q >= robot.q_upper) & (dq > 0)) | ((q <= robot.q_lower) & (dq < 0))
+            if not out.any():
+                break
+            J[:, out] = 0.0
         q = np.clip(q + dq, robot.q_lower, robot.q_upper)
     return IKResult(q, tip_err, rcm_err, bool(tip_err < tolerance_m and rcm_err < tolerance_m))
