@@ -166,6 +166,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
+    import os
+    import threading
     import time
 
     from vfix.viewer import open_viewer
@@ -179,8 +181,23 @@ def _cmd_view(args: argparse.Namespace) -> int:
             while True:
                 time.sleep(1.0)
         except KeyboardInterrupt:
-            print("vfix view: stopping")
-    return 0
+            print("vfix view: stopping", flush=True)
+    # The viewer's threads are stopped (each join bounded), but at exit Python waits,
+    # without a timeout, for every non-daemon thread and for the web server's worker pool:
+    # once in ~50 test runs that kept the process alive after Ctrl-C. Stragglers get a
+    # moment, are named, and the process leaves without them.
+    others = [t for t in threading.enumerate() if t is not threading.current_thread()]
+    end = time.monotonic() + 3.0
+    for t in others:
+        if not t.daemon:
+            t.join(max(0.0, end - time.monotonic()))
+    alive = [t.name for t in others if t.is_alive() and not t.daemon]
+    if alive:
+        logging.getLogger("vfix").warning("vfix view: %s did not stop", ", ".join(alive))
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def build_parser() -> argparse.ArgumentParser:
