@@ -300,7 +300,7 @@ def test_every_pair_in_reach_keeps_its_safety_row_whatever_the_row_budget(robot)
     judge = DistanceEngine(fixtures, backend="brute")
     q, goal, most_rows, closest = robot.home_q.copy(), tip, 0, np.inf
     for k in range(3000):
-        if k == 200:  # during the surgery: 50 more, in one change
+        if k == 200:  # during the surgery: 50 more
             for i in range(10, 60):
                 fixtures.add(blob(i))
         if k % 300 == 0:
