@@ -33,14 +33,21 @@ def test_the_scene_keeps_every_capsule_and_tool_frame_of_a_plain_urdf(scenario):
     assert scene.model.body("tip").id > 0 and scene.model.body("sb").id > 0
 
 
-@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
-def test_a_users_six_dof_arm_runs_end_to_end(scenario, controller):
+def _runs_end_to_end(scenario, controller: str) -> None:
+    """Every controller within its rate limit; the QP filter also safe, on target, exact
+    at the trocar and without a fallback.
+    """
     m = compute_metrics(run_episode(scenario, controller))
     assert m.rate_limit_violations in (0, None)
     if controller == "qp":
         assert m.judge_collisions == 0 and m.max_fixture_penetration_m == 0.0
         assert m.goal_reached and m.max_rcm_error_m < 1e-4
         assert m.fallback_cycles == 0
+
+
+@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
+def test_a_users_six_dof_arm_runs_end_to_end(scenario, controller):
+    _runs_end_to_end(scenario, controller)
 
 
 _FIXED_SHAFT = """  <joint name="f1" type="fixed">
@@ -100,12 +107,7 @@ def test_ik_reaches_through_a_prismatic_insertion_axis_at_its_limit(insertion_sc
 
 @pytest.mark.parametrize("controller", ["qp", "apf"])
 def test_an_arm_with_a_prismatic_insertion_axis_marks_and_runs(insertion_scene, controller):
-    m = compute_metrics(run_episode(insertion_scene, controller))
-    assert m.rate_limit_violations in (0, None)
-    if controller == "qp":
-        assert m.judge_collisions == 0 and m.max_fixture_penetration_m == 0.0
-        assert m.goal_reached and m.max_rcm_error_m < 1e-4
-        assert m.fallback_cycles == 0
+    _runs_end_to_end(insertion_scene, controller)
 
 
 def test_a_continuous_joint_is_refused_naming_it(tmp_path) -> None:
