@@ -7,9 +7,11 @@ or on page text, never asserted on: a slow host only makes the tests slower.
 from __future__ import annotations
 
 import dataclasses
+import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -247,23 +249,35 @@ def test_two_tabs_a_closed_tab_and_a_clean_shutdown(browser) -> None:
 
 
 def test_vfix_view_serves_and_stops_on_ctrl_c() -> None:
+    """Started with SIGINT ignored, as a job that a non-interactive shell backgrounds
+    inherits it (``make test &`` did): Ctrl-C stops the command all the same. On a hang the
+    failure shows every thread's stack (``vfix view`` dumps them on SIGUSR1).
+    """
     with socket.socket() as sock:  # a free port for the server
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "vfix.cli", "view", str(SCENARIO), "--port", str(port)],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-    )  # fmt: skip
-    try:
-        # viser prints its banner first; the command's own line says where to look
-        line = next((x for x in proc.stdout if x.startswith("vfix view: open")), "")
-        assert f"http://127.0.0.1:{port}" in line
-        assert _port_open(port)
-        proc.send_signal(subprocess.signal.SIGINT)
-        assert proc.wait(30) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    with tempfile.TemporaryFile(mode="w+") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "vfix.cli", "view", str(SCENARIO), "--port", str(port)],
+            stdout=subprocess.PIPE, stderr=err, text=True,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+        )  # fmt: skip
+        try:
+            # viser prints its banner first; the command's own line says where to look
+            line = next((x for x in proc.stdout if x.startswith("vfix view: open")), "")
+            assert f"http://127.0.0.1:{port}" in line
+            assert _port_open(port)
+            proc.send_signal(signal.SIGINT)
+            try:
+                assert proc.wait(30) == 0
+            except subprocess.TimeoutExpired:
+                proc.send_signal(signal.SIGUSR1)
+                time.sleep(2.0)
+                err.seek(0)
+                pytest.fail(f"vfix view still running 30 s after Ctrl-C:\n{err.read()[-6000:]}")
+        finally:
+            if proc.poll() is None:
+                proc.kill()
     assert not _port_open(port)
 
 

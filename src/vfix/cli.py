@@ -166,8 +166,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    import os
-    import threading
+    import faulthandler
+    import signal
     import time
 
     from vfix.viewer import open_viewer
@@ -175,29 +175,20 @@ def _cmd_view(args: argparse.Namespace) -> int:
     viewer = open_viewer(
         args.target, controller=args.controller, seed=args.seed, host=args.host, port=args.port
     )
+    # Ctrl-C stops the server even when vfix was started with SIGINT ignored: a job that a
+    # non-interactive shell puts in the background inherits that, Python then leaves it
+    # ignored, and the command never stopped (its test hung so under a backgrounded make).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    if hasattr(signal, "SIGUSR1"):  # a server that seems stuck: kill -USR1 PID prints stacks
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     with viewer:
         try:  # from the first line on: Ctrl-C may come as soon as the address is out
             print(f"vfix view: open {viewer.url} (Ctrl-C to stop)", flush=True)
             while True:
                 time.sleep(1.0)
         except KeyboardInterrupt:
-            print("vfix view: stopping", flush=True)
-    # The viewer's threads are stopped (each join bounded), but at exit Python waits,
-    # without a timeout, for every non-daemon thread and for the web server's worker pool:
-    # once in ~50 test runs that kept the process alive after Ctrl-C. Stragglers get a
-    # moment, are named, and the process leaves without them.
-    others = [t for t in threading.enumerate() if t is not threading.current_thread()]
-    end = time.monotonic() + 3.0
-    for t in others:
-        if not t.daemon:
-            t.join(max(0.0, end - time.monotonic()))
-    alive = [t.name for t in others if t.is_alive() and not t.daemon]
-    if alive:
-        logging.getLogger("vfix").warning("vfix view: %s did not stop", ", ".join(alive))
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+            print("vfix view: stopping")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
