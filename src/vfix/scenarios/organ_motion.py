@@ -46,7 +46,12 @@ MOTION_KINDS = ("breathing", "pulse", "trajectory")
 def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation matrix of ``angle`` [rad] about the unit ``axis`` (Rodrigues)."""
     K = _skew(axis)
-    return _rodrigues(K, K @ K, math.sin(angle), 1.0 - math.cos(angle))
+    return _rotation(K, K @ K, angle)
+
+
+def _rotation(K: np.ndarray, KK: np.ndarray, angle: float) -> np.ndarray:
+    """:func:`_rodrigues` of ``angle`` [rad] for the axis's ``K`` and ``K @ K``."""
+    return _rodrigues(K, KK, math.sin(angle), 1.0 - math.cos(angle))
 
 
 def _skew(axis: np.ndarray) -> np.ndarray:
@@ -176,8 +181,7 @@ class OrganMotionDef:
         c, s_ = math.cos(x), math.sin(x)
         s = s_ ** (2 * n)
         s_dot = 2 * n * w * s_ ** (2 * n - 1) * c
-        angle = self.angle_rad * s
-        R = _rodrigues(self._K, self._KK, math.sin(angle), 1.0 - math.cos(angle))
+        R = _rotation(self._K, self._KK, self.angle_rad * s)
         D, D_dot = self.amplitude_m * s * self.direction, self.amplitude_m * s_dot * self.direction
         omega = self.angle_rad * s_dot * self.axis
         Rc = R @ self.pivot_m
