@@ -160,7 +160,11 @@ def test_same_seed_same_episode(scenario):
     np.testing.assert_array_equal(a.fixtures[0].vertices, b.fixtures[0].vertices)
 
 
-def test_unknown_controller_fails_before_marking(scenario):
+def test_unknown_controller_fails_before_marking(scenario, monkeypatch):
+    def build_scene(*args, **kwargs):
+        raise AssertionError("the scene was built (and its organs marked) for a bad name")
+
+    monkeypatch.setattr("vfix.sim.episode.build_scene", build_scene)
     with pytest.raises(UnknownBackendError, match="choose one of"):
         run_episode(scenario, "teleport")
 

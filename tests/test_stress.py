@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shlex
 
 import numpy as np
 import pytest
@@ -134,6 +135,33 @@ def test_replay_reproduces_an_episode_and_vfix_run_reproduces_the_replay(tmp_pat
     rerun = json.loads((out / "metrics.json").read_text())
     for key in ("judge_collisions", "max_fixture_penetration_m", "max_rcm_error_m"):
         assert replayed[key] == record["results"]["apf"][key] == rerun[key]
+
+
+def test_the_summarys_replay_line_reproduces_an_episode_of_a_moving_campaign(tmp_path) -> None:
+    # The scene of a seed depends on the campaign's duration and moving fraction: a
+    # replay that dropped either would run another episode than the one recorded.
+    summary = run_campaign(
+        1, 4, tmp_path / "s.json", controllers=("apf",), workers=1, progress=False,
+        duration_s=1.0, moving_fraction=1.0,
+    )  # fmt: skip
+    record = json.loads((tmp_path / "s.json.jsonl").read_text())
+    out = tmp_path / "replay"
+    line = summary["replay"].replace("SEED", str(record["seed"])).replace("NAME", "apf")
+    assert main(shlex.split(line.replace("DIR", str(out)))[1:]) == 0
+    replayed = json.loads((out / "metrics.json").read_text())
+    for key in ("min_clearance_m", "max_fixture_penetration_m", "max_rcm_error_m"):
+        assert replayed[key] == record["results"]["apf"][key]
+
+
+def test_replay_options_without_a_replay_and_unknown_replay_controllers_are_refused(
+    tmp_path, capsys
+) -> None:
+    path, out = tmp_path / "s.json", tmp_path / "replay"
+    assert main(["stress", "--json", str(path), "--controller", "apf", "--episodes", "1"]) == 2
+    assert "--controllers" in capsys.readouterr().err and not path.exists()
+    assert main(["stress", "--replay", "5", "--controller", "teleport", "--out", str(out)]) == 2
+    # refused before the scenario was written or marked
+    assert "choose among" in capsys.readouterr().err and not out.exists()
 
 
 def test_the_command_writes_its_files_and_rejects_bad_arguments(tmp_path, capsys) -> None:

@@ -52,6 +52,10 @@ class EpisodeRunner:
     """
 
     def __init__(self, scenario: Scenario, controller_name: str, seed: int) -> None:
+        if controller_name not in CONTROLLER_NAMES:  # fail before marking, not after it
+            raise UnknownBackendError(
+                f"unknown controller {controller_name!r}; choose one of {list(CONTROLLER_NAMES)}"
+            )
         self.scenario, self.seed = scenario, seed
         self.robot = RobotModel(scenario.robot)
         self.scene, built = build_scene(scenario, self.robot, seed)
@@ -84,10 +88,6 @@ class EpisodeRunner:
         self._tracking = np.random.default_rng([seed, 0x7E57])  # the pose tracker's noise
         self.fixture_judge.active[:] = False
         self.fixture_set = FixtureSet()
-        if controller_name not in CONTROLLER_NAMES:  # fail before marking, not after it
-            raise UnknownBackendError(
-                f"unknown controller {controller_name!r}; choose one of {list(CONTROLLER_NAMES)}"
-            )
         self.controller_name = controller_name
         self.controller: Controller | None = None
         self.messages: dict[str, int] = {}

@@ -176,18 +176,7 @@ def run_campaign(
     for name, value, low in (("episodes", episodes, 1), ("seed", seed, 0), ("workers", workers, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise InvalidInputError(f"{name} must be an int >= {low}, got {value!r}")
-    if not controllers:
-        raise InvalidInputError("give at least one controller")
-    unknown = [c for c in controllers if c not in CONTROLLER_NAMES]
-    if unknown:
-        raise UnknownBackendError(
-            f"unknown controller {unknown[0]!r}; choose among {list(CONTROLLER_NAMES)}"
-        )
-    if not (isinstance(duration_s, int | float) and 0.1 <= duration_s <= 60.0):
-        raise InvalidInputError(f"duration_s must be within [0.1, 60] s, got {duration_s!r}")
-    _check_overrides(overrides)
-    if not (isinstance(moving_fraction, int | float) and 0.0 <= moving_fraction <= 1.0):
-        raise InvalidInputError(f"moving_fraction must be in [0, 1], got {moving_fraction!r}")
+    _check_episode_options(controllers, duration_s, overrides, moving_fraction)
     pool = TaskPool(workers, ray=ray)
     json_path = Path(json_path)
     jsonl = json_path.with_name(json_path.name + ".jsonl")
@@ -234,7 +223,7 @@ def run_campaign(
             bar.close()
     summary = summarize(
         [done[i] for i in range(episodes)], controllers, seed=seed, duration_s=duration_s,
-        overrides=overrides,
+        overrides=overrides, moving_fraction=moving_fraction,
     )  # fmt: skip
     summary["timing"] = {
         "wall_time_s_this_run": round(time.perf_counter() - start, 1),
@@ -248,6 +237,27 @@ def run_campaign(
     }
     _write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _check_episode_options(
+    controllers: tuple[str, ...],
+    duration_s: float,
+    overrides: Overrides | None,
+    moving_fraction: float,
+) -> None:
+    """Refuse bad options of a campaign or a replay before anything runs or is written."""
+    if not controllers:
+        raise InvalidInputError("give at least one controller")
+    unknown = [c for c in controllers if c not in CONTROLLER_NAMES]
+    if unknown:
+        raise UnknownBackendError(
+            f"unknown controller {unknown[0]!r}; choose among {list(CONTROLLER_NAMES)}"
+        )
+    if not (isinstance(duration_s, int | float) and 0.1 <= duration_s <= 60.0):
+        raise InvalidInputError(f"duration_s must be within [0.1, 60] s, got {duration_s!r}")
+    _check_overrides(overrides)
+    if not (isinstance(moving_fraction, int | float) and 0.0 <= moving_fraction <= 1.0):
+        raise InvalidInputError(f"moving_fraction must be in [0, 1], got {moving_fraction!r}")
 
 
 def _check_overrides(overrides: Overrides | None) -> None:
@@ -285,19 +295,27 @@ def replay(
     *,
     duration_s: float = DEFAULT_DURATION_S,
     overrides: Overrides | None = None,
+    moving_fraction: float = 0.0,
 ) -> dict:
     """Write the scenario of episode seed ``seed`` to ``out_dir/scenario.toml`` and run it
     like ``vfix run`` (metrics.json, timeseries.csv, plots, renders in ``out_dir``).
 
+    ``duration_s``, ``overrides`` and ``moving_fraction`` must be the campaign's (its
+    summary's ``replay`` line gives them): they are part of the episode's scene.
+
     Returns:
         The episode's metrics.
+
+    Raises:
+        InvalidInputError: Bad arguments, or ``out_dir`` cannot be written.
+        UnknownBackendError: An unknown controller name (nothing is written).
     """
     from vfix.sim.outputs import run_and_write
 
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InvalidInputError(f"seed must be an int >= 0, got {seed!r}")
-    _check_overrides(overrides)
-    _, _, text = stress_scenario(seed, duration_s, overrides)
+    _check_episode_options((controller,), duration_s, overrides, moving_fraction)
+    _, _, text = stress_scenario(seed, duration_s, overrides, moving_fraction)
     path = Path(out_dir) / "scenario.toml"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

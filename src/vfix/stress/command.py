@@ -130,7 +130,7 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
         help="controller override for every episode, e.g. qp.max_joint_accel_rad_s2=20",
     )
     p.add_argument("--replay", type=_int_at_least(0), metavar="SEED", help="an episode seed")
-    p.add_argument("--controller", default="qp", help="controller of --replay")
+    p.add_argument("--controller", help="controller of --replay (default qp)")
     p.add_argument("--out", type=Path, default=None, help="output folder of --replay")
     p.set_defaults(func=run_stress_command)
 
@@ -159,14 +159,23 @@ def run_stress_command(args: argparse.Namespace) -> int:
     for name, field, value in args.set:
         overrides.setdefault(name, {})[field] = value
     if args.replay is not None:
+        controller = args.controller or "qp"
         out = args.out or Path("out") / f"stress_{args.replay}"
         metrics = replay(
-            args.replay, args.controller, out, duration_s=args.duration, overrides=overrides
-        )
+            args.replay, controller, out, duration_s=args.duration, overrides=overrides,
+            moving_fraction=args.moving_fraction,
+        )  # fmt: skip
         print(json.dumps(metrics, indent=2))
         print(f"wrote {out}; run it again: vfix run {out / 'scenario.toml'} --controller "
-              f"{args.controller}")  # fmt: skip
+              f"{controller}")  # fmt: skip
         return 0
+    if args.controller is not None or args.out is not None:
+        print(
+            "vfix stress: error: --controller and --out go with --replay SEED; a campaign "
+            "takes --controllers NAME,NAME and --json FILE",
+            file=sys.stderr,
+        )
+        return 2
     if args.json is None:
         print("vfix stress: error: give --json FILE (or --replay SEED)", file=sys.stderr)
         return 2

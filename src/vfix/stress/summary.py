@@ -136,9 +136,12 @@ def summarize(
     seed: int,
     duration_s: float,
     overrides: dict[str, dict[str, Any]] | None = None,
+    moving_fraction: float = 0.0,
 ) -> dict[str, Any]:
     """The campaign summary from its records (in episode order)."""
     flags = "" if duration_s == 2.5 else f" --duration {duration_s}"
+    if moving_fraction:
+        flags += f" --moving-fraction {moving_fraction}"
     for name, values in (overrides or {}).items():
         flags += "".join(f" --set {name}.{k}={json.dumps(v)}" for k, v in values.items())
     coverage = [v for rec in records for v in rec.get("coverage", {}).values()]
