@@ -123,7 +123,8 @@ def test_infeasible_start_and_bad_input_never_raise(robot):
     ctrl = _controller(robot, FixtureSet([inside]))
     out = ctrl.step(robot.home_q, np.array([0.05, 0.0, 0.0]), DT)
     assert np.all(np.isfinite(out.qdot)) and np.all(np.isfinite(out.force))
-    assert out.status in (ControlStatus.CONSTRAINED, ControlStatus.RCM_RELAXED, ControlStatus.HOLD)
+    # no command keeps the tip out of the ball it starts in: a stop, reported as infeasible
+    assert out.status is ControlStatus.HOLD_INFEASIBLE and "infeasible" in out.diagnostics.message
     bad = ctrl.step(robot.home_q, np.array([np.nan, 0.0, 0.0]), DT)
     assert bad.status is ControlStatus.INVALID_INPUT and not bad.qdot.any()
 

@@ -38,7 +38,7 @@ What placo cannot express (0.10.2), found by reading its API and trying:
   pair at every solve, and a pair at exactly zero distance has no normal.
 * **No feedback.** No master force and no report of which rows conflicted: an
   infeasible problem raises ``RuntimeError("QPError: ...")``; the controller then drops
-  the RCM band (status ``RCM_RELAXED``), then holds.
+  the RCM band (status ``RCM_RELAXED``), then holds (``HOLD_INFEASIBLE``).
 """
 
 from __future__ import annotations
@@ -234,7 +234,7 @@ class PlacoController(Controller):
             self._rcm.A, self._rcm.b = self._rcm_A, self._rcm_b
             status, dq = ControlStatus.RCM_RELAXED, self._solve()
         if dq is None:
-            return self._hold(ControlStatus.HOLD, "placo QP infeasible: holding", t0)
+            return self._hold(ControlStatus.HOLD_INFEASIBLE, "placo QP infeasible: holding", t0)
         # placo keeps its velocity limits to its solver's tolerance (commands up to 3e-7
         # beyond them under adversarial commands): the command is held to the limits.
         qdot = np.clip(dq[_FBASE_V:] / dt, -self.robot.v_max, self.robot.v_max)
