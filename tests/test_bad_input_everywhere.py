@@ -11,9 +11,11 @@ objects it was given unchanged. Examples are derandomised so a run is reproducib
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,6 +190,21 @@ def test_step_never_raises_never_returns_nan_and_a_rejected_step_changes_nothing
 
 
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_complex_inputs_and_a_boolean_period_are_refused_not_truncated(name) -> None:
+    """numpy casts a complex array to float dropping its imaginary part with a mere
+    warning, and ``True`` is an int: both were taken (as q, v_des, or a period of 1 s).
+    """
+    c = make_controller(name, ROBOT, FixtureSet([BOX]), TROCAR)
+    v = np.array([0.0, 0.0, -0.05])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no ComplexWarning either
+        for args in ((ROBOT.home_q + 0.5j, v, 1e-3), (ROBOT.home_q, v + 1j, 1e-3),
+                     (ROBOT.home_q, v, True)):  # fmt: skip
+            out = c.step(*args)
+            assert out.status is ControlStatus.INVALID_INPUT and not out.qdot.any()
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_every_command_stays_within_the_velocity_limits_and_the_rate_limit(name) -> None:
     """An adversarial command stream (speeds from 1 cm/s to 1e6 m/s, periods from 1 µs to
     0.1 s, bad cycles in between) against a fixture under the tip: every command within
@@ -217,6 +234,49 @@ def test_every_command_stays_within_the_velocity_limits_and_the_rate_limit(name)
         previous = out.qdot
         if out.status is not ControlStatus.INVALID_INPUT:
             q = np.clip(q + out.qdot * min(dt, 1e-2), ROBOT.q_lower, ROBOT.q_upper)
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_a_reset_from_beyond_the_velocity_limits_commands_within_them(name) -> None:
+    """A measured velocity 20 % beyond ``v_max`` (a noisy estimate) given to ``reset``:
+    the QP filters started their rate limit from it and commanded up to 1.19 ``v_max``
+    for tens of cycles.
+    """
+    c = make_controller(name, ROBOT, FixtureSet(), TROCAR)
+    c.reset(ROBOT.home_q, 1.2 * np.where(np.arange(7) % 2, 1.0, -1.0) * ROBOT.v_max)
+    q = ROBOT.home_q.copy()
+    for _ in range(60):
+        out = c.step(q, np.zeros(3), 1e-3)
+        assert np.all(np.abs(out.qdot) <= ROBOT.v_max), out.status
+        q = q + out.qdot * 1e-3
+
+
+@pytest.mark.parametrize("half_range_rad", [0.03, 0.0])
+@pytest.mark.parametrize("name", ["qp", "apf", "placo"])
+def test_a_joint_narrower_than_two_limit_margins_stays_still_with_the_operator_at_rest(
+    tmp_path, name, half_range_rad
+) -> None:
+    """Joint 4 limited to home +- 0.03 rad, or locked (lower = upper): with the operator
+    at rest the arm does not move. The QP's joint box put such a joint beyond both of its
+    0.05 rad margins and drove it toward one (2.6 mm of tip motion; the locked joint out
+    of its limits, every step after that refused).
+    """
+    home = float(ROBOT.home_q[3])
+    limits = 'lower="-3.0718" upper="-0.0698"'
+    urdf = Path(ROBOT.description.urdf_path).read_text()
+    assert limits in urdf
+    edited = tmp_path / "narrow.urdf"
+    edited.write_text(
+        urdf.replace(limits, f'lower="{home - half_range_rad!r}" upper="{home + half_range_rad!r}"')
+    )
+    robot = RobotModel(dataclasses.replace(ROBOT.description, urdf_path=edited))
+    c = make_controller(name, robot, FixtureSet(), robot.description.trocar_in_base)
+    q = robot.home_q.copy()
+    for _ in range(500):
+        out = c.step(q, np.zeros(3), 1e-3)
+        assert not out.status.is_fallback, out.diagnostics.message
+        q = q + out.qdot * 1e-3
+    assert np.max(np.abs(q - robot.home_q)) < 1e-9
 
 
 # --- scenario files -------------------------------------------------------------------------

@@ -168,10 +168,9 @@ SOLVERS = [n for n in CONTROLLER_NAMES if n.startswith(("qp", "placo"))]
 @pytest.mark.parametrize("name", SOLVERS)
 def test_an_impossible_problem_holds(robot, name) -> None:
     c = controller(name, robot, pinch(robot), safety_distance_m=0.03, activation_distance_m=0.05)
-    stop = ControlStatus.HOLD if name == "placo" else ControlStatus.HOLD_INFEASIBLE
     for _ in range(3):
         out = c.step(robot.home_q, DOWN, DT)
-        assert_safe(out, [stop])
+        assert_safe(out, [ControlStatus.HOLD_INFEASIBLE])
         assert "infeasible" in out.diagnostics.message
 
 

@@ -250,3 +250,11 @@ def test_a_copied_model_computes_on_its_own_buffers(robot: RobotModel, how) -> N
     robot.update(q)
     assert np.array_equal(copied.tip_position(), robot.tip_position())
     assert np.array_equal(copied.J_world, robot.J_world)
+
+
+def test_the_home_configuration_is_a_copy_no_one_can_write(robot: RobotModel) -> None:
+    # `q = robot.home_q; q += dq` moved the description's home and the QP filter's
+    # posture target with it.
+    with pytest.raises(ValueError, match="read-only"):
+        robot.home_q[0] += 0.1
+    assert not np.shares_memory(robot.home_q, robot.description.home_q)

@@ -59,8 +59,11 @@ def kernel_array(x: object) -> np.ndarray:
     unless it already is C-contiguous, aligned and writeable).
 
     Raises:
-        TypeError, ValueError: ``x`` is not numbers (numpy's own errors).
+        TypeError, ValueError: ``x`` is not real numbers (numpy's own errors, and a
+            complex array, whose imaginary part numpy would drop with a mere warning).
     """
+    if isinstance(x, np.ndarray) and x.dtype.kind == "c":
+        raise TypeError(f"complex array {x!r}: real numbers expected")
     a = np.asarray(x, dtype=float)
     return a if a.flags.carray else a.copy()
 

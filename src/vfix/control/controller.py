@@ -251,6 +251,7 @@ class Controller(ABC):
                 and v_des.shape == (3,)
                 and isinstance(dt, _REAL)
                 and isinstance(roll_rate, _REAL)
+                and not isinstance(dt, bool)  # True is no period of 1 s
             )
             dt, roll_rate = float(dt), float(roll_rate)
         except (TypeError, ValueError):  # strings, None, ragged lists
@@ -298,7 +299,9 @@ class Controller(ABC):
     def reset(self, q: np.ndarray, qdot: np.ndarray | None = None) -> None:
         """Forget per-episode state (warm starts, filters, memory) before starting at ``q``
         [rad]; the next command's rate limit starts from ``qdot`` [rad/s] (the measured
-        joint velocity; None: at rest).
+        joint velocity; None: at rest), held to the velocity limits: a command starting
+        from beyond them would stay beyond them for as long as the rate limit takes to
+        come back, and no command may leave them.
 
         Raises:
             InvalidInputError: ``q`` is not nq finite joint angles, or ``qdot`` not nq
@@ -313,7 +316,7 @@ class Controller(ABC):
                 raise InvalidInputError(
                     f"qdot must be {self.robot.nq} finite joint velocities [rad/s], got {qdot!r}"
                 )
-            self.qdot_prev[:] = v
+            np.clip(v, -self.robot.v_max, self.robot.v_max, out=self.qdot_prev)
         self._reset_state(q)
 
     def _reset_state(self, q: np.ndarray) -> None:  # noqa: B027  (optional hook)

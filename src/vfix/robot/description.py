@@ -6,12 +6,14 @@ geometry; the Pinocchio model and the MuJoCo scene are both built from it.
 
 from __future__ import annotations
 
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from vfix._numbers import finite_vector
 from vfix._paths import shipped
 from vfix.errors import RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
@@ -42,9 +44,27 @@ class RobotDescription:
     trocar_in_base: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
+        for label in ("name", "tip_frame", "shaft_base_frame"):
+            value = getattr(self, label)
+            if not (isinstance(value, str) and value):
+                kind = "the robot's name" if label == "name" else "a URDF link or frame"
+                raise RobotModelError(
+                    f"robot description: {label} must be a non-empty string ({kind}), got {value!r}"
+                )
+        where = f"robot description {self.name!r}"
+        if not isinstance(self.urdf_path, str | os.PathLike):
+            raise RobotModelError(
+                f"{where}: urdf_path must be the path of a URDF file, got {self.urdf_path!r}"
+            )
         if not Path(self.urdf_path).is_file():
             raise RobotModelError(f"URDF not found: {self.urdf_path}")
-        names = [c.name for c in self.capsules]
+        caps = self.capsules
+        if not (isinstance(caps, tuple | list) and all(isinstance(c, CapsuleSpec) for c in caps)):
+            raise RobotModelError(
+                f"{where}: capsules must be a tuple of CapsuleSpec, one named "
+                f"{SHAFT_CAPSULE_NAME!r} (a single capsule too: (capsule,)), got {caps!r}"
+            )
+        names = [c.name for c in caps]
         if len(set(names)) != len(names):
             raise RobotModelError(f"capsule names must be unique, got {names}")
         if SHAFT_CAPSULE_NAME not in names:
@@ -52,17 +72,40 @@ class RobotDescription:
                 f"one capsule must be named {SHAFT_CAPSULE_NAME!r} (the instrument shaft); "
                 f"got {names}"
             )
+        # Checked, not stored: the caller's arrays are kept as given.
+        if self.home_q is not None:
+            joint_positions(self.home_q, f"{where}: home_q")
+        if self.trocar_in_base is not None:
+            finite_vector(self.trocar_in_base, f"{where}: trocar_in_base", error=RobotModelError)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RobotDescription:
-        """Load a description file; relative paths are relative to the file."""
-        path = Path(path)
+        """Load a description file; relative paths are relative to the file.
+
+        Raises:
+            RobotModelError: The file is missing or unreadable, not TOML, or a key is
+                missing or has a bad value (named with the file).
+        """
         try:
+            path = Path(path)
             raw = tomllib.loads(path.read_text())
         except FileNotFoundError as e:
             raise RobotModelError(f"robot description not found: {path}") from e
         except tomllib.TOMLDecodeError as e:
             raise RobotModelError(f"{path}: not valid TOML: {e}") from e
+        except (OSError, TypeError, ValueError) as e:  # a directory, not UTF-8, None, NUL
+            hint = ""
+            if isinstance(path, Path) and (path / "robot.toml").is_file():
+                hint = f" (did you mean {path / 'robot.toml'}?)"
+            raise RobotModelError(
+                f"cannot read robot description {path}: {e}; give the path of a robot.toml "
+                f"file (UTF-8 TOML){hint}"
+            ) from e
+        home, trocar = raw.get("home_q_rad"), raw.get("trocar_in_base_m")
+        if home is not None:
+            home = joint_positions(home, f"{path}: home_q_rad")
+        if trocar is not None:
+            trocar = finite_vector(trocar, f"{path}: trocar_in_base_m", error=RobotModelError)
         try:
             capsules = tuple(
                 CapsuleSpec(
@@ -74,23 +117,37 @@ class RobotDescription:
                 )
                 for c in raw.get("capsules", [])
             )
-            home = raw.get("home_q_rad")
-            trocar = raw.get("trocar_in_base_m")
             return cls(
                 name=str(raw.get("name", path.stem)),
                 urdf_path=(path.parent / raw["urdf"]).resolve(),
                 tip_frame=str(raw["tip_frame"]),
                 shaft_base_frame=str(raw["shaft_base_frame"]),
                 capsules=capsules,
-                home_q=None if home is None else np.asarray(home, dtype=float),
-                trocar_in_base=None if trocar is None else np.asarray(trocar, dtype=float),
+                home_q=home,
+                trocar_in_base=trocar,
             )
         except KeyError as e:
             raise RobotModelError(f"{path}: missing key {e.args[0]!r}") from e
+        except RobotModelError as e:
+            raise RobotModelError(f"{path}: {e}") from e
         except (TypeError, ValueError) as e:
-            if isinstance(e, RobotModelError):
-                raise
             raise RobotModelError(f"{path}: bad value: {e}") from e
+
+
+def joint_positions(value: object, what: str) -> np.ndarray:
+    """``value`` as a new float array of finite joint positions, or RobotModelError naming
+    ``what`` and the value. Its length is the URDF's business (:class:`RobotModel`).
+    """
+    try:
+        q = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        q = np.empty(0)
+    if q.ndim != 1 or q.size == 0 or not np.all(np.isfinite(q)):
+        raise RobotModelError(
+            f"{what} must be a list of finite joint positions, one per joint [rad] "
+            f"([m] for a prismatic joint), got {value!r}"
+        )
+    return q
 
 
 def panda_lap_description() -> RobotDescription:

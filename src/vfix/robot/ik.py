@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfix._numbers import finite_vector, is_real
 from vfix.errors import InvalidInputError
 from vfix.robot.model import RobotModel
 
@@ -52,11 +53,29 @@ def solve_tip_ik(
     max_iterations: int = 200,
     damping: float = 1e-8,
 ) -> IKResult:
-    """Move the tip to ``p_tip_goal_in_base`` [m] with the shaft through the trocar."""
-    goal = np.asarray(p_tip_goal_in_base, dtype=float)
-    trocar = np.asarray(trocar_in_base, dtype=float)
-    if goal.shape != (3,) or trocar.shape != (3,) or not np.all(np.isfinite(goal + trocar)):
-        raise InvalidInputError("goal and trocar must be finite 3-vectors [m]")
+    """Move the tip to ``p_tip_goal_in_base`` [m] with the shaft through the trocar.
+
+    Raises:
+        InvalidInputError: ``robot`` is not a RobotModel, a point is not 3 finite numbers,
+            ``q_start`` not nq finite joint angles, ``tolerance_m`` or ``damping`` not a
+            finite number > 0, or ``max_iterations`` not an integer >= 0.
+    """
+    if not isinstance(robot, RobotModel):
+        raise InvalidInputError(f"solve_tip_ik: robot must be a RobotModel, got {robot!r}")
+    goal = finite_vector(p_tip_goal_in_base, "solve_tip_ik: p_tip_goal_in_base")
+    trocar = finite_vector(trocar_in_base, "solve_tip_ik: trocar_in_base")
+    for name, value in (("tolerance_m", tolerance_m), ("damping", damping)):
+        # Undamped (0), J J^T is singular at a singular configuration: solve would fail.
+        if not (is_real(value) and math.isfinite(value) and value > 0):
+            raise InvalidInputError(
+                f"solve_tip_ik: {name} must be a finite number > 0, got {value!r}"
+            )
+    if isinstance(max_iterations, bool) or not (
+        isinstance(max_iterations, int | np.integer) and max_iterations >= 0
+    ):
+        raise InvalidInputError(
+            f"solve_tip_ik: max_iterations must be an integer >= 0, got {max_iterations!r}"
+        )
     q = robot.check_q(q_start).copy()
     tip_err = rcm_err = np.inf
     damped = damping * np.eye(5)

@@ -24,6 +24,7 @@ from vfix.robot.chain_kinematics import ChainKinematics, chain_update
 from vfix.robot.description import RobotDescription
 from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, tip_rows, warm_up
 from vfix.robot.rcm import rcm_kernel, shaft_inside_into
+from vfix.robot.urdf_checks import check_home, check_joints
 
 _IDENTITY = np.eye(3)
 _F64 = np.dtype(np.float64)
@@ -47,6 +48,11 @@ class RobotModel(BoundKernels):
     """
 
     def __init__(self, description: RobotDescription) -> None:
+        if not isinstance(description, RobotDescription):
+            raise RobotModelError(
+                f"RobotModel takes a RobotDescription, got {description!r}; for a robot.toml "
+                "file use RobotModel.from_toml(path), for a URDF RobotModel.from_urdf(...)"
+            )
         self.description = description
         try:
             self.model = pin.buildModelFromUrdf(str(description.urdf_path))
@@ -63,14 +69,15 @@ class RobotModel(BoundKernels):
                 "than velocities; only revolute and prismatic joints with limits are supported "
                 "(a continuous joint: make it revolute with a lower and upper limit)"
             )
+        check_joints(self.model, description.urdf_path)
+        if description.home_q is not None:
+            check_home(description.home_q, self.model, description)
         self.data = self.model.createData()
         self.nq = int(self.model.nq)
         self._q_shape = (self.nq,)
         self.q_lower = np.array(self.model.lowerPositionLimit, dtype=float)
         self.q_upper = np.array(self.model.upperPositionLimit, dtype=float)
         self.v_max = np.array(self.model.velocityLimit, dtype=float)
-        if not np.all(self.v_max > 0):
-            raise RobotModelError("every joint needs a positive velocity limit in the URDF")
         self.tip_frame_id = self._frame_id(description.tip_frame)
         self.shaft_frame_id = self._frame_id(description.shaft_base_frame)
         caps = description.capsules
@@ -107,7 +114,11 @@ class RobotModel(BoundKernels):
         self._bind()  # compiles (or loads) the chain kernel now
         self.update(np.zeros(self.nq))
         home = description.home_q
-        self.home_q = None if home is None else self.check_q(home)
+        # A copy no one can write: `q = robot.home_q; q += dq` would move the home of the
+        # description, and of every controller's posture term, with it.
+        self.home_q = None if home is None else self.check_q(home).copy()
+        if self.home_q is not None:
+            self.home_q.setflags(write=False)
 
     _bound_names = ("_update",)
 
@@ -116,8 +127,16 @@ class RobotModel(BoundKernels):
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RobotModel:
-        """Build from a robot description TOML file."""
-        return cls(RobotDescription.from_toml(path))
+        """Build from a robot description TOML file.
+
+        Raises:
+            RobotModelError: The file or its URDF is bad (named with the file).
+        """
+        description = RobotDescription.from_toml(path)
+        try:
+            return cls(description)
+        except RobotModelError as e:
+            raise RobotModelError(f"{path}: {e}") from e
 
     @classmethod
     def from_urdf(
@@ -130,13 +149,22 @@ class RobotModel(BoundKernels):
         home_q: np.ndarray | None = None,
     ) -> RobotModel:
         """Build from any URDF with named tip and shaft frames and your own capsules."""
+        try:
+            urdf = Path(urdf_path)
+            capsules = tuple(capsules)
+        except TypeError as e:
+            raise RobotModelError(
+                f"from_urdf takes the path of a URDF file and a tuple of CapsuleSpec (one "
+                f"named {SHAFT_CAPSULE_NAME!r}; a single capsule too: (capsule,)), got "
+                f"urdf_path={urdf_path!r}, capsules={capsules!r}"
+            ) from e
         return cls(
             RobotDescription(
-                name=Path(urdf_path).stem,
-                urdf_path=Path(urdf_path),
+                name=urdf.stem,
+                urdf_path=urdf,
                 tip_frame=tip_frame,
                 shaft_base_frame=shaft_base_frame,
-                capsules=tuple(capsules),
+                capsules=capsules,
                 home_q=home_q,
             )
         )

@@ -1,7 +1,8 @@
 r"""Joint box: velocity limits, brake-aware position limits and the rate limit, as bounds.
 
-For joint :math:`j` with position gap :math:`g^+ = q_{max} - \mu - q` to the upper limit
-(less the margin :math:`\mu`), and :math:`g^-` likewise below, the nominal interval is
+For joint :math:`j` with position gap :math:`g^+ = q_{max} - \mu_j - q` to the upper
+limit (less the margin :math:`\mu_j`), and :math:`g^-` likewise below, the nominal
+interval is
 
 .. math::
 
@@ -23,6 +24,11 @@ which keeps :math:`lb \le ub` (clipping is monotone) and every command within th
 limit, by construction. Where the nominal interval lies outside the rate interval (the
 arm moves toward a limit faster than it may), the box is the one value nearest to it:
 the joint brakes at :math:`a`.
+
+The margin is :math:`\mu_j = \min(\mu, (q_{max} - q_{min}) / 4)`: a joint narrower than
+:math:`2\mu` would otherwise be beyond both margins at once and be driven toward one of
+them with the operator at rest; a locked joint (:math:`q_{min} = q_{max}`) has no margin
+and is held.
 """
 
 from __future__ import annotations
@@ -39,16 +45,17 @@ def joint_box_bounds(q, limits, qdot_prev, gains, dt, lb, ub):  # pragma: no cov
 
     Args:
         q: (nq,) joints [rad].
-        limits: (3, nq) rows q_lower, q_upper [rad], v_max [rad/s].
+        limits: (4, nq) rows q_lower, q_upper [rad], v_max [rad/s], margin [rad].
         qdot_prev: (nq,) previous command [rad/s].
-        gains: (margin [rad], position damper gain [1/s], rate limit [rad/s^2]).
+        gains: (position damper gain [1/s], rate limit [rad/s^2]).
         dt: Period [s].
         lb: (nq,) lower bounds, written [rad/s].
         ub: (nq,) upper bounds, written [rad/s].
     """
-    margin, k, accel = gains[0], gains[1], gains[2]
+    k, accel = gains[0], gains[1]
     step = accel * dt
     for j in range(q.size):
+        margin = limits[3, j]
         gap_hi = limits[1, j] - margin - q[j]
         gap_lo = q[j] - limits[0, j] - margin
         v = limits[2, j]
@@ -67,14 +74,17 @@ class JointBox:
     Args:
         q_lower, q_upper: Position limits [rad], (nq,).
         v_max: Velocity limits [rad/s], (nq,).
-        margin_rad: :math:`\mu`, where the position damper stops [rad].
+        margin_rad: :math:`\mu`, where the position damper stops [rad] (at most a quarter
+            of a joint's range).
         gain_per_s: :math:`k` [1/s].
         max_accel_rad_s2: :math:`a`, the rate limit [rad/s^2].
     """
 
     def __init__(self, q_lower, q_upper, v_max, *, margin_rad, gain_per_s, max_accel_rad_s2):
-        self._limits = np.ascontiguousarray(np.vstack([q_lower, q_upper, v_max]), dtype=float)
-        self._gains = np.array([margin_rad, gain_per_s, max_accel_rad_s2], dtype=float)
+        lower, upper = np.asarray(q_lower, dtype=float), np.asarray(q_upper, dtype=float)
+        margin = np.minimum(float(margin_rad), (upper - lower) / 4.0)
+        self._limits = np.ascontiguousarray(np.vstack([lower, upper, v_max, margin]), dtype=float)
+        self._gains = np.array([gain_per_s, max_accel_rad_s2], dtype=float)
         self.max_accel_rad_s2 = float(max_accel_rad_s2)
 
     def write(self, q: np.ndarray, qdot_prev: np.ndarray, dt: float, lb, ub) -> None:
@@ -94,4 +104,4 @@ class JointBox:
 def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     e = np.zeros(2)
-    joint_box_bounds(e, np.ones((3, 2)), e, np.ones(3), 1e-3, e.copy(), e.copy())
+    joint_box_bounds(e, np.ones((4, 2)), e, np.ones(2), 1e-3, e.copy(), e.copy())

@@ -1,0 +1,114 @@
+"""Checks of a URDF and a home configuration that Pinocchio's parser lets through.
+
+Pinocchio builds a model from a URDF no controller can use: no movable joint, a joint
+whose lower limit is above its upper one, an ``<axis xyz="0 0 0"/>`` (a joint that moves
+nothing: a different arm), a ``<mimic>`` tag (dropped: the mimicking joint becomes an
+independent one). Each is refused here, once, when a :class:`~vfix.robot.RobotModel` is
+built, naming the joint and what to change.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vfix.errors import RobotModelError
+from vfix.robot.description import RobotDescription, joint_positions
+
+
+def coordinate_names(model: Any) -> list[str]:
+    """The name of the joint of each coordinate of a Pinocchio ``model`` (nq == nv)."""
+    names = [""] * model.nq
+    for name, joint in zip(model.names[1:], model.joints[1:], strict=True):
+        for k in range(joint.nq):
+            names[joint.idx_q + k] = name
+    return names
+
+
+def check_joints(model: Any, urdf_path: Path) -> None:
+    """Refuse a Pinocchio ``model`` of ``urdf_path`` with no movable joint, a ``<mimic>``
+    joint, a zero axis, a lower limit above the upper one or a velocity limit <= 0.
+
+    Raises:
+        RobotModelError: Naming the URDF, the joint and the fix.
+    """
+    if model.nq == 0:
+        raise RobotModelError(
+            f"{urdf_path}: the URDF has no movable joint (all are fixed); vfix steers the "
+            "instrument with revolute or prismatic joints: give the arm at least one, with "
+            "limits"
+        )
+    _refuse_mimic(urdf_path)
+    for name, joint in zip(model.names[1:], model.joints[1:], strict=True):
+        # Pinocchio keeps an unaligned axis as given, normalised unless its norm is 0 (or
+        # underflows): such a joint moves nothing.
+        axis = getattr(joint.extract(), "axis", None)
+        if axis is not None and not abs(float(np.linalg.norm(axis)) - 1.0) < 1e-9:
+            raise RobotModelError(
+                f"{urdf_path}: joint {name!r} has axis {np.asarray(axis).tolist()}, which "
+                'moves nothing; give its <axis xyz="..."/> a non-zero direction, e.g. '
+                '"0 0 1"'
+            )
+    names = coordinate_names(model)
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    for i, name in enumerate(names):
+        if not lower[i] <= upper[i]:
+            raise RobotModelError(
+                f"{urdf_path}: joint {name!r} has lower limit {lower[i]} above its upper "
+                f"limit {upper[i]}; swap them in its <limit lower=... upper=...>"
+            )
+        if not model.velocityLimit[i] > 0:
+            raise RobotModelError(
+                f"{urdf_path}: joint {name!r} has velocity limit {model.velocityLimit[i]}; "
+                "every joint needs a positive velocity limit in the URDF "
+                "(<limit velocity=...> in rad/s, or m/s for a prismatic joint)"
+            )
+
+
+def _refuse_mimic(urdf_path: Path) -> None:
+    """Pinocchio drops ``<mimic>`` by default: the joint would be commanded on its own."""
+    try:
+        root = ET.parse(urdf_path).getroot()
+    except (OSError, ET.ParseError) as e:
+        raise RobotModelError(f"could not read URDF {urdf_path} as XML: {e}") from e
+    for joint in root.findall("joint"):  # not <transmission>'s <joint> children
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            raise RobotModelError(
+                f"{urdf_path}: joint {joint.get('name')!r} mimics joint "
+                f"{mimic.get('joint')!r}; vfix does not support coupled joints: remove the "
+                "<mimic> tag (the joint is then commanded on its own) or make the joint "
+                "fixed"
+            )
+
+
+def check_home(home: object, model: Any, description: RobotDescription) -> None:
+    """Refuse a ``home`` configuration of ``description`` that is not one finite position
+    per coordinate of its Pinocchio ``model``, within the joint limits (a start no
+    controller accepts).
+
+    Raises:
+        RobotModelError: Naming the description, the joint, the value and its limits.
+    """
+    where, urdf = f"robot description {description.name!r}", description.urdf_path
+    q = joint_positions(home, f"{where}: home_q")
+    names = coordinate_names(model)
+    if q.shape != (model.nq,):
+        raise RobotModelError(
+            f"{where}: home_q has {q.size} values but the URDF {urdf} has {model.nq} "
+            f"joints {names}; give one position per joint (home_q_rad in robot.toml)"
+        )
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    for i, name in enumerate(names):
+        if not lower[i] <= q[i] <= upper[i]:
+            raise RobotModelError(
+                f"{where}: home_q[{i}] = {q[i]} of joint {name!r} is outside its limits "
+                f"[{lower[i]}, {upper[i]}] (URDF {urdf}); put the home configuration "
+                "(home_q_rad in robot.toml) within the joint limits"
+            )
+
+
+__all__ = ["check_home", "check_joints", "coordinate_names"]
