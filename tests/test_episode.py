@@ -92,6 +92,26 @@ def test_episode_runs_end_to_end(result, scenario):
     assert m.marking_points == 8 and m.marking_duration_s > 0
 
 
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_a_scene_without_fixtures_or_without_protected_organs_runs(tmp_path, controller):
+    # With nothing to judge the judge's kernel took the minimum of an empty array.
+    bare = SCENARIO.split("[[fixtures]]")[0] + "[operator]" + SCENARIO.split("[operator]")[1]
+    unprotected = SCENARIO.replace('shape = "box"', 'shape = "box"\nprotected = false')
+    unprotected = unprotected.replace('shape = "sphere"', 'shape = "sphere"\nprotected = false')
+    for name, text in (("bare", bare), ("unprotected", unprotected)):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text)
+        r = run_episode(load_scenario(path), controller)
+        judge, measured = (
+            (r.fixture_judge, r.log.fixture_distance)
+            if name == "bare"
+            else (r.judge, r.log.clearance)
+        )
+        assert judge.pairs == 0 and judge.min_distance_m == np.inf and judge.collisions == 0
+        assert np.all(measured == np.inf)
+        assert compute_metrics(r).goal_reached
+
+
 def test_metrics_without_protection_leave_out_only_the_protection(result):
     full = compute_metrics(result).to_dict()
     fast = compute_metrics(result, protection=False).to_dict()

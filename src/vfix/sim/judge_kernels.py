@@ -78,6 +78,8 @@ def measure_cycle(bound, t):  # pragma: no cover  (compiled)
     threshold = smallest if smallest > band_m else band_m
     n_due = due_pairs(odo_at, total, tgt_at, tgt_total, d, active, lb, pairs, full, threshold)
     counts[COUNT_CYCLE] += 1
+    if lb.size == 0:  # no target: a scene without fixtures, or without protected organs
+        return np.inf
     cycle = counts[COUNT_CYCLE]
     for i in range(n_due):
         _measure_pair(bound, pairs[i, 0], pairs[i, 1], t)
