@@ -219,6 +219,21 @@ def test_results_are_read_only_views_and_copy_is_independent() -> None:
     assert d.shape == (6,) and (idx == 0).all()
 
 
+def test_engine_options_numpy_scalars_pass_and_absurd_values_are_refused() -> None:
+    # n_segments of -1 or 1e12 reached numpy (ValueError, MemoryError); numpy scalars of
+    # valid values were refused as "no number".
+    fixtures = FixtureSet([fixture("a", random_hull(np.random.default_rng(5), "blob", 20))])
+    for good in (np.int64(3), 3.0):
+        assert DistanceEngine(fixtures, n_segments=good).query(
+            np.zeros((3, 2, 3)), np.full(3, 0.01)
+        ).distance.shape == (3, 1)
+    for good in (np.float32(0.1), np.int64(1)):
+        assert DistanceEngine(fixtures, cull_distance_m=good).cull_distance_m == float(good)
+    for bad in (-1, 0, 10**12, 2.5, np.nan, True, "3"):
+        with pytest.raises(InvalidInputError, match="n_segments"):
+            DistanceEngine(fixtures, n_segments=bad)
+
+
 def test_bad_inputs_raise_typed_errors() -> None:
     rng = np.random.default_rng(5)
     fixtures = FixtureSet([fixture("a", random_hull(rng, "blob", 20))])

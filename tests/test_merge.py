@@ -57,6 +57,15 @@ def test_output_is_sorted_and_chains_merge():
     assert merge_points(chain, R).shape == (1, 3)
 
 
+def test_a_position_sampled_many_times_costs_one_point():
+    # A stylus held still on 8 key positions, 25 000 samples each: the graph of all the
+    # points had 2.5e9 pairs (memory exhausted); the distinct points have none.
+    positions = np.random.default_rng(2).normal(size=(8, 3)) * 0.05
+    keys = merge_points(np.repeat(positions, 25_000, axis=0), 0.004)
+    # (the mean of 25 000 equal numbers rounds to within an ulp of them)
+    np.testing.assert_allclose(keys, merge_points(positions, 0.004), rtol=0, atol=1e-15)
+
+
 def test_duplicates_and_empty_input():
     assert merge_points(np.ones((5, 3)), R).tolist() == [[1.0, 1.0, 1.0]]
     assert merge_points(np.zeros((0, 3)), R).shape == (0, 3)

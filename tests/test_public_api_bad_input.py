@@ -323,6 +323,19 @@ def test_set_constructor_rejects_non_iterables(items):
     assert isinstance(_raises_vfix(FixtureSet, items), InvalidInputError)
 
 
+@pytest.mark.parametrize("groups", [None, 3, 2.5, object()])
+def test_set_constructor_rejects_non_iterable_groups(groups):
+    assert isinstance(_raises_vfix(FixtureSet, [LIVER], groups=groups), InvalidInputError)
+
+
+def test_numpy_scalar_options_pass_and_an_absurd_margin_is_refused():
+    # np.int64(2) was "no number"; a margin of 1e300 reached qhull (a raw QhullError).
+    kept = Fixture.from_points(MARKS, merge_radius=0.01, inflation=np.int64(2), name="liver")
+    assert kept.inflation == 2.0 and type(kept.inflation) is float
+    for margin in (1e300, 11.0):
+        _raises_vfix(Fixture.from_points, MARKS, merge_radius=0.01, margin=margin, name="liver")
+
+
 @SETTINGS
 @given(items=st.lists(st.one_of(st.just(LIVER), not_a_fixture), min_size=1, max_size=4))
 def test_set_constructor_rejects_bad_items_and_duplicates(items):

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vfix._log import logger
+from vfix._numbers import is_real
 from vfix.distance.brute import BruteBackend, empty_outputs
 from vfix.distance.closest_pairs import ClosestPairs
 from vfix.distance.coal_backend import CoalBackend
@@ -27,6 +28,9 @@ from vfix.fixtures.fixture_motion import AT_REST
 #: Valid backend names.
 BACKENDS: tuple[str, ...] = ("brute", "coal", "tracker")
 _CLASSES = {"brute": BruteBackend, "coal": CoalBackend, "tracker": TrackerBackend}
+#: Most capsules an engine allocates for (an arm has ~10; more is a mistake, and 1e12
+#: would try to allocate terabytes).
+MAX_SEGMENTS = 1024
 _F64 = np.dtype(np.float64)
 
 
@@ -73,12 +77,20 @@ class DistanceEngine:
                 f"unknown distance backend {backend!r}; valid names: {list(BACKENDS)}."
             )
         if cull_distance_m is not None:
-            ok = isinstance(cull_distance_m, int | float) and not isinstance(cull_distance_m, bool)
-            if backend != "tracker" or not (ok and 0.0 < cull_distance_m < np.inf):
+            positive = is_real(cull_distance_m) and 0 < cull_distance_m < np.inf
+            if backend != "tracker" or not positive:
                 raise InvalidInputError(
                     "cull_distance_m must be a finite number > 0 [m], with the tracker "
                     f"backend only; got {cull_distance_m!r} with {backend!r}."
                 )
+            cull_distance_m = float(cull_distance_m)
+        if n_segments is not None and not (
+            is_real(n_segments) and 1 <= n_segments <= MAX_SEGMENTS and n_segments % 1 == 0
+        ):
+            raise InvalidInputError(
+                f"n_segments must be a whole number of capsules in [1, {MAX_SEGMENTS}], got "
+                f"{n_segments!r}."
+            )
         self.cull_distance_m = cull_distance_m
         if not hasattr(fixtures, "version"):
             raise InvalidInputError(

@@ -279,9 +279,10 @@ class ConvexHull:
                 a real number.
         """
         s, m = real_number(factor, "inflation factor"), real_number(margin, "margin")
-        if not (np.isfinite(s) and s >= 1.0 and np.isfinite(m) and m >= 0.0):
+        if not (np.isfinite(s) and s >= 1.0 and 0.0 <= m <= MAX_MARGIN_M):
             raise InvalidInputError(
-                f"need factor >= 1 (paper: 1.1-1.2) and margin >= 0 [m], got {s} and {m}."
+                f"need factor >= 1 (paper: 1.1-1.2) and margin in [0, {MAX_MARGIN_M}] m, got "
+                f"{s} and {m}."
             )
         if s == 1.0 and m == 0.0:
             return self
@@ -339,6 +340,10 @@ class ConvexHull:
             sd[out] = np.sqrt(min_sq_distance(outside, self.vertices, self.triangles))
         return sd.reshape(p.shape[:-1])
 
+
+#: Largest margin of an inflated hull [m]: far beyond any organ's safety margin, and
+#: well below where qhull's half-space arithmetic overflows (~1e150).
+MAX_MARGIN_M = 10.0
 
 #: Corners of an offset hull closer than this [x diagonal] are one corner, tried in turn:
 #: where more than three planes meet (a finely tessellated piece of a convex
