@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import importlib
 import os
+from pathlib import Path
 from typing import Any
 
 from vfix import errors
+from vfix._kernel_cache import refresh_kernel_cache
 from vfix.errors import *  # noqa: F403  (the error hierarchy, vfix.errors.__all__)
 
 __version__ = "0.1.0"
@@ -23,6 +25,9 @@ __version__ = "0.1.0"
 # Offscreen rendering on machines without a display: MuJoCo reads this when it is first
 # imported, which may be before vfix.sim is (a user's script, a test).
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# Before any compiled kernel loads: none may run code cached from older sources.
+refresh_kernel_cache(Path(__file__).parent)
 
 #: Public name -> the module that defines it, imported when the name is first used.
 _LAZY = {
