@@ -59,12 +59,15 @@ def paper(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def controllers(tmp_path_factory):
+    """The quick experiment on its own 2 processes, then by ``vfix compare`` in this
+    process (``--workers 1``): where the episodes run changes no result.
+    """
     module = load_comparison("controllers")
-    runs = []
-    for k in range(2):
-        out = tmp_path_factory.mktemp(f"controllers{k}")
-        runs.append((out, module.main(out, quick=True)))
-    return module, runs
+    first, second = (tmp_path_factory.mktemp(f"controllers{k}") for k in range(2))
+    runs = [(first, module.main(first, quick=True))]
+    argv = ["compare", "controllers", "--quick", "--workers", "1", "--out", str(second)]
+    assert main(argv) == 0
+    return module, [*runs, (second, None)]
 
 
 @pytest.fixture(scope="module")
@@ -203,9 +206,12 @@ def test_distance_backends_through_the_cli_is_deterministic(distances):
     assert (second / "query_time_vs_faces.png").is_file()
 
 
-def test_compare_rejects_unknown_experiments():
-    with pytest.raises(SystemExit):
-        main(["compare", "no_such_experiment"])
+@pytest.mark.parametrize("argv", [["no_such_experiment"], ["controllers", "--workers", "0"]])
+def test_compare_rejects_unknown_experiments_and_no_workers(argv):
+    # --workers was read only with --ray: 0 ran the whole experiment on 2 processes.
+    with pytest.raises(SystemExit) as info:
+        main(["compare", *argv])
+    assert info.value.code == 2
 
 
 def test_moving_organs_shows_the_static_assumption_overrun(tmp_path):

@@ -143,7 +143,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     names = COMPARISONS if args.name == "all" else (args.name,)
     total = time.perf_counter()
-    pool = None if args.ray is None else TaskPool(args.workers, ray=args.ray)
+    # Without --workers or --ray each experiment runs on its own 2 processes.
+    local = args.ray is None and args.workers is None
+    pool = None if local else TaskPool(args.workers or 2, ray=args.ray)
     for name in names:
         module = load_comparison(name)
         out = None if args.out is None else (args.out / name if args.name == "all" else args.out)
@@ -248,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     from vfix.stress.command import add_stress_parser  # the stress campaign's own module
-    from vfix.task_pool import add_ray_option
+    from vfix.task_pool import add_pool_options
 
     add_stress_parser(sub)
 
@@ -264,8 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--seeds", type=int, default=None,
         help="number of seeds for the episode experiments (default 10)",
     )  # fmt: skip
-    p.add_argument("--workers", type=int, default=2, help="CPUs of a local Ray (with --ray)")
-    add_ray_option(p)
+    add_pool_options(
+        p, workers_default=None, workers_help="processes (default 2; with --ray: its CPUs)"
+    )
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser(

@@ -31,6 +31,7 @@ again).
 
 from __future__ import annotations
 
+import argparse
 import multiprocessing
 import os
 import sys
@@ -47,8 +48,28 @@ RAY_LOCAL = "local"
 _SINGLE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def add_ray_option(parser) -> None:
-    """``--ray [ADDRESS]`` on an argparse parser: without an address Ray starts here."""
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``low``, else a usage error saying so."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def add_pool_options(parser, *, workers_default: int | None, workers_help: str) -> None:
+    """``--workers N`` and ``--ray [ADDRESS]`` on an argparse parser: without an address
+    Ray starts here.
+    """
+    parser.add_argument(
+        "--workers", type=int_at_least(1), default=workers_default, help=workers_help
+    )
     parser.add_argument(
         "--ray", nargs="?", const=RAY_LOCAL, default=None, metavar="ADDRESS",
         help="run the episodes on Ray: alone, Ray starts here with --workers CPUs; with an "

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from vfix._paths import shipped
 from vfix.control.registry import CONTROLLER_NAMES, check_overrides
@@ -19,32 +20,51 @@ from vfix.errors import InvalidInputError, RobotModelError, ScenarioError, VfixE
 from vfix.geometry import Shape, rotation_from_quaternion
 from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solve_tip_ik
+from vfix.scenarios.bounds import (
+    COACD_THRESHOLD,
+    MAX_INFLATION,
+    MAX_OFFSET_M,
+    MAX_PIECES,
+    MAX_POINTS,
+    MAX_POSITION_M,
+    MAX_SIZE_M,
+    MIN_SIZE_M,
+)
 from vfix.scenarios.operator_spec import Goal, OperatorParams
-from vfix.scenarios.organ_motion import OrganMotionDef
-from vfix.scenarios.schema import FixtureDef, OperatorDef, OrganDef, Scenario, SimDef
+from vfix.scenarios.organ_motion import MOTION_KINDS, OrganMotionDef
+from vfix.scenarios.schema import (
+    FIXTURE_SOURCE_KEYS,
+    FixtureDef,
+    OperatorDef,
+    OrganDef,
+    Scenario,
+    SimDef,
+)
 from vfix.scenarios.shape_keys import SHAPE_CLASSES, SHAPE_KEYS
 from vfix.scenarios.toml_table import NUMBER, TomlTable
 
 #: The folder of the shipped scenario files (the checkout's, or the installed wheel's).
 SCENARIO_DIR = shipped("scenarios")
 
+#: Fixture keys: type, default and range (sizes and offsets [m], counts).
 _FIXTURE_KEYS = {
-    "name": (str, None),
-    "source": (str, "marking"),
-    "organ": (str, None),
-    "merge_radius_m": (NUMBER, 0.008),
-    "inflation": (NUMBER, 1.15),
-    "margin_m": (NUMBER, 0.0),
-    "n_points": (int, 60),
-    "n_key_positions": (int, 8),
-    "key_positions_m": (list, None),
-    "cluster_radius_m": (NUMBER, 0.002),
-    "noise_m": (NUMBER, 0.0005),
-    "min_coverage": (NUMBER, 0.9),
-    "points_m": (list, None),
-    "threshold": (NUMBER, 0.05),
-    "max_pieces": (int, 32),
-    "decomposition_seed": (int, 0),
+    "name": (str, None, None),
+    "source": (str, "marking", None),
+    "organ": (str, None, None),
+    "merge_radius_m": (NUMBER, 0.008, (0.0, MAX_SIZE_M)),
+    "inflation": (NUMBER, 1.15, (1.0, MAX_INFLATION)),
+    "margin_m": (NUMBER, 0.0, (0.0, MAX_OFFSET_M)),
+    "n_points": (int, 60, (1, MAX_POINTS)),
+    "n_key_positions": (int, 8, (4, MAX_POINTS)),  # marking needs 4 for a hull
+    "key_positions_m": (list, None, (-MAX_POSITION_M, MAX_POSITION_M)),
+    "cluster_radius_m": (NUMBER, 0.002, (0.0, MAX_OFFSET_M)),
+    "noise_m": (NUMBER, 0.0005, (0.0, MAX_OFFSET_M)),
+    "min_coverage": (NUMBER, 0.9, (0.0, 1.0)),
+    "points_m": (list, None, (-MAX_POSITION_M, MAX_POSITION_M)),
+    "threshold": (NUMBER, 0.05, COACD_THRESHOLD),
+    "max_pieces": (int, 32, (1, MAX_PIECES)),
+    "decomposition_seed": (int, 0, (0, 2**63 - 1)),
+    "split_radius_m": (NUMBER, None, (0.0, MAX_SIZE_M)),
 }
 
 
@@ -53,16 +73,34 @@ def _mesh_shape(t: TomlTable, folder: Path, kwargs: dict[str, Any]) -> TriangleM
     path = folder / t.get("mesh_file", str, required=True)
     scale = t.positive("scale", 1.0)
     try:
-        return TriangleMesh.from_file(path, scale=scale, **kwargs)
+        mesh = TriangleMesh.from_file(path, scale=scale, **kwargs)
     except VfixError as e:
         raise ScenarioError(f"{t.file}: {t.key_path('mesh_file')}: {e}") from e
+    _check_extent(t, "scale", mesh.vertices, "the scaled mesh (a file in mm: scale = 0.001)")
+    return mesh
+
+
+def _check_extent(t: TomlTable, key: str, vertices: np.ndarray, what: str) -> None:
+    """Refuse vertices (shape frame) farther than :data:`MAX_SIZE_M` from the shape's
+    origin or spanning less than :data:`MIN_SIZE_M` (half their bounding box), as the
+    analytic shapes' sizes are bounded.
+    """
+    reach = float(np.linalg.norm(vertices, axis=1).max())
+    half = float(np.ptp(vertices, axis=0).max()) / 2
+    if not (reach <= MAX_SIZE_M and half >= MIN_SIZE_M):
+        raise t.error(
+            key,
+            f"{what} within {MAX_SIZE_M:g} m of the shape's origin and at least "
+            f"{MIN_SIZE_M:g} m across (half size); it reaches {reach:g} m, half size {half:g} m",
+        )
 
 
 def _shape(t: TomlTable, folder: Path = Path()) -> Shape:
     kind = t.get("shape", str, required=True)
     if kind not in SHAPE_KEYS:
         raise t.error("shape", f"one of {sorted(SHAPE_KEYS)}", kind)
-    kwargs: dict[str, Any] = {"center_in_base": t.array("center_m", (3,))}
+    center = t.array("center_m", (3,), lo=-MAX_POSITION_M, hi=MAX_POSITION_M)
+    kwargs: dict[str, Any] = {"center_in_base": center}
     quat = t.array("quat_wxyz", (4,), default=np.array([1.0, 0, 0, 0]))
     if kind == "mesh":
         try:
@@ -72,9 +110,13 @@ def _shape(t: TomlTable, folder: Path = Path()) -> Shape:
         return _mesh_shape(t, folder, kwargs)
     for key, arg in SHAPE_KEYS[kind].items():
         if key in ("radius_m", "half_length_m"):  # scalars; a capsule may be a sphere
-            kwargs[arg] = t.positive(key, zero_ok=key == "half_length_m")
+            size = t.positive(key, zero_ok=key == "half_length_m")
+            kwargs[arg] = t.bounded(key, size, 0.0 if size == 0 else MIN_SIZE_M, MAX_SIZE_M, "m")
+        elif kind == "convex_mesh":
+            kwargs[arg] = t.array(key, (None, 3), lo=-MAX_SIZE_M, hi=MAX_SIZE_M)
+            _check_extent(t, key, kwargs[arg], "vertices")
         else:
-            kwargs[arg] = t.array(key, (None, 3) if kind == "convex_mesh" else (3,))
+            kwargs[arg] = t.array(key, (3,), lo=MIN_SIZE_M, hi=MAX_SIZE_M)
     try:
         kwargs["R_base_shape"] = rotation_from_quaternion(quat)
         return SHAPE_CLASSES[kind](**kwargs)
@@ -84,14 +126,20 @@ def _shape(t: TomlTable, folder: Path = Path()) -> Shape:
 
 def _organ(t: TomlTable, folder: Path) -> OrganDef:
     rgba = t.array("rgba", (4,), default=False)
+    shape = _shape(t, folder)
     judge = {}
-    if "judge_threshold" in t.data:
-        judge["judge_threshold"] = t.positive("judge_threshold")
-    if "judge_max_pieces" in t.data:
-        judge["judge_max_pieces"] = t.get("judge_max_pieces", int)
+    for key, read in (
+        ("judge_threshold", lambda k: t.number(k, *COACD_THRESHOLD)),
+        ("judge_max_pieces", lambda k: t.integer(k, 1, MAX_PIECES)),
+    ):
+        if key not in t.data:
+            continue
+        if not isinstance(shape, TriangleMesh):  # the judge sees other shapes exactly
+            raise t.not_applicable(key, 'the judge decomposes shape = "mesh" organs only')
+        judge[key] = read(key)
     organ = OrganDef(
         name=t.get("name", str, required=True),
-        shape=_shape(t, folder),
+        shape=shape,
         protected=t.get("protected", bool, True),
         rgba=None if rgba is False else tuple(float(x) for x in rgba),
         motion=_motion(t.table("motion"), folder) if "motion" in t.data else None,
@@ -101,11 +149,25 @@ def _organ(t: TomlTable, folder: Path) -> OrganDef:
     return organ
 
 
+#: The keys of a breathing or pulse motion; a trajectory has ``samples`` or
+#: ``samples_file`` instead.
+_PROFILE_KEYS = ("direction", "amplitude_m", "frequency_hz", "phase_rad", "profile_power",
+                 "axis", "angle_rad", "pivot_m")  # fmt: skip
+
+
 def _motion(t: TomlTable, folder: Path) -> OrganMotionDef:
     """``[organs.motion]``: the keys of :class:`OrganMotionDef`; a trajectory's samples
     inline (``samples``) or in a CSV file (``samples_file``, relative to the scenario).
+    A key of the other kinds is refused (it would be ignored).
     """
-    kwargs: dict[str, Any] = {"kind": t.get("kind", str, required=True)}
+    kind = t.get("kind", str, required=True)
+    kwargs: dict[str, Any] = {"kind": kind}
+    trajectory = kind == "trajectory"
+    for key in (*_PROFILE_KEYS, "samples", "samples_file"):
+        if key in t.data and trajectory != key.startswith("samples") and kind in MOTION_KINDS:
+            raise t.not_applicable(key, f"kind = {kind!r} does not use it")
+    if "samples" in t.data and "samples_file" in t.data:
+        raise t.not_applicable("samples", "give the samples inline or in samples_file, not both")
     for key in ("amplitude_m", "frequency_hz", "phase_rad", "angle_rad", "latency_s", "noise_m"):
         if key in t.data:
             kwargs[key] = t.get(key, NUMBER)
@@ -114,6 +176,8 @@ def _motion(t: TomlTable, folder: Path) -> OrganMotionDef:
             kwargs[key] = t.array(key, (3,))
     if "profile_power" in t.data:
         kwargs["profile_power"] = t.get("profile_power", int)
+        if kind == "pulse" and kwargs["profile_power"] != 1:
+            raise t.not_applicable("profile_power", "a pulse's profile power is always 1")
     if "samples" in t.data:
         kwargs["samples"] = t.array("samples", (None, 8))
     if "samples_file" in t.data:
@@ -133,25 +197,28 @@ def _motion(t: TomlTable, folder: Path) -> OrganMotionDef:
 
 def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
     kwargs: dict[str, Any] = {}
-    for key, (kind, default) in _FIXTURE_KEYS.items():
-        if kind is list:
-            kwargs[key] = t.array(key, (None, 3), default=False)
-            kwargs[key] = None if kwargs[key] is False else kwargs[key]
+    for key, (kind, default, bounds) in _FIXTURE_KEYS.items():
+        if key not in t.data and default is None:
+            kwargs[key] = t.get(key, kind, required=key == "name")
+        elif kind is list:
+            kwargs[key] = t.array(key, (None, 3), lo=bounds[0], hi=bounds[1])
         elif kind is NUMBER:
-            kwargs[key] = t.positive(key, default, zero_ok=key != "merge_radius_m")
+            zero_ok = key not in ("merge_radius_m", "split_radius_m")
+            value = t.positive(key, default, zero_ok=zero_ok)
+            kwargs[key] = t.bounded(key, value, *bounds, "m" if key.endswith("_m") else "")
+        elif kind is int:
+            kwargs[key] = t.integer(key, *bounds, default=default)
         else:
-            kwargs[key] = t.get(key, kind, default, required=key == "name")
-    if kwargs["inflation"] < 1.0:
-        raise t.error("inflation", "a factor >= 1 (paper: 1.1-1.2)", kwargs["inflation"])
-    if kwargs["min_coverage"] > 1.0:
-        raise t.error("min_coverage", "a fraction in [0, 1]", kwargs["min_coverage"])
+            kwargs[key] = t.get(key, kind, default)
     kwargs["t_s"] = t.positive("t_s", zero_ok=True) if scheduled else None
-    if "split_radius_m" in t.data:
-        kwargs["split_radius_m"] = t.positive("split_radius_m")
-    if not 0.01 <= kwargs["threshold"] <= 1.0:
-        raise t.error("threshold", "CoACD's concavity threshold in [0.01, 1]", kwargs["threshold"])
-    if kwargs["max_pieces"] < 1 or kwargs["decomposition_seed"] < 0:
-        raise t.error("max_pieces", "max_pieces >= 1 and decomposition_seed >= 0")
+    uses = FIXTURE_SOURCE_KEYS.get(kwargs["source"], tuple(_FIXTURE_KEYS))
+    for key, (_, default, bounds) in _FIXTURE_KEYS.items():
+        # Files written by older versions list every key: one at its default is harmless.
+        if bounds and key not in uses and key in t.data and not _same(kwargs[key], default):
+            users = [s for s, keys in FIXTURE_SOURCE_KEYS.items() if key in keys]
+            raise t.not_applicable(
+                key, f"source = {kwargs['source']!r} does not use it (only source {users})"
+            )
     t.finish()
     try:
         return FixtureDef(**kwargs)
@@ -159,12 +226,18 @@ def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
         raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
 
 
+def _same(value: Any, default: Any) -> bool:
+    """``value`` equals the key's ``default`` (None: the key has no default)."""
+    return default is not None and value is not None and bool(np.all(value == default))
+
+
 def _operator(t: TomlTable) -> OperatorDef:
     fields = OperatorParams.__dataclass_fields__
     kwargs = {k: t.get(k, str if k == "mode" else NUMBER) for k in fields if k in t.data}
     goals = []
     for g in t.tables("goals"):
-        goals.append(Goal(g.array("position_m", (3,)), g.positive("t_s", zero_ok=True)))
+        position = g.array("position_m", (3,), lo=-MAX_POSITION_M, hi=MAX_POSITION_M)
+        goals.append(Goal(position, g.positive("t_s", zero_ok=True)))
         g.finish()
     if not goals:
         raise t.error("goals", "at least one [[operator.goals]] table")
@@ -199,23 +272,41 @@ def _robot(t: TomlTable, base: Path) -> tuple[RobotDescription, np.ndarray, np.n
     except RobotModelError as e:
         raise ScenarioError(f"{t.file}: robot.description: {e}") from e
     default_trocar = desc.trocar_in_base if desc.trocar_in_base is not None else None
-    trocar = t.array("trocar_in_base_m", (3,), default=default_trocar)
+    bound = {"lo": -MAX_POSITION_M, "hi": MAX_POSITION_M}
+    trocar = t.array("trocar_in_base_m", (3,), default=default_trocar, **bound)
     if trocar is None:
         raise t.error("trocar_in_base_m", "the trocar point (the robot file has none)")
     home = t.array("home_q_rad", (None,), default=False)
     t.finish()
+    if home is not False and home.size != (nq := _joint_count(t, desc)):
+        expected = f"{nq} joint angles [rad], one per joint of the robot"
+        raise t.error("home_q_rad", expected, home.tolist())
     if home is False:
         if desc.home_q is None:
             raise t.error("home_q_rad", "a start configuration (the robot file has none)")
         home = desc.home_q
-        if not np.allclose(trocar, desc.trocar_in_base):
-            # A moved trocar: put the tip 0.18 m straight below it, shaft through it.
-            robot = RobotModel(desc)
+        if desc.trocar_in_base is None or not np.allclose(trocar, desc.trocar_in_base):
+            # A moved trocar (or one the robot file's home_q is not for): put the tip
+            # 0.18 m straight below it, shaft through it.
+            try:
+                robot = RobotModel(desc)  # the URDF's joints are checked here
+            except RobotModelError as e:
+                raise ScenarioError(f"{t.file}: robot.description: {e}") from e
             ik = solve_tip_ik(robot, trocar - [0, 0, 0.18], trocar, home, tolerance_m=1e-8)
             if not ik.converged:
                 raise t.error("trocar_in_base_m", "a trocar the arm can reach", trocar.tolist())
             home = ik.q
     return desc, np.asarray(home, dtype=float), np.asarray(trocar, dtype=float)
+
+
+def _joint_count(t: TomlTable, desc: RobotDescription) -> int:
+    """The joints of ``desc``'s URDF, as :class:`RobotModel` counts them, without building
+    one (that costs ~1 s the first time in a process; Pinocchio's parse alone ~1 ms).
+    """
+    try:
+        return int(pin.buildModelFromUrdf(str(desc.urdf_path)).nq)
+    except Exception as e:  # pinocchio raises plain RuntimeError / ValueError
+        raise ScenarioError(f"{t.file}: robot.description: cannot load its URDF: {e}") from e
 
 
 def _controller(t: TomlTable) -> tuple[float, dict[str, dict[str, Any]]]:

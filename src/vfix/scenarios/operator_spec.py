@@ -75,3 +75,26 @@ class OperatorParams:
         )
         if self.mode not in MODES:
             raise InvalidInputError(f"operator mode must be one of {MODES}, got {self.mode!r}")
+
+
+def hand_step_margin(params: OperatorParams, dt_s: float) -> float:
+    r"""How far inside its stability region the hand's integration is at period ``dt_s``
+    [s]: :math:`4m - (k\,dt^2 + 2b\,dt)` [kg], > 0 when stable.
+
+    The hand (:func:`vfix.sim.operator._hand_step`) takes semi-implicit Euler steps,
+    :math:`v' = v + dt\,(k(s - x) - b v)/m`, :math:`x' = x + dt\,v'`. With
+    :math:`a = k\,dt^2/m` and :math:`c = b\,dt/m` the free response of
+    :math:`(x, dt\,v)` is the matrix :math:`[[1 - a, 1 - c], [-a, 1 - c]]`, trace
+    :math:`2 - a - c`, determinant :math:`1 - c`. By Jury's test no eigenvalue is
+    outside the unit circle iff :math:`|1 - c| \le 1` and :math:`|2 - a - c| < 2 - c`,
+    that is (for :math:`a > 0`, :math:`c \ge 0`) the one condition
+
+    .. math::
+
+        k\,dt^2 + 2\,b\,dt < 4\,m
+
+    (undamped, :math:`b = 0`: :math:`dt < 2/\omega`, a bounded oscillation). Outside it
+    the hand's state grows geometrically and the tip reference is inf/NaN within the run.
+    """
+    p = params
+    return 4.0 * p.mass_kg - (p.stiffness_n_per_m * dt_s**2 + 2.0 * p.damping_ns_per_m * dt_s)

@@ -39,6 +39,7 @@ from numba import njit
 from vfix._numbers import check_numbers
 from vfix.errors import ScenarioError
 from vfix.fixtures import AT_REST, FixtureMotion
+from vfix.scenarios.bounds import MAX_OFFSET_M, MAX_PHASE_RAD, MAX_POSITION_M, check_range
 
 MOTION_KINDS = ("breathing", "pulse", "trajectory")
 
@@ -89,16 +90,16 @@ class OrganMotionDef:
     Attributes:
         kind: One of :data:`MOTION_KINDS`.
         direction: Unit direction of the displacement (breathing, pulse), base frame.
-        amplitude_m: Peak displacement :math:`A` [m].
+        amplitude_m: Peak displacement :math:`A` [m], in [0, 1] (``bounds.MAX_OFFSET_M``).
         frequency_hz: :math:`f` [Hz] (breathing 0.2-0.3, a pulse ~1.2).
-        phase_rad: :math:`\varphi` [rad] (0: at rest at t = 0).
+        phase_rad: :math:`\varphi` [rad] (0: at rest at t = 0), within :math:`\pm 2\pi`.
         profile_power: :math:`n` of the profile (breathing 2-3; a pulse is 1).
         axis: Unit rotation axis; ``angle_rad`` :math:`\theta_{max}` [rad] (0: none).
-        pivot_m: The rotation's pivot [m], base frame.
+        pivot_m: The rotation's pivot [m], base frame, coordinates within +-100 m.
         samples: (N, 8) rows (t, x, y, z, qw, qx, qy, qz) of a trajectory, times
-            increasing.
+            increasing, positions (displacements) within +-1 m.
         latency_s: Delay of the pose the controller receives (a tracking system's) [s].
-        noise_m: Standard deviation of the position noise on that pose [m].
+        noise_m: Standard deviation of the position noise on that pose [m], <= 1.
 
     Raises:
         ScenarioError: A value out of range (named).
@@ -125,11 +126,18 @@ class OrganMotionDef:
         object.__setattr__(self, "direction", _unit(self.direction, "direction"))
         object.__setattr__(self, "axis", _unit(self.axis, "axis"))
         pivot = np.asarray(self.pivot_m, dtype=float)
-        if pivot.shape != (3,) or not np.all(np.isfinite(pivot)):
-            raise ScenarioError("organ motion: pivot_m must be 3 finite numbers [m]")
+        if pivot.shape != (3,) or not np.all(np.abs(pivot) <= MAX_POSITION_M):  # NaN too
+            raise ScenarioError(
+                f"organ motion: pivot_m must be 3 numbers in [-{MAX_POSITION_M:g}, "
+                f"{MAX_POSITION_M:g}] [m], got {self.pivot_m!r}"
+            )
         object.__setattr__(self, "pivot_m", pivot)
         non_negative = ("amplitude_m", "latency_s", "noise_m")
         check_numbers(self, "organ motion", non_negative=non_negative, error=ScenarioError)
+        # Bounded displacements: 1e300 m runs, with NaN distances (2 * 1e300 overflows).
+        for name in ("amplitude_m", "noise_m"):
+            check_range(getattr(self, name), f"organ motion: {name}", 0.0, MAX_OFFSET_M, unit="m")
+        check_range(self.phase_rad, "organ motion: phase_rad", -MAX_PHASE_RAD, MAX_PHASE_RAD)
         if not (isinstance(self.frequency_hz, int | float) and 0 < self.frequency_hz <= 50):
             raise ScenarioError(
                 f"organ motion: frequency_hz must be in (0, 50], got {self.frequency_hz!r}"
@@ -158,6 +166,12 @@ class OrganMotionDef:
             )
         if np.any(np.diff(s[:, 0]) <= 0):
             raise ScenarioError("organ motion: trajectory times must increase")
+        if not np.all(np.abs(s[:, 1:4]) <= MAX_OFFSET_M):
+            raise ScenarioError(
+                f"organ motion: samples: the positions (x, y, z) must be in [-{MAX_OFFSET_M:g}, "
+                f"{MAX_OFFSET_M:g}] [m] (a displacement from rest), got up to "
+                f"{np.abs(s[:, 1:4]).max():g}"
+            )
         norms = np.linalg.norm(s[:, 4:], axis=1)
         if np.any(np.abs(norms - 1.0) > 1e-6):
             raise ScenarioError("organ motion: trajectory quaternions must be unit (w, x, y, z)")

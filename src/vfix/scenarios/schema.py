@@ -8,6 +8,7 @@ times in seconds, all positions in the robot base frame.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,12 +17,33 @@ import numpy as np
 
 from vfix._numbers import check_numbers
 from vfix.errors import ScenarioError
-from vfix.geometry.shapes import Shape
+from vfix.geometry.shapes import Box, Shape
 from vfix.robot import RobotDescription
-from vfix.scenarios.operator_spec import Goal, OperatorParams
+from vfix.scenarios.bounds import (
+    MAX_CYCLES,
+    MAX_DT_S,
+    MAX_MARKING_TRANSIT_S,
+    MIN_DT_S,
+    MIN_MARKING_SPEED_M_S,
+    check_range,
+    range_text,
+    within,
+)
+from vfix.scenarios.operator_spec import Goal, OperatorParams, hand_step_margin
 from vfix.scenarios.organ_motion import OrganMotionDef
 
 FIXTURE_SOURCES = ("marking", "surface", "points", "mesh")
+#: The :class:`FixtureDef` fields each source uses (besides name, source, organ and t_s);
+#: the loader refuses another one set to other than its default (it would be ignored),
+#: the writer writes these only.
+FIXTURE_SOURCE_KEYS: dict[str, tuple[str, ...]] = {
+    "marking": ("merge_radius_m", "inflation", "margin_m", "split_radius_m", "n_points",
+                "n_key_positions", "key_positions_m", "cluster_radius_m", "noise_m",
+                "min_coverage"),
+    "surface": ("merge_radius_m", "inflation", "margin_m", "split_radius_m", "n_points"),
+    "points": ("merge_radius_m", "inflation", "margin_m", "split_radius_m", "points_m"),
+    "mesh": ("inflation", "margin_m", "threshold", "max_pieces", "decomposition_seed"),
+}  # fmt: skip
 ACTUATIONS = ("servo", "kinematic")
 
 
@@ -127,9 +149,9 @@ class SimDef:
         body_wall: Draw the abdominal wall.
         marking_phase: Drive the arm through the marked configurations in the loop before
             the task (otherwise marked fixtures exist from the start).
-        marking_transit_s: Time between two marks of one key position [s];
+        marking_transit_s: Time between two marks of one key position [s], in (0, 60];
             ``marking_speed_m_s`` mean tip speed between key positions (lift-off, transit,
-            descent) [m/s].
+            descent) [m/s], >= 0.001 (the marking phase's length grows with both).
         marking_lift_m: Retraction toward the trocar between key positions [m].
         judge_band_m: Distance below which the judge measures a pair every cycle [m].
         judge_full_every: The judge measures every pair at least this often [cycles].
@@ -155,6 +177,11 @@ class SimDef:
             non_negative=("kv_nms_per_rad", "armature_kgm2", "marking_lift_m"),
             error=ScenarioError,
         )
+        # The marking phase's length grows with these without bound (1e300: a hang).
+        check_range(self.marking_transit_s, "sim.marking_transit_s", 0.0,
+                    MAX_MARKING_TRANSIT_S, lo_open=True, unit="s")  # fmt: skip
+        check_range(self.marking_speed_m_s, "sim.marking_speed_m_s", MIN_MARKING_SPEED_M_S,
+                    math.inf, unit="m/s")  # fmt: skip
         every = self.judge_full_every
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ScenarioError(f"sim.judge_full_every must be an int >= 1, got {every!r}")
@@ -162,7 +189,7 @@ class SimDef:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One experiment.
+    r"""One experiment.
 
     Attributes:
         name: Scenario name; ``description`` free text.
@@ -177,6 +204,14 @@ class Scenario:
         sim: Simulation settings.
         oscillation_hysteresis_m: Distance reversal counted as an oscillation [m].
         source_path: The file it was loaded from, or None.
+
+    Raises:
+        ScenarioError: Names or organ references that do not match, ``dt_s`` outside
+            [1e-5, 0.01] s, ``duration_s`` outside [``dt_s``, 1e7 ``dt_s``] (no task cycle,
+            or more than :data:`~vfix.scenarios.bounds.MAX_CYCLES`), a marked fixture with
+            fewer marks than key positions, or a hand its integrator cannot step stably
+            at ``dt_s``: :math:`k\,dt^2 + 2b\,dt \ge 4m`
+            (:func:`~vfix.scenarios.operator_spec.hand_step_margin`).
     """
 
     name: str
@@ -220,13 +255,57 @@ class Scenario:
                 )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ScenarioError(f"{self._where}: seed must be an int >= 0, got {self.seed!r}")
-        if not (self.duration_s > 0 and 0 < self.dt_s <= 0.01 and self.threshold_m > 0):
+        self._check_timing()
+        if not self.threshold_m > 0:
+            raise ScenarioError(f"{self._where}: need threshold_m > 0, got {self.threshold_m}")
+        margin = hand_step_margin(self.operator.params, self.dt_s)
+        if not margin > 0:
+            p = self.operator.params
             raise ScenarioError(
-                f"{self._where}: need duration_s > 0, 0 < dt_s <= 0.01 and threshold_m > 0 "
-                f"(got {self.duration_s}, {self.dt_s}, {self.threshold_m})"
+                f"{self._where}: operator: the hand's semi-implicit Euler step is unstable at "
+                f"dt_s = {self.dt_s}: need operator.stiffness_n_per_m * dt_s^2 + 2 * "
+                f"operator.damping_ns_per_m * dt_s < 4 * operator.mass_kg, got "
+                f"{p.stiffness_n_per_m} * {self.dt_s}^2 + 2 * {p.damping_ns_per_m} * "
+                f"{self.dt_s} = {4 * p.mass_kg - margin:g} >= 4 * {p.mass_kg} (stiffer, lighter "
+                "or more damped hands need a smaller dt_s)"
             )
+        self._check_marks()
         if self.sim.actuation not in ACTUATIONS:
             raise ScenarioError(f"{self._where}: sim.actuation must be one of {ACTUATIONS}")
+
+    def _check_timing(self) -> None:
+        """``dt_s`` in [MIN_DT_S, MAX_DT_S], at least one task cycle and at most
+        :data:`~vfix.scenarios.bounds.MAX_CYCLES` (the log is allocated up front).
+        """
+        d, dt = self.duration_s, self.dt_s
+        if not within(dt, MIN_DT_S, MAX_DT_S):
+            expected = range_text(MIN_DT_S, MAX_DT_S, unit="s")
+            raise ScenarioError(f"{self._where}: dt_s must be {expected}, got {dt!r}")
+        if not within(d, dt, MAX_CYCLES * dt):
+            raise ScenarioError(
+                f"{self._where}: duration_s must be in [dt_s, {MAX_CYCLES:.0e} * dt_s] = "
+                f"[{dt:g}, {MAX_CYCLES * dt:g}] [s] (at least one and at most {MAX_CYCLES:.0e} "
+                f"task cycles of dt_s = {dt:g} s), got {d!r}"
+            )
+
+    def _check_marks(self) -> None:
+        """A marked fixture needs a mark per key position (``simulate_marking`` refuses
+        fewer): its ``key_positions_m``, a box's 8 corners, or ``n_key_positions``.
+        """
+        for f in self.fixtures:
+            if f.source != "marking":
+                continue
+            if f.key_positions_m is not None:
+                keys, what = len(f.key_positions_m), "key_positions_m"
+            elif isinstance(self.organ(f.organ).shape, Box):
+                keys, what = 8, "the box's corners"
+            else:
+                keys, what = f.n_key_positions, "n_key_positions"
+            if not (isinstance(f.n_points, int) and f.n_points >= keys):
+                raise ScenarioError(
+                    f"{self._where}: fixture {f.name!r}: n_points = {f.n_points!r} must be >= "
+                    f"its {keys} key positions ({what}): one mark at least on each"
+                )
 
     @property
     def _where(self) -> str:

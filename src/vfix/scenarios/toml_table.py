@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from vfix.errors import ScenarioError
+from vfix.scenarios.bounds import range_text, within
 
 NUMBER = (int, float)
 _TYPE_NAMES = {str: "a string", int: "an integer", bool: "true/false", list: "an array"}
@@ -30,6 +32,12 @@ class TomlTable:
         """
         got = "" if value is None else f", got {value!r}"
         return ScenarioError(f"{self.file}: {self.key_path(key)}: expected {expected}{got}")
+
+    def not_applicable(self, key: str, why: str) -> ScenarioError:
+        """A ScenarioError (returned, not raised) saying ``key`` is present but does not
+        apply here (it would be silently ignored) and ``why``.
+        """
+        return ScenarioError(f"{self.file}: {self.key_path(key)}: does not apply here: {why}")
 
     def get(self, key: str, kind: Any, default: Any = None, *, required: bool = False) -> Any:
         """The value of ``key``, of type ``kind`` (a type or a tuple of types; booleans only
@@ -64,26 +72,70 @@ class TomlTable:
             raise self.error(key, "a number >= 0" if zero_ok else "a number > 0", value)
         return value
 
-    def array(self, key: str, shape: tuple[int | None, ...], default: Any = None) -> Any:
-        """A non-empty float array of finite numbers with ``shape`` (None: any length along
-        that axis), or ``default`` if absent; required if ``default`` is None.
+    def bounded(self, key: str, value: float, lo: float, hi: float, unit: str = "") -> float:
+        """``value``, already read from ``key``, if it is in ``[lo, hi]``
+        (:mod:`vfix.scenarios.bounds`).
 
         Raises:
-            ScenarioError: Missing, not an array, or of another shape, or not finite.
+            ScenarioError: Out of range, naming the key and the range.
+        """
+        if not within(value, lo, hi):
+            raise self.error(key, range_text(lo, hi, unit=unit), value)
+        return value
+
+    def number(self, key: str, lo: float, hi: float, default: float | None = None) -> float:
+        """A number in ``[lo, hi]`` as a float; required if ``default`` is None.
+
+        Raises:
+            ScenarioError: Missing, not a number or out of range (NaN is).
+        """
+        return self.bounded(key, self.get(key, NUMBER, default, required=default is None), lo, hi)
+
+    def integer(self, key: str, lo: int, hi: int, default: int | None = None) -> int:
+        """An integer in ``[lo, hi]``; required if ``default`` is None.
+
+        Raises:
+            ScenarioError: Missing, not an integer or out of range.
+        """
+        value = self.get(key, int, default, required=default is None)
+        if not lo <= value <= hi:
+            raise self.error(key, f"an integer in [{lo}, {hi}]", value)
+        return value
+
+    def array(
+        self,
+        key: str,
+        shape: tuple[int | None, ...],
+        default: Any = None,
+        *,
+        lo: float = -math.inf,
+        hi: float = math.inf,
+    ) -> Any:
+        """A non-empty float array of finite numbers with ``shape`` (None: any length along
+        that axis), each in ``[lo, hi]``, or ``default`` if absent; required if ``default``
+        is None.
+
+        Raises:
+            ScenarioError: Missing, not an array, or of another shape, or not finite, or an
+                entry out of range.
         """
         value = self.get(key, list, default, required=default is None)
         if value is default:
             return default
         try:
             a = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond 1e308
             a = np.empty(0)
         ok = a.ndim == len(shape) and all(
             n is None or n == m for n, m in zip(shape, a.shape, strict=False)
         )
+        dims = "x".join("N" if n is None else str(n) for n in shape)
         if not (ok and a.size and np.all(np.isfinite(a))):
-            dims = "x".join("N" if n is None else str(n) for n in shape)
             raise self.error(key, f"a {dims} array of finite numbers", value)
+        if not (np.all(a >= lo) and np.all(a <= hi)):
+            bad = a[(a < lo) | (a > hi)][0]
+            expected = f"a {dims} array of entries in [{lo:g}, {hi:g}]"
+            raise self.error(key, f"{expected}, got an entry {bad:g} in {value!r}")
         return a
 
     def table(self, key: str) -> TomlTable:

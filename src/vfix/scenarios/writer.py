@@ -22,7 +22,7 @@ from vfix.geometry import Shape, quaternion_from_rotation
 from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.scenarios.operator_spec import OperatorParams
 from vfix.scenarios.organ_motion import OrganMotionDef
-from vfix.scenarios.schema import FixtureDef, Scenario, SimDef
+from vfix.scenarios.schema import FIXTURE_SOURCE_KEYS, FixtureDef, Scenario, SimDef
 from vfix.scenarios.shape_keys import SHAPE_CLASSES, SHAPE_KEYS
 
 
@@ -75,25 +75,11 @@ def _motion_keys(m: OrganMotionDef) -> dict[str, Any]:
 
 
 def _fixture_keys(f: FixtureDef) -> dict[str, Any]:
-    keys = {
-        "name": f.name,
-        "source": f.source,
-        "organ": f.organ,
-        "merge_radius_m": f.merge_radius_m,
-        "inflation": f.inflation,
-        "margin_m": f.margin_m,
-        "n_points": f.n_points,
-        "n_key_positions": f.n_key_positions,
-        "key_positions_m": f.key_positions_m,
-        "cluster_radius_m": f.cluster_radius_m,
-        "noise_m": f.noise_m,
-        "min_coverage": f.min_coverage,
-        "points_m": f.points_m,
-        "threshold": f.threshold,
-        "max_pieces": f.max_pieces,
-        "decomposition_seed": f.decomposition_seed,
-        "split_radius_m": f.split_radius_m,
-    }
+    """The fixture's keys: the common ones and those its source uses (the loader refuses
+    another one that is not at its default).
+    """
+    keys = {"name": f.name, "source": f.source, "organ": f.organ}
+    keys |= {k: getattr(f, k) for k in FIXTURE_SOURCE_KEYS[f.source]}
     return keys if f.t_s is None else {**keys, "t_s": f.t_s}
 
 

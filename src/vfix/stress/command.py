@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from vfix.stress.campaign import DEFAULT_CONTROLLERS, DEFAULT_DURATION_S
-from vfix.task_pool import add_ray_option
+from vfix.task_pool import add_pool_options, int_at_least
 
 _COLUMNS = (
     ("episodes", "episodes"),
@@ -35,19 +35,6 @@ _COLUMNS = (
     ("infeasible_cycles", "infeasible cycles"),
     ("overruns", "overruns>1ms"),
 )
-
-
-def _int_at_least(low: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
-        return value
-
-    return parse
 
 
 def _duration(text: str) -> float:
@@ -105,8 +92,8 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
             "FILE.jsonl. --replay SEED writes one episode's scenario.toml and runs it."
         ),
     )
-    p.add_argument("--episodes", type=_int_at_least(1), default=1000)
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="campaign seed")
+    p.add_argument("--episodes", type=int_at_least(1), default=1000)
+    p.add_argument("--seed", type=int_at_least(0), default=0, help="campaign seed")
     p.add_argument("--json", type=Path, help="summary file (episodes go to FILE.jsonl)")
     p.add_argument(
         "--controllers",
@@ -114,8 +101,7 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
         default=DEFAULT_CONTROLLERS,
         help=f"comma-separated names (default {','.join(DEFAULT_CONTROLLERS)})",
     )
-    p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes")
-    add_ray_option(p)
+    add_pool_options(p, workers_default=2, workers_help="processes (with --ray: its CPUs)")
     p.add_argument(
         "--moving-fraction", type=float, default=0.0, metavar="F",
         help="share of the scenes in which one marked organ breathes or pulses (default 0)",
@@ -129,7 +115,7 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
         metavar="NAME.FIELD=VALUE",
         help="controller override for every episode, e.g. qp.max_joint_accel_rad_s2=20",
     )
-    p.add_argument("--replay", type=_int_at_least(0), metavar="SEED", help="an episode seed")
+    p.add_argument("--replay", type=int_at_least(0), metavar="SEED", help="an episode seed")
     p.add_argument("--controller", help="controller of --replay (default qp)")
     p.add_argument("--out", type=Path, default=None, help="output folder of --replay")
     p.set_defaults(func=run_stress_command)
