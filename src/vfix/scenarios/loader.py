@@ -188,11 +188,7 @@ def _motion(t: TomlTable, folder: Path) -> OrganMotionDef:
             raise t.error(
                 "samples_file", "a readable CSV of t,x,y,z,qw,qx,qy,qz rows", str(path)
             ) from e
-    t.finish()
-    try:
-        return OrganMotionDef(**kwargs)
-    except ScenarioError as e:
-        raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
+    return t.build(OrganMotionDef, **kwargs)
 
 
 def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
@@ -219,11 +215,7 @@ def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
             raise t.not_applicable(
                 key, f"source = {kwargs['source']!r} does not use it (only source {users})"
             )
-    t.finish()
-    try:
-        return FixtureDef(**kwargs)
-    except ScenarioError as e:
-        raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
+    return t.build(FixtureDef, **kwargs)
 
 
 def _same(value: Any, default: Any) -> bool:
@@ -242,11 +234,8 @@ def _operator(t: TomlTable) -> OperatorDef:
     if not goals:
         raise t.error("goals", "at least one [[operator.goals]] table")
     tolerance = t.positive("goal_tolerance_m", 0.005)
-    t.finish()
-    try:
-        return OperatorDef(OperatorParams(**kwargs), tuple(goals), tolerance)
-    except (InvalidInputError, ScenarioError) as e:
-        raise ScenarioError(f"{t.file}: {t.where}: {e}") from e
+    params = t.build(OperatorParams, **kwargs)
+    return t.build(OperatorDef, params=params, goals=tuple(goals), goal_tolerance_m=tolerance)
 
 
 def _sim(t: TomlTable) -> SimDef:

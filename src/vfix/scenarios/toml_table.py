@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
-from vfix.errors import ScenarioError
+from vfix.errors import InvalidInputError, ScenarioError
 from vfix.scenarios.bounds import range_text, within
+
+T = TypeVar("T")
 
 NUMBER = (int, float)
 _TYPE_NAMES = {str: "a string", int: "an integer", bool: "true/false", list: "an array"}
@@ -154,6 +157,16 @@ class TomlTable:
         if not isinstance(items, list):
             raise self.error(key, "an array of tables ([[...]])", items)
         return [TomlTable(t, f"{self.key_path(key)}[{i}]", self.file) for i, t in enumerate(items)]
+
+    def build(self, make: Callable[..., T], **kwargs: Any) -> T:
+        """:meth:`finish`, then ``make(**kwargs)``, its validation errors as a
+        ScenarioError naming the file and this table.
+        """
+        self.finish()
+        try:
+            return make(**kwargs)
+        except (InvalidInputError, ScenarioError) as e:
+            raise ScenarioError(f"{self.file}: {self.where}: {e}") from e
 
     def finish(self, allowed_extra: tuple[str, ...] = ()) -> None:
         """Raise on keys nobody read (a typo would otherwise be silently ignored)."""
