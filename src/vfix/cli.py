@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from vfix.errors import VfixError
+from vfix.task_pool import int_at_least
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_OUT = Path("out")
@@ -132,6 +133,16 @@ def load_comparison(name: str):
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def _port(text: str) -> int:
+    """An argparse ``type``: a TCP port in [0, 65535] (out of range, the server thread
+    died and the command waited for it forever).
+    """
+    port = int_at_least(0)(text)
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"a TCP port is at most 65535, got {port}")
+    return port
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -278,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="qp", help="live: the first controller")
     p.add_argument("--seed", type=int, default=None, help="live: override the scenario's seed")
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on")
-    p.add_argument("--port", type=int, default=8080, help="taken: the next free one; 0: any")
+    p.add_argument("--port", type=_port, default=8080, help="taken: the next free one; 0: any")
     p.set_defaults(func=_cmd_view)
     return parser
 

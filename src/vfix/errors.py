@@ -39,6 +39,10 @@ class UnknownFixtureError(FixtureError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
+class FixtureOnArmError(FixtureError, ValueError):
+    """A fixture built while the arm is there would contain part of it."""
+
+
 class FixtureFileError(FixtureError, ValueError):
     """A fixture file is missing, corrupt, truncated, or of an unknown version."""
 
@@ -113,6 +117,7 @@ __all__ = [
     "DuplicateFixtureError",
     "FixtureError",
     "FixtureFileError",
+    "FixtureOnArmError",
     "InvalidInputError",
     "InvalidStartError",
     "MarkingError",

@@ -299,6 +299,19 @@ class EpisodeRunner:
         log["cycle_time_us"][k] = (clock() - t0) / 1e3
 
 
+def episode_seed_of(scenario: Scenario, seed: int | None) -> int:
+    """``seed``, or the scenario's for None.
+
+    Raises:
+        InvalidInputError: ``seed`` is not None or an int >= 0.
+    """
+    if seed is None:
+        return scenario.seed
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise InvalidInputError(f"seed must be None or an int >= 0, got {seed!r}")
+    return int(seed)
+
+
 def run_episode(
     scenario: Scenario | str | Path,
     controller_name: str,
@@ -332,12 +345,8 @@ def run_episode(
         from vfix.scenarios import load_scenario
 
         scenario = load_scenario(scenario)  # a ScenarioError for anything but a path
-    if seed is not None and (
-        isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
-    ):
-        raise InvalidInputError(f"seed must be None or an int >= 0, got {seed!r}")
-    seed = scenario.seed if seed is None else int(seed)
-    runner = EpisodeRunner(scenario, controller_name, seed)
+    runner = EpisodeRunner(scenario, controller_name, episode_seed_of(scenario, seed))
+    seed = runner.seed
     marking, marking_wall = runner.prepare()
     log, events, wall = runner.run_task(progress)
     result = EpisodeResult(

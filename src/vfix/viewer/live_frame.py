@@ -20,7 +20,9 @@ class LiveFrame:
         fixture_distance_m: The MuJoCo judge's arm-to-fixture distance [m] (fixtures of
             the scene file only); ``clearance_m`` arm-to-protected-organ [m].
         rcm_error_m: MuJoCo's lateral shaft-trocar distance [m].
-        status: The controller's status; ``message`` its last fallback message.
+        status: The controller's status; ``message`` the fallback message most cycles
+            carried since the previous frame ("" if none); ``fallback_cycles`` the cycles
+            with a fallback message since the reset.
         controller: The controller's name; ``paused`` whether the simulation waits.
         realtime_factor: Simulated seconds per wall second over the last second.
         fixture_collisions: Judge collisions with fixtures since the reset;
@@ -46,6 +48,7 @@ class LiveFrame:
     rcm_error_m: float
     status: str
     message: str
+    fallback_cycles: int
     controller: str
     paused: bool
     realtime_factor: float

@@ -52,7 +52,9 @@ def status_markdown(f: LiveFrame) -> str:
     )
     lines = [
         f"**t** {f.t_s:.2f} s{' (paused)' if f.paused else ''} · real time {keep_up}",
-        f"**controller** {f.controller}: {f.status}" + (f" ({f.message})" if f.message else ""),
+        f"**controller** {f.controller}: {f.status}"
+        + (f" ({f.message})" if f.message else "")
+        + f" · {f.fallback_cycles} fallback cycles since the reset",
         f"**min distance** {_fmt_mm(f.min_distance_m)} · "
         f"**RCM error** {f.rcm_error_m * 1e3:.3f} mm",
         f"**judge (MuJoCo)** fixture {_fmt_mm(f.fixture_distance_m)}, {f.fixture_collisions} "

@@ -34,13 +34,15 @@ from vfix._log import logger
 from vfix._numbers import finite_vector
 from vfix.control.registry import CONTROLLER_NAMES
 from vfix.distance import DistanceEngine
-from vfix.errors import UnknownBackendError, UnknownFixtureError
+from vfix.errors import InvalidInputError, UnknownBackendError, UnknownFixtureError
 from vfix.fixtures import Fixture
 from vfix.robot import RobotModel
-from vfix.sim.episode import EpisodeRunner
+from vfix.scenarios.bounds import MAX_POSITION_M
+from vfix.sim.episode import EpisodeRunner, episode_seed_of
 from vfix.sim.results import STATUS_NAMES
 from vfix.viewer.handle_hand import HandleHand
 from vfix.viewer.live_frame import LiveFrame
+from vfix.viewer.live_marks import fixture_from_marks
 
 #: Behind the wall clock by more than this [s], the pacing clock restarts from now.
 MAX_LAG_S = 0.05
@@ -81,9 +83,7 @@ class LiveSession:
 
             scenario = load_scenario(scenario)
         self.scenario = scenario
-        self.runner = EpisodeRunner(
-            scenario, controller_name, scenario.seed if seed is None else seed
-        )
+        self.runner = EpisodeRunner(scenario, controller_name, episode_seed_of(scenario, seed))
         self.runner.prepare()
         self.merge_radius_m, self.inflation = float(merge_radius_m), float(inflation)
         self._fk = RobotModel(scenario.robot)  # marking's forward kinematics (its own data)
@@ -109,6 +109,8 @@ class LiveSession:
         self.hand = HandleHand(r.scene.tip_position(), p.tracking_gain_per_s, p.max_speed_m_s)
         self._log = r.new_log(1)
         self._t, self._cycles = 0.0, getattr(self, "_cycles", 0)
+        r.messages.clear()  # the page counts fallbacks since the reset
+        self._seen_messages: dict[str, int] = {}
 
     def _run(self) -> None:
         dt = self.scenario.dt_s
@@ -177,6 +179,11 @@ class LiveSession:
             near = pairs.distance.min(axis=0) < self.scenario.threshold_m
             active = tuple(n for n, a in zip(pairs.fixture_names, near, strict=True) if a)
         judged = tuple(n for n in names if n in r.scene.fixture_geom_ids and n not in self._changed)
+        # The message most cycles carried since the last frame: the most frequent one since
+        # the reset stayed on the page long after its fallback had ended.
+        seen, counts = self._seen_messages, r.messages
+        recent = {m: n - seen.get(m, 0) for m, n in counts.items() if n > seen.get(m, 0)}
+        self._seen_messages = dict(counts)
         return LiveFrame(
             t_s=self._t, cycles=self._cycles,
             geom_xpos=d.geom_xpos.copy(), geom_xmat=d.geom_xmat.copy(),
@@ -185,7 +192,8 @@ class LiveSession:
             fixture_distance_m=float(log["fixture_distance"][0]),
             clearance_m=float(log["clearance"][0]), rcm_error_m=float(log["rcm_error"][0]),
             status=STATUS_NAMES[log["status"][0]],
-            message=max(r.messages, key=r.messages.get, default=""),
+            message=max(recent, key=recent.get, default=""),
+            fallback_cycles=sum(counts.values()),
             controller=r.controller_name, paused=self.paused, realtime_factor=rate,
             fixture_collisions=r.fixture_judge.collisions,
             organ_collisions=r.organ_judge.collisions,
@@ -231,7 +239,13 @@ class LiveSession:
             InvalidInputError: Not 3 finite numbers.
         """
         # One assignment: the cycle reads either the old goal or the new one.
-        self.hand.goal_m = finite_vector(goal_m, "the handle position")
+        goal = finite_vector(goal_m, "the handle position")
+        if np.abs(goal).max() > MAX_POSITION_M:  # 1e155 m overflowed the hand's speed
+            raise InvalidInputError(
+                f"the handle position must lie within {MAX_POSITION_M:g} m of the base "
+                f"frame's origin, got {goal.tolist()} m"
+            )
+        self.hand.goal_m = goal
 
     def set_paused(self, paused: bool) -> None:
         """Pause or resume the simulation."""
@@ -294,9 +308,9 @@ class LiveSession:
         self.call(self._marks.clear)
 
     def _fixture_from_marks(self, name: str) -> Fixture:
-        return Fixture.from_points(
-            np.array(self._marks).reshape(-1, 3), merge_radius=self.merge_radius_m,
-            inflation=self.inflation, name=name,
+        return fixture_from_marks(
+            self._marks, name, merge_radius_m=self.merge_radius_m, inflation=self.inflation,
+            fk=self._fk, q=self.runner.scene.data.qpos,
         )  # fmt: skip
 
     def close_fixture(self, name: str | None = None) -> Fixture:
@@ -309,6 +323,7 @@ class LiveSession:
         Raises:
             DegenerateHullError: Fewer than 4 key points, or coplanar ones (the marks are
                 kept: mark more and close again).
+            FixtureOnArmError: The arm is inside it (the marks are kept).
             DuplicateFixtureError: ``name`` is taken.
         """
 
@@ -327,7 +342,8 @@ class LiveSession:
 
         Raises:
             UnknownFixtureError: No such fixture.
-            DegenerateHullError: The marks do not span a hull (nothing changes).
+            DegenerateHullError, FixtureOnArmError: The marks do not span a hull, or the
+                arm is inside it (nothing changes).
         """
 
         def act() -> Fixture:
