@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from vfix.control.registry import CONTROLLER_NAMES
-from vfix.errors import UnknownBackendError
+from vfix.errors import ScenarioError, UnknownBackendError
 from vfix.scenarios import load_scenario
 from vfix.sim import (
     compute_metrics,
@@ -110,6 +110,24 @@ def test_a_scene_without_fixtures_or_without_protected_organs_runs(tmp_path, con
         assert judge.pairs == 0 and judge.min_distance_m == np.inf and judge.collisions == 0
         assert np.all(measured == np.inf)
         assert compute_metrics(r).goal_reached
+
+
+def test_a_fixture_added_around_the_trocar_stops_the_run_before_it_starts(tmp_path):
+    # It ran on in RECOVERING for every cycle after it was added: no way out of it.
+    corners = [[0.45 + x, y, 0.30 + z] for x in (-0.01, 0.01) for y in (-0.01, 0.01)
+               for z in (-0.01, 0.01)]  # fmt: skip
+    path = tmp_path / "trocar.toml"
+    path.write_text(SCENARIO.replace("[operator]", f"""[[fixtures_added]]
+name = "vf_wall"
+organ = "ball"
+source = "points"
+points_m = {corners}
+merge_radius_m = 0.001
+t_s = 0.5
+
+[operator]"""))  # fmt: skip
+    with pytest.raises(ScenarioError, match="'vf_wall' contains the trocar"):
+        run_episode(load_scenario(path), "qp")
 
 
 def test_metrics_without_protection_leave_out_only_the_protection(result):

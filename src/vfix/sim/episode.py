@@ -21,7 +21,12 @@ import numpy as np
 from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
 from vfix.control.registry import CONTROLLER_NAMES, make_controller
-from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
+from vfix.errors import (
+    InvalidInputError,
+    InvalidStartError,
+    ScenarioError,
+    UnknownBackendError,
+)
 from vfix.fixtures import FixtureSet
 from vfix.fixtures.fixture_group import FixtureGroup
 from vfix.robot import RobotModel
@@ -60,6 +65,7 @@ class EpisodeRunner:
         self.robot = RobotModel(scenario.robot)
         self.scene, built = build_scene(scenario, self.robot, seed)
         self.fixtures = {name: b.fixture for name, b in built.items()}
+        self._refuse_fixtures_around_the_trocar()
         self.marks = {name: b.mark_qs for name, b in built.items()}
         self.skipped = {name: b.skipped for name, b in built.items() if b.skipped}
         sim = scenario.sim
@@ -91,6 +97,23 @@ class EpisodeRunner:
         self.controller_name = controller_name
         self.controller: Controller | None = None
         self.messages: dict[str, int] = {}
+
+    def _refuse_fixtures_around_the_trocar(self) -> None:
+        """A fixture holding the trocar, present from the start or added later, leaves
+        the instrument no way out: the run could only report it inside, cycle after cycle.
+
+        Raises:
+            ScenarioError: Naming the fixture.
+        """
+        trocar = self.scenario.trocar_in_base[None]
+        for name, fixture in self.fixtures.items():
+            if any(piece.contains(trocar)[0] for piece in fixture_pieces(fixture)):
+                raise ScenarioError(
+                    f"scenario {self.scenario.name!r}: fixture {name!r} contains the trocar "
+                    f"{self.scenario.trocar_in_base.tolist()} m: the instrument could never "
+                    "leave it; move its organ or points away from the trocar, or lower its "
+                    "inflation or margin"
+                )
 
     def prepare(self) -> tuple[MarkingSummary, float]:
         """The marking phase in the loop, the fixtures present from the start, and the
