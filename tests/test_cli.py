@@ -68,6 +68,32 @@ def test_run_and_check_a_hand_written_scenario(tmp_path, capsys) -> None:
     assert "1 passed, 0 failed" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (b"[1, 2]", "no golden values"),
+        (b"\xff\xfe", "not valid JSON"),
+        (b'{"controller": "qp", "scenarios": {"paper_box": null}}', "must map metric names"),
+        (b'{"controller": "qp", "scenarios": {"paper_box": {"min_clearance_m": "x"}}}',
+         "scenarios.paper_box.min_clearance_m must be a number"),
+        (b'{"controller": "qp", "scenarios": {"paper_box": {"goal_reached": [true]}}}',
+         "scenarios.paper_box.goal_reached must be a number"),
+    ],
+)  # fmt: skip
+def test_a_damaged_golden_file_is_refused_before_any_episode_runs(
+    tmp_path, capsys, monkeypatch, text, expected
+) -> None:
+    # A hand-edited file gave a traceback, after the first episode had run.
+    def run_episode(*args, **kwargs):
+        raise AssertionError("an episode ran before the golden file was checked")
+
+    monkeypatch.setattr("vfix.sim.regression.run_episode", run_episode)
+    golden = tmp_path / "golden.json"
+    golden.write_bytes(text)
+    assert main(["check", "paper_box", "--golden", str(golden)]) == 2
+    assert expected in capsys.readouterr().err
+
+
 def test_bad_scenario_file_is_a_clear_cli_error(tmp_path, capsys) -> None:
     scenario = tmp_path / "bad.toml"
     scenario.write_text(HAND_WRITTEN.replace("radii_m", "radius_typo_m"))

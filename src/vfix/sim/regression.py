@@ -112,6 +112,39 @@ def regression_failures(metrics: dict, golden: dict) -> list[str]:
     return rows
 
 
+def read_golden(path: Path, controller: str) -> dict[str, dict]:
+    """The golden metrics of ``controller`` in the file ``path``: scenario -> metric ->
+    value, each value a number, true/false or null.
+
+    Raises:
+        ScenarioError: The file is missing, unreadable, not JSON, for another controller,
+            or not shaped as ``vfix check --update`` writes it (checked before any episode
+            runs: a hand-edited file used to fail with a traceback after the first one).
+    """
+    if not path.is_file():
+        raise ScenarioError(f"golden file {path} not found; create it with --update")
+    try:
+        golden = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ScenarioError(f"{path}: not valid JSON: {e}") from e
+    recorded = golden.get("scenarios") if isinstance(golden, dict) else None
+    if not isinstance(golden, dict) or golden.get("controller") != controller or not recorded:
+        raise ScenarioError(f"{path} has no golden values for controller {controller!r}")
+    if not isinstance(recorded, dict):
+        raise ScenarioError(f"{path}: 'scenarios' must map scenario names to metrics")
+    for name, values in recorded.items():
+        if not isinstance(values, dict):
+            raise ScenarioError(f"{path}: scenarios.{name} must map metric names to values")
+        for key in TOLERANCES:
+            value = values.get(key)
+            if not (value is None or isinstance(value, bool | int | float)):
+                raise ScenarioError(
+                    f"{path}: scenarios.{name}.{key} must be a number, true/false or null, "
+                    f"got {value!r}; rewrite the file with --update"
+                )
+    return recorded
+
+
 def check_scenarios(
     scenarios: list[Path],
     golden_path: Path,
@@ -126,17 +159,7 @@ def check_scenarios(
     the controller's parameters, e.g. to show that a broken constraint is caught.
     """
     golden_path = Path(golden_path)
-    golden = {}
-    if golden_path.is_file():
-        try:
-            golden = json.loads(golden_path.read_text())
-        except json.JSONDecodeError as e:
-            raise ScenarioError(f"{golden_path}: not valid JSON: {e}") from e
-    elif not update:
-        raise ScenarioError(f"golden file {golden_path} not found; create it with --update")
-    recorded = golden.get("scenarios", {}) if golden.get("controller") == controller else {}
-    if not update and not recorded:
-        raise ScenarioError(f"{golden_path} has no golden values for controller {controller!r}")
+    recorded = {} if update else read_golden(golden_path, controller)
     new, failed = {}, []
     for path in tqdm(scenarios, desc=f"check {controller}", unit="scenario"):
         scenario = load_scenario(path)
