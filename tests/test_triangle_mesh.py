@@ -64,6 +64,8 @@ def test_concave_mesh_sign_and_capsule_distance():
 def test_mesh_errors_say_how_to_fix(tmp_path):
     with pytest.raises(MeshFileError, match="does not exist"):
         TriangleMesh.from_file(tmp_path / "missing.stl")
+    with pytest.raises(MeshFileError, match="is a directory"):
+        TriangleMesh.from_file(tmp_path)
     (tmp_path / "organ.xyz").write_text("0 0 0\n")
     with pytest.raises(MeshFileError, match="convert it to one of"):
         TriangleMesh.from_file(tmp_path / "organ.xyz")

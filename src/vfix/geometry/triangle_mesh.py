@@ -144,7 +144,8 @@ class TriangleMesh(Shape):
         """
         p = Path(path)
         if not p.is_file():
-            raise MeshFileError(f"mesh file {str(p)!r} does not exist; check the path.")
+            what = "is a directory, not a file" if p.is_dir() else "does not exist"
+            raise MeshFileError(f"mesh file {str(p)!r} {what}; check the path.")
         suffix = p.suffix.lower().lstrip(".")
         if suffix not in MESH_FORMATS:
             raise MeshFileError(
