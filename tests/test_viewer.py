@@ -179,6 +179,9 @@ def test_remove_and_replace_from_the_page(viewer) -> None:
 def test_a_failing_page_action_shows_a_typed_error_and_the_sim_runs_on(viewer) -> None:
     s = viewer.session
     assert viewer.set_handle([np.nan, 0, 0]).startswith("InvalidInputError")
+    viewer._controller.value = "nope"  # a forged or stale option: refused, and not shown
+    assert viewer.last_error.startswith("UnknownBackendError")
+    assert viewer._controller.value == s.runner.controller_name == "qp"
     with pytest.raises(InvalidInputError):
         s.set_goal("not a point")
     with pytest.raises(DegenerateHullError):

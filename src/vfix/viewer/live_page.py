@@ -178,7 +178,14 @@ class LiveViewer:
         return name
 
     def _switch(self) -> str:
-        self.session.set_controller(self._controller.value)
+        current = self.session.runner.controller_name
+        if self._controller.value == current:  # the page showing the session's own again
+            return ""
+        try:
+            self.session.set_controller(self._controller.value)
+        except Exception:
+            self._controller.value = current  # the page shows what runs, not what failed
+            raise
         return f"controller {self._controller.value}"
 
     def _reset(self) -> str:
@@ -187,7 +194,11 @@ class LiveViewer:
         return "reset"
 
     def _goal(self, position) -> str:
-        self.session.set_goal(position)
+        try:
+            self.session.set_goal(position)
+        except Exception:
+            self._handle.position = tuple(self.session.hand.goal_m)  # back where the goal is
+            raise
         return ""
 
     def _guarded(self, what: str, fn: Callable[[], str]) -> str:
