@@ -62,9 +62,7 @@ class RunRecording:
 
     def scene(self) -> Scene:
         """The run's MuJoCo scene with every fixture shown, arm at the first sample."""
-        scene = Scene(self.scenario.robot, scene_config(self.scenario, self.fixtures))
-        for f in self.fixtures:
-            scene.show_fixture(f.name)
+        scene = _fixture_scene(self.scenario, self.fixtures)
         scene.set_q(self.q[0])
         return scene
 
@@ -200,14 +198,15 @@ def _scenario(run_dir: Path) -> tuple[Any, Path]:
     )
 
 
-def _scene_joints(scenario: Any, fixtures: tuple[Fixture, ...]) -> int:
-    """The joint count of the scene :meth:`RunRecording.scene` builds (built once here so
-    that a scenario and fixtures that do not make a scene fail in :func:`load_run`).
+def _fixture_scene(scenario: Any, fixtures: tuple[Fixture, ...]) -> Scene:
+    """The scenario's MuJoCo scene with every fixture shown (:meth:`RunRecording.scene`;
+    :func:`load_run` builds one too, so that a scenario and fixtures that make no scene,
+    or a robot of another joint count, fail there).
     """
     scene = Scene(scenario.robot, scene_config(scenario, fixtures))
     for f in fixtures:
         scene.show_fixture(f.name)
-    return scene.nq
+    return scene
 
 
 def _metrics(run_dir: Path, scenario: Any, scenario_file: Path) -> dict:
@@ -267,7 +266,7 @@ def load_run(run_dir: str | Path) -> RunRecording:
     try:
         scenario, scenario_file = _scenario(run_dir)
         fixtures = tuple(load_fixtures(run_dir / FIXTURES_FILE))
-        nq = _scene_joints(scenario, fixtures)
+        nq = _fixture_scene(scenario, fixtures).nq
     except VfixError as e:
         raise ViewerError(f"{run_dir}: cannot replay it: {e}") from e
     if q.shape[1] != nq:
