@@ -252,6 +252,11 @@ def test_a_copied_model_computes_on_its_own_buffers(robot: RobotModel, how) -> N
     assert np.array_equal(copied.J_world, robot.J_world)
 
 
+def test_a_complex_configuration_is_refused_not_truncated(robot: RobotModel) -> None:
+    with pytest.raises(InvalidInputError):
+        robot.check_q(robot.home_q + 0.1j)
+
+
 def test_the_home_configuration_is_a_copy_no_one_can_write(robot: RobotModel) -> None:
     # `q = robot.home_q; q += dq` moved the description's home and the QP filter's
     # posture target with it.

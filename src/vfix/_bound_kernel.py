@@ -59,13 +59,23 @@ def kernel_array(x: object) -> np.ndarray:
     unless it already is C-contiguous, aligned and writeable).
 
     Raises:
-        TypeError, ValueError: ``x`` is not real numbers (numpy's own errors, and a
-            complex array, whose imaginary part numpy would drop with a mere warning).
+        TypeError, ValueError: ``x`` is not numbers (numpy's own errors).
+    """
+    a = np.asarray(x, dtype=float)
+    return a if a.flags.carray else a.copy()
+
+
+def caller_array(x: object) -> np.ndarray:
+    """:func:`kernel_array` of an array a caller passed in: a complex array is refused,
+    where numpy would drop its imaginary part with a mere warning (the library's own
+    arrays are real: they skip this check).
+
+    Raises:
+        TypeError, ValueError: ``x`` is not real numbers.
     """
     if isinstance(x, np.ndarray) and x.dtype.kind == "c":
         raise TypeError(f"complex array {x!r}: real numbers expected")
-    a = np.asarray(x, dtype=float)
-    return a if a.flags.carray else a.copy()
+    return kernel_array(x)
 
 
 def kernel_vector(x: object, size: int, what: str) -> np.ndarray:

@@ -53,7 +53,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import bind_kernel, kernel_array
+from vfix._bound_kernel import bind_kernel, caller_array
 from vfix._log import logger
 from vfix._numbers import finite_vector
 from vfix.control.constraints.braking import stop_command
@@ -245,7 +245,7 @@ class Controller(ABC):
     def _checked_step(self, q, v_des, dt, roll_rate) -> ControlOutput:
         t0 = time.perf_counter_ns()
         try:
-            q, v_des = kernel_array(q), kernel_array(v_des)
+            q, v_des = caller_array(q), caller_array(v_des)
             shaped = (
                 q.shape == (self.robot.nq,)
                 and v_des.shape == (3,)

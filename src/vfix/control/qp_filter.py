@@ -57,7 +57,7 @@ import time
 
 import numpy as np
 
-from vfix._bound_kernel import bind_kernel, kernel_array
+from vfix._bound_kernel import bind_kernel, caller_array, kernel_array
 from vfix.control import constraints, qp_kernels
 from vfix.control._validate import capsule_indices
 from vfix.control.constraints import Cycle, FixtureDamper, JointBox, RCMBand, RCMEquality
@@ -240,7 +240,7 @@ class QPFilter(Controller):
         """
         q = kernel_array(self.robot.check_q(q))
         try:
-            v_des, dt, roll_rate = kernel_array(v_des), float(dt), float(roll_rate)
+            v_des, dt, roll_rate = caller_array(v_des), float(dt), float(roll_rate)
         except (TypeError, ValueError):
             v_des = None
         if v_des is None or v_des.shape != (3,) or not np.all(np.isfinite(v_des)) or not dt > 0:

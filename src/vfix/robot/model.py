@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from vfix._bound_kernel import BoundKernels, bind_kernel, kernel_array
+from vfix._bound_kernel import BoundKernels, bind_kernel, caller_array, kernel_array
 from vfix._numbers import finite_vector
 from vfix.errors import InvalidInputError, RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
@@ -186,7 +186,7 @@ class RobotModel(BoundKernels):
     def check_q(self, q: np.ndarray) -> np.ndarray:
         """Return ``q`` as a float array of shape (nq,), or raise InvalidInputError."""
         try:
-            q = np.asarray(q, dtype=float)
+            q = caller_array(q)
         except (TypeError, ValueError) as e:
             raise InvalidInputError(f"q must be {self.nq} joint angles [rad], got {q!r}") from e
         if q.shape != (self.nq,) or not np.all(np.isfinite(q)):
