@@ -38,6 +38,11 @@ CONTACT_D2 = CONTACT_DISTANCE * CONTACT_DISTANCE
 FACE, EDGE, VERTEX, PENETRATING = 0, 1, 2, 3
 
 
+#: How far behind a face's plane [m] both endpoints must be for the culled search to skip
+#: the face: far above the planes' rounding (1e-16 relative), far below any distance.
+BEHIND_TOLERANCE_M = 1e-9
+
+
 @njit(cache=True)
 def inputs_ok(seg, radii):
     """True if every coordinate is finite and every radius finite and >= 0."""
@@ -99,7 +104,10 @@ def full_search(a, b, m, X, G, cull, best):
         height = max(height, ha)
         if cull:
             hb = X[f, 0] * b[0] + X[f, 1] * b[1] + X[f, 2] * b[2] - X[f, 3]
-            if ha < 0.0 and hb < 0.0:  # strict: a face touched at an endpoint stays
+            # Strictly behind, beyond rounding: an endpoint on a box's side is ~1e-16 behind
+            # one of its coplanar triangles and in front of the other; skipping both
+            # lost the entry face, and a shaft 2 mm in was reported centimetres away.
+            if ha < -BEHIND_TOLERANCE_M and hb < -BEHIND_TOLERANCE_M:
                 continue
             if ha > 0.0 and hb > 0.0 and min(ha, hb) ** 2 >= best:
                 continue

@@ -64,10 +64,12 @@ def capsule_configuration(seg, radii, q, half, shape_now, changed):
         x, y, z, w = 0.0, 0.0, 0.0, 1.0
         if length > 1e-15:
             uz = d2 / length
-            if 1.0 + uz > 1e-12:
-                x, y, w = -d1 / length, d0 / length, 1.0 + uz
-            else:
-                x, w = 1.0, 0.0
+            x, y = -d1 / length, d0 / length
+            w = 1.0 + uz
+            if w <= 1e-12:  # within ~1.4e-6 rad of -z: 1 + u_z without its cancellation
+                w = (d0 * d0 + d1 * d1) / (length * (length - d2))
+                if w == 0.0:  # exactly -z: half a turn about x
+                    x, y = 1.0, 0.0
         nq = math.sqrt(x * x + y * y + z * z + w * w)
         q[7 * i + 3] = x / nq
         q[7 * i + 4] = y / nq
@@ -256,7 +258,8 @@ class CoalBackend:
                 out[7:10] = n
                 out[1:4] = cr.getNearestPoint1() - r * n
                 out[4:7] = cr.getNearestPoint2()
-                if not math.isfinite(d):
+                # coal's failure value is -DBL_MAX with NaN witnesses, not a NaN distance
+                if not (math.isfinite(d) and d > -1e300 and math.isfinite(n[0])):
                     raise DistanceError(
                         f"coal returned distance {d} for capsule {s} and fixture "
                         f"{self.packed.names[m]!r}; try the 'brute' backend."

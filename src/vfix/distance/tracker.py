@@ -59,15 +59,51 @@ _EVERY_PAIR = np.zeros((0, 0), dtype=np.bool_)  # _track_pairs' mask for every p
 
 @njit(cache=True)
 def _certified(n, x, gtype, g, X, G):
-    """True iff no neighbour of the feature's vertices is above the plane (n, x)."""
-    hx = n[0] * x[0] + n[1] * x[1] + n[2] * x[2] + CERT_EPS
+    """True iff no neighbour of the feature's vertices is above the plane (n, x).
+
+    A neighbour may rise up to ``CERT_EPS`` above it (round-off), but one that rises at
+    all is no proof of a maximum: a margin hull's near-duplicate corners (1e-11 m apart)
+    rise less than that and lead on to vertices millimetres higher, and the tracker kept a
+    vertex 19.5 mm farther than the closest one. Such a neighbour's own neighbours are
+    checked too (:func:`_plateau_below`).
+    """
+    hx = n[0] * x[0] + n[1] * x[1] + n[2] * x[2]
+    top = hx + CERT_EPS
     count = 3 if gtype == FACE else (2 if gtype == EDGE else 1)
+    tied = False
     for j in range(count):
         v = g if gtype == VERTEX else G[g, j]  # a face's / an edge's vertices: columns 0-2
         for k in range(G[v, 2], G[v, 3]):
             w = G[k, 1]
-            if n[0] * X[w, 0] + n[1] * X[w, 1] + n[2] * X[w, 2] > hx:
+            h = n[0] * X[w, 0] + n[1] * X[w, 1] + n[2] * X[w, 2]
+            if h > top:
                 return False
+            tied |= h > hx
+    if not tied:
+        return True
+    for j in range(count):
+        if not _plateau_below(n, hx, top, g if gtype == VERTEX else G[g, j], X, G):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _plateau_below(n, hx, top, v, X, G):
+    """No vertex above height ``top`` along ``n`` among ``v``'s neighbours, and, followed
+    on, among the neighbours of every vertex above ``hx`` (and below ``top``): on a convex
+    hull a plateau's top is the hull's.
+    """
+    stack, seen = [v], {v}
+    while stack:
+        u = stack.pop()
+        for k in range(G[u, 2], G[u, 3]):
+            w = G[k, 1]
+            h = n[0] * X[w, 0] + n[1] * X[w, 1] + n[2] * X[w, 2]
+            if h > top:
+                return False
+            if h > hx and w not in seen:
+                seen.add(w)
+                stack.append(w)
     return True
 
 

@@ -1,0 +1,122 @@
+"""Backends on geometry where rounding decides: a shaft starting on a box's side, a
+capsule axis a hair from an edge, a shaft a microradian from vertical. Found by a fuzzer
+against an independent reference (qhull's hull of the Minkowski difference); each test
+failed on the code before its fix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vfix.distance import DistanceEngine
+from vfix.errors import DegenerateHullError, DistanceError
+from vfix.fixtures import Fixture, FixtureSet
+from vfix.geometry.convex_hull import ConvexHull
+
+
+def _rotated_box_set(offset) -> tuple[ConvexHull, FixtureSet]:
+    cube = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float) * 0.05
+    rotation, _ = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))
+    hull = ConvexHull.from_points(cube @ rotation.T + offset)
+    return hull, FixtureSet([Fixture("box", hull, hull.vertices.copy())])
+
+
+def test_a_shaft_that_starts_on_a_face_and_goes_in_is_inside_for_the_tracker() -> None:
+    """The tracker's culled search skipped a face with both endpoints 'strictly behind' it:
+    rounding put a point on a box's side 1e-16 behind one of its two coplanar triangles
+    and in front of the other, so the entry face was skipped, and 8-12 % of these shafts,
+    2 cm deep, were reported up to 3.5 cm outside."""
+    rng = np.random.default_rng(1)
+    for offset in ([0.0, 0.0, 0.0], [10.0, -10.0, 10.0]):
+        hull, fixtures = _rotated_box_set(np.array(offset))
+        brute = DistanceEngine(fixtures, "brute")
+        for _ in range(400):
+            f = rng.integers(len(hull.triangles))
+            a = rng.dirichlet([1, 1, 1]) @ hull.vertices[hull.triangles[f]]
+            segment = np.array([[a, a - hull.normals[f] * 0.02]])
+            tracked = DistanceEngine(fixtures, "tracker").query(segment, np.zeros(1))
+            expected = brute.query(segment, np.zeros(1)).distance[0, 0]
+            assert expected < 0.0
+            assert abs(tracked.distance[0, 0] - expected) <= 1e-9
+
+
+def test_coals_failure_value_is_an_error_not_a_distance() -> None:
+    """Near an edge and parallel to it, coal returns -DBL_MAX with NaN witnesses; it was
+    passed on as a distance of -1.8e308 m."""
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(80, 3))
+    hull = ConvexHull.from_points(x / np.linalg.norm(x, axis=1)[:, None] * 0.045)
+    fixtures = FixtureSet([Fixture("ball", hull, hull.vertices.copy())])
+    coal = DistanceEngine(fixtures, "coal")
+    edges = hull.edges.tolist()
+    failures = 0
+    for _ in range(300):
+        e = hull.edges[rng.integers(len(hull.edges))]
+        u, v = hull.vertices[e]
+        normal = hull.normals[hull.edge_faces[edges.index(e.tolist())]].sum(0)
+        p = u + rng.uniform(0.2, 0.8) * (v - u) + normal / np.linalg.norm(normal) * 1e-12
+        segment = np.array([[p, p + (v - u) * rng.uniform(0.5, 2)]])
+        try:
+            result = coal.query(segment, np.array([0.01]))
+        except DistanceError as e:
+            assert "brute" in str(e)
+            failures += 1
+            continue
+        assert -0.011 < result.distance[0, 0] <= 0.0
+        assert np.all(np.isfinite(result.normal))
+    assert failures > 0  # the case still reaches coal's failure
+
+
+def test_coal_places_a_shaft_a_microradian_from_vertical_where_it_is() -> None:
+    """A capsule within 1.4e-6 rad of -z was snapped to exactly -z: 6.5e-7 m off on a 1 m
+    shaft."""
+    _, fixtures = _rotated_box_set(np.zeros(3))
+    coal, brute = DistanceEngine(fixtures, "coal"), DistanceEngine(fixtures, "brute")
+    top = np.array([0.12, 0.025, 1.05])
+    for tilt in (0.0, 1e-7, 1e-6, 1.3e-6, 1.5e-6, 1e-5):
+        u = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
+        segment = np.array([[top, top + u]])
+        d_coal = coal.query(segment, np.zeros(1)).distance[0, 0]
+        d_brute = brute.query(segment, np.zeros(1)).distance[0, 0]
+        assert abs(d_coal - d_brute) <= 1e-9, tilt
+
+
+def test_the_tracker_does_not_keep_a_vertex_past_a_near_duplicate_corner() -> None:
+    """A margin hull of a pointed mark set has corners 1e-11 m apart; the tracker's
+    certificate let a neighbour rise 1e-12 m (round-off) and so kept a vertex that a
+    1e-11 m edge led away from: 19.5 mm farther than the closest one."""
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(120):
+        k, e = int(rng.integers(3, 13)), 10 ** rng.uniform(-2, 0)
+        t = np.linspace(0, 2 * np.pi, k, endpoint=False)
+        cone = np.vstack([[[0.0, 0.0, 1.0]], np.stack([e * np.cos(t), e * np.sin(t), 0 * t], 1)])
+        rotation, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        marks = cone * 0.05 @ rotation.T + [0.4, 0.1, 0.05]
+        try:
+            fixture = Fixture.from_points(
+                marks,
+                merge_radius=1e-6,
+                inflation=1.15,
+                margin=10 ** rng.uniform(-4, -2),
+                name="cone",
+            )
+        except DegenerateHullError:
+            continue
+        h = fixture.hull
+        lengths = np.linalg.norm(h.vertices[h.edges[:, 0]] - h.vertices[h.edges[:, 1]], axis=1)
+        fixtures = FixtureSet([fixture])
+        brute = DistanceEngine(fixtures, "brute")
+        for w in np.unique(h.edges[lengths < 1e-9]):
+            faces = h.vertex_face_idx[h.vertex_face_ptr[w] : h.vertex_face_ptr[w + 1]]
+            out = h.normals[faces].mean(0)
+            out /= np.linalg.norm(out)
+            for _ in range(10):
+                tracker = DistanceEngine(fixtures, "tracker")
+                tracker.query(np.array([[h.vertices[w] + 0.03 * out] * 2]), np.zeros(1))
+                d = out + rng.normal(size=3) * 0.5
+                nxt = np.array([[h.vertices[w] + 0.03 * d / np.linalg.norm(d)] * 2])
+                expected = brute.query(nxt, np.zeros(1)).distance[0, 0]
+                assert abs(tracker.query(nxt, np.zeros(1)).distance[0, 0] - expected) <= 1e-9
+                checked += 1
+    assert checked > 500  # the case still has its near-duplicate corners
