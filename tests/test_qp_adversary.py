@@ -7,6 +7,9 @@ velocities are integrated exactly as commanded. Judged after every cycle with co
 (GJK/EPA: not the filter's own tracker): no capsule more than 0.1 mm into any fixture,
 lateral RCM error within 1 mm, every command within the rate limit, and every fallback
 reported (a status of its own and a message).
+
+A second operator asks for 1-1000 m/s, sliding across the top of a box and back: it
+drove joints to their velocity limits, where the RCM equality had no room left.
 """
 
 from __future__ import annotations
@@ -89,7 +92,23 @@ def adversary(rng: np.random.Generator, fixtures: FixtureSet, tip0: np.ndarray):
     return command
 
 
-def run_adversary(robot: RobotModel, seed: int, **params) -> dict:
+def fast_slider(speed_mps: float):
+    """An operator that asks for ``speed_mps`` across the top of a fixture, 0.3 of it
+    into the fixture, reversing every 0.8 s."""
+
+    def make(rng, fixtures, tip0):
+        into = fixtures[next(f.name for f in fixtures if f.name != "beside_arm")].hull.centroid
+        into = (into - tip0) / np.linalg.norm(into - tip0)
+        side = np.cross([0.0, 0.0, 1.0], rng.normal(size=3))
+        side /= np.linalg.norm(side)
+        return lambda k: speed_mps * (0.3 * into + side * np.sign(np.sin(k * 0.004)))
+
+    return make
+
+
+def run_adversary(
+    robot: RobotModel, seed: int, operator=adversary, final_rcm: bool = False, **params
+) -> dict:
     rng = np.random.default_rng(seed)
     fixtures = adversarial_scene(rng, robot)
     qp = QPFilter(
@@ -97,10 +116,11 @@ def run_adversary(robot: RobotModel, seed: int, **params) -> dict:
     )
     judge = DistanceEngine(fixtures, backend="coal")
     robot.update(robot.home_q)
-    command = adversary(rng, fixtures, robot.tip_position())
+    command = operator(rng, fixtures, robot.tip_position())
     q, prev = robot.home_q.copy(), np.zeros(robot.nq)
     limit = qp.params.max_joint_accel_rad_s2 * DT + 1e-9
     worst = {"penetration": -np.inf, "rcm": 0.0, "rate": 0.0, "unreported": 0, "fallbacks": 0}
+    worst["stops"] = worst["stopped_at_end"] = 0
     for k in range(STEPS):
         out = qp.step(q, command(k), DT)
         if out.status in NORMAL:
@@ -108,6 +128,7 @@ def run_adversary(robot: RobotModel, seed: int, **params) -> dict:
         else:
             worst["fallbacks"] += 1
             worst["unreported"] += not out.diagnostics.message
+            worst["stops"] += out.status.is_safe_fallback
         worst["rate"] = max(worst["rate"], float(np.max(np.abs(out.qdot - prev))) - limit)
         q, prev = q + out.qdot * DT, out.qdot
         robot.update(q)
@@ -115,6 +136,9 @@ def run_adversary(robot: RobotModel, seed: int, **params) -> dict:
         worst["penetration"] = max(worst["penetration"], -float(d))
         r, _ = robot.rcm(robot.description.trocar_in_base)
         worst["rcm"] = max(worst["rcm"], float(np.hypot(r[0], r[1])))
+    worst["stopped_at_end"] = out.status.is_safe_fallback
+    if final_rcm:
+        worst["final_rcm"] = float(np.hypot(r[0], r[1]))
     return worst
 
 
@@ -125,3 +149,36 @@ def test_the_adversary_cannot_break_the_filter(robot, seed) -> None:
     assert worst["rcm"] <= MAX_RCM_M, worst
     assert worst["rate"] <= 0.0, worst  # |qdot_k - qdot_k-1| <= a dt + 1e-9, every cycle
     assert worst["unreported"] == 0, worst
+
+
+@pytest.mark.parametrize(
+    ("speed_mps", "seed", "capsules"),
+    [(1.0, 2, None), (3.0, 0, None), (3.0, 3, None), (1e3, 1, None), (1e3, 0, ("shaft",))],
+)
+def test_an_operator_asking_for_any_speed_keeps_the_shaft_in_the_trocar(
+    robot, speed_mps, seed, capsules
+) -> None:
+    """Before the speed governor the RCM equality became infeasible with joints at their
+    velocity limits, and the stop levered the shaft 13-43 mm off the trocar."""
+    worst = run_adversary(robot, seed, fast_slider(speed_mps), capsules=capsules)
+    assert worst["rcm"] <= 0.2e-3, worst
+    assert worst["stops"] == 0, worst
+    assert worst["rate"] <= 0.0, worst
+    if capsules is None:  # qp-tip's arm is free to touch
+        assert worst["penetration"] <= MAX_PENETRATION_M, worst
+
+
+def test_a_stop_that_lost_the_trocar_comes_back_to_it(robot) -> None:
+    """Without the governor (``speed_headroom=1``) the same operator still makes the RCM
+    infeasible, 2.2 s in, then lets go at 2.35 s. The stop was the blind one: 18 mm off
+    the trocar, and every cycle a stop to the end of the run (the RCM equality out of
+    reach); now the shaft is back in the trocar and the filter answers normally."""
+
+    def then_let_go(rng, fixtures, tip0):
+        push = fast_slider(1e3)(rng, fixtures, tip0)
+        return lambda k: push(k) if k < 2350 else np.zeros(3)
+
+    worst = run_adversary(robot, 1, then_let_go, speed_headroom=1.0, final_rcm=True)
+    assert worst["stops"] > 0, worst  # the case still needs its stop
+    assert not worst["stopped_at_end"] and worst["final_rcm"] < 1e-4, worst
+    assert worst["unreported"] == 0 and worst["rate"] <= 0.0, worst

@@ -63,6 +63,11 @@ from vfix.robot.rcm import rcm_error_and_jacobian
 _FBASE_Q, _FBASE_V = 7, 6  # placo always adds a floating base: (xyz, quaternion)
 
 
+#: Predicted lateral RCM error [m] beyond which placo's dropped band is a stop instead (as
+#: the QP filter's ``rcm_fallback_max_m``).
+PLACO_RCM_FALLBACK_MAX_M = 1e-3
+
+
 @dataclass(frozen=True)
 class PlacoParams:
     """Parameters of :class:`PlacoController`.
@@ -226,13 +231,19 @@ class PlacoController(Controller):
             Rz = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
             self._roll_task.R_world_frame = T_tip[:3, :3] @ Rz
         r2 = self._rcm_rows(q)
-        status = ControlStatus.OK
+        rows = self._rcm_A[:2, _FBASE_Q:].copy()  # J_r2, before the band may be dropped
+        status, message = ControlStatus.OK, ""
         dq = self._solve()
         if dq is None:
             self._rcm_A[:] = 0.0  # 0 <= 1: the band is dropped, the fixtures kept
             self._rcm_b[:] = 1.0
             self._rcm.A, self._rcm.b = self._rcm_A, self._rcm_b
             status, dq = ControlStatus.RCM_RELAXED, self._solve()
+            message = "placo QP infeasible: RCM band dropped, fixtures kept"
+            if dq is not None:
+                r_next = r2 + rows @ dq[_FBASE_V:]
+                if math.hypot(r_next[0], r_next[1]) > PLACO_RCM_FALLBACK_MAX_M:
+                    dq = None  # the shaft would leave the trocar: stop instead
         if dq is None:
             return self._hold(ControlStatus.HOLD_INFEASIBLE, "placo QP infeasible: holding", t0)
         # placo keeps its velocity limits to its solver's tolerance (commands up to 3e-7
@@ -251,6 +262,7 @@ class PlacoController(Controller):
             rcm_error_m=float(math.hypot(r2[0], r2[1])),
             step_time_us=(time.perf_counter_ns() - t0) / 1e3,
             conflicting_rows=("rcm_x", "rcm_y") if status is ControlStatus.RCM_RELAXED else (),
+            message=message,
         )
         return ControlOutput(qdot, np.zeros(3), status, diagnostics)
 

@@ -22,22 +22,13 @@ stacked in one layout (:class:`~vfix.control.qp_backends.StackedQP`):
 * :class:`~vfix.control.constraints.FixtureDamper`: brake-aware dampers of every
   capsule-fixture pair, with bounds reachable from the previous command.
 
-Feasible by construction, and what remains: each row family alone can be met within the
-rate limit (the box is never empty; a damper row's bound is never below what braking at
-half the rate limit reaches). Their intersection with the RCM equality can still be
-empty (two fixtures pinching the shaft, a joint at its limit that the RCM needs); then,
-in order, and every command still within the rate limit:
+The operator's tip velocity is first limited by the speed governor
+(:mod:`vfix.control.speed_governor`): no joint is driven to its velocity limit, where the
+RCM equality would have no room (status ``CONSTRAINED`` while it limits).
 
-1. ``COMFORT_RELAXED``: without the damper's comfort rows (supporting planes, sliding
-   speed), which never carry the safety claim. With daqp (the default) this stage never
-   runs: the comfort rows are soft constraints of the one solve, violated at a heavy cost
-   only where the hard rows leave no room;
-2. ``RCM_RELAXED``: the RCM as a heavy cost term instead of an equality, fixtures and
-   box hard, accepted only while the predicted lateral error stays within
-   ``rcm_fallback_max_m``;
-3. ``HOLD_INFEASIBLE`` (no solution) or ``HOLD_SOLVER`` (the solver did not converge in
-   its bounded iterations, or its answer broke a row): the controlled stop of
-   :mod:`vfix.control.controller`, naming the rows.
+Feasible by construction, and what remains: each row family alone can be met within the
+rate limit; their intersection with the RCM equality can still be empty. Then the
+fallbacks of :mod:`vfix.control.qp_fallbacks` run, in order, each with its status.
 
 Within a fixture's safety distance (a fixture added or moved onto the arm, or one that
 came nearer than the arm could stop within the rate limit): the dampers ask the capsule
@@ -58,6 +49,7 @@ import time
 import numpy as np
 
 from vfix._bound_kernel import bind_kernel, caller_array, kernel_array
+from vfix._log import logger
 from vfix.control import constraints, qp_kernels
 from vfix.control._validate import capsule_indices
 from vfix.control.constraints import Cycle, FixtureDamper, JointBox, RCMBand, RCMEquality
@@ -65,15 +57,21 @@ from vfix.control.controller import ControlDiagnostics, Controller, ControlOutpu
 from vfix.control.haptic_proxy import HapticProxy
 from vfix.control.qp_backends import NO_BOUND, SolveOutcome, StackedQP, make_backend
 from vfix.control.qp_cycle import fixed_part
+from vfix.control.qp_fallbacks import (
+    braking_problem,
+    soft_rcm_acceptable,
+    soft_rcm_problem,
+    stop_cone,
+)
 from vfix.control.qp_kernels import COST_WEIGHTS, check_and_clip
 from vfix.control.qp_params import QPFilterParams
+from vfix.control.speed_governor import SpeedGovernor
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError
 from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel
 
 _FEASIBILITY_TOL = 1e-6  # accepted constraint violation of a solver's answer
-_SOFT_RCM_WEIGHT = 1e4  # the soft-RCM fallback's weight, against a tracking weight ~1
 #: A capsule this far below the safety distance [m] makes the cycle ``RECOVERING``: the
 #: dampers converge to d_s from above, and a discrete step may undershoot it by microns.
 BREACH_TOLERANCE_M = 1e-4
@@ -157,6 +155,11 @@ class QPFilter(Controller):
             robot, self._home, self.qdot_prev, 1e-3, self.trocar_in_base,
             self._rcm[0][:2], self._rcm[1][:2], np.zeros(n),
         )  # fmt: skip
+        self._q_est = kernel_array(self._home).copy()  # where the arm is, for a stop
+        self.governor = SpeedGovernor(
+            self.qdot_prev, robot.v_max, robot.tip_linear_jacobian, robot.tip_roll_row,
+            p.speed_headroom,
+        )  # fmt: skip
         self._allocate()
         constraints.warm_up()
         qp_kernels.warm_up()
@@ -203,6 +206,7 @@ class QPFilter(Controller):
 
     # --- state --------------------------------------------------------------------------
     def _reset_state(self, q: np.ndarray) -> None:
+        np.copyto(self._q_est, q)
         for family in (*self._equalities, *self._inequalities):
             family.reset()
         self.backend.reset()
@@ -263,6 +267,7 @@ class QPFilter(Controller):
                 self._allocate()
         qp, cycle = self._qp, self._cycle
         cycle.q, cycle.dt = q, dt
+        v_des, roll_rate = self.governor.target(v_des, roll_rate)
         # Kinematics, RCM, cost, the RCM rows and the box: one compiled call.
         self._fixed_part(q, v_des, roll_rate, dt)
         for i, family, rows, lower, upper in self._written:
@@ -286,9 +291,10 @@ class QPFilter(Controller):
         return x, outcome, ""
 
     def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
+        np.copyto(self._q_est, q)
         qp = self._assemble(q, v_des, dt, roll_rate)
         n_rows = self._counts[-1]
-        status = ControlStatus.CONSTRAINED if n_rows else ControlStatus.OK
+        status = ControlStatus.CONSTRAINED if n_rows or self.governor.active else ControlStatus.OK
         x, outcome, message = self._solve(qp)
         conflicting: tuple[str, ...] = ()
         full, soft = qp.n_in, qp.n_soft
@@ -304,19 +310,20 @@ class QPFilter(Controller):
             if x is not None:
                 status, conflicting = ControlStatus.RCM_RELAXED, ("rcm_x", "rcm_y")
                 message = f"{message}: RCM softened, fixtures kept"
+        if x is None:
+            infeasible = outcome is SolveOutcome.INFEASIBLE
+            status = ControlStatus.HOLD_INFEASIBLE if infeasible else ControlStatus.HOLD_SOLVER
+            conflicting = self.row_labels + self.rcm.labels(2 if self._equalities else 0)
+            x = self._solve_braking(qp, soft)
+            message = f"{message}: controlled stop" + ("" if x is None else ", RCM kept")
         qp.n_in, qp.n_soft = full, soft
         if x is not None and self.damper.min_distance_m < self._breach_below_m:
             status = ControlStatus.RECOVERING if not status.is_fallback else status
             message = "; ".join(filter(None, (message, self._breach_message())))
         self._advance()  # the command is final either way: the families take their state
-        if x is None:
-            conflicting = self.row_labels + self.rcm.labels(2 if self._equalities else 0)
-            stop = (
-                ControlStatus.HOLD_INFEASIBLE
-                if outcome is SolveOutcome.INFEASIBLE
-                else ControlStatus.HOLD_SOLVER
-            )
-            return self._hold(stop, f"{message}: controlled stop", t0, conflicting)
+        if x is None:  # the blind stop
+            x = Controller._hold(self, status, message, t0).qdot
+            return self._output(x, np.zeros(3), status, n_rows, conflicting, message, t0)
         force = np.zeros(3)
         if self.haptic is not None:
             # What the constraints removed, not what the tip filter smoothed: the spring
@@ -324,6 +331,9 @@ class QPFilter(Controller):
             J, tau = self.robot.tip_linear_jacobian, self.params.tip_filter_time_s
             v_ref = (dt * v_des + tau * (J @ self.qdot_prev)) / (dt + tau)
             force = self.haptic.force(J @ x, v_ref, dt)
+        return self._output(x, force, status, n_rows, conflicting, message, t0)
+
+    def _output(self, x, force, status, n_rows, conflicting, message, t0) -> ControlOutput:
         r2 = self._cycle.r2
         diagnostics = ControlDiagnostics(  # positional: keywords cost 0.6 µs more
             n_rows,  # active_constraints
@@ -352,27 +362,39 @@ class QPFilter(Controller):
         for family in self._inequalities:
             family.advance()
 
-    def _solve_soft_rcm(self, qp: StackedQP) -> np.ndarray | None:
-        r"""Fixtures and box hard (the rate limit included), the RCM as a heavy cost term
-        :math:`w \|J_r \dot q + K r\|^2` instead of an equality. Accepted only if the
-        predicted lateral error :math:`|r + dt J_r \dot q|` stays within
-        ``rcm_fallback_max_m``; the RCM is never simply dropped (the shaft would lever
-        the abdominal wall).
+    def _hold(
+        self, status: ControlStatus, message: str, t0: int, conflicting: tuple[str, ...] = ()
+    ) -> ControlOutput:
+        """A stop :meth:`step` did not solve for (bad input, a fault, the watchdog): the
+        braking QP where the arm is estimated to be (the last measurement advanced by the
+        commands since); the blind stop at rest (the rejected step changes nothing).
         """
-        p, c, n, e = self.params, self._cycle, qp.n, qp.n_eq
-        rows = slice(n + e, n + e + qp.n_in)
-        relaxed = StackedQP(
-            qp.H + _SOFT_RCM_WEIGHT * (c.J_r2.T @ c.J_r2),
-            qp.g + _SOFT_RCM_WEIGHT * p.rcm_gain_per_s * (c.J_r2.T @ c.r2),
-            qp.M[e : e + qp.n_in].copy(),
-            np.concatenate([qp.lo[:n], qp.lo[rows]]),
-            np.concatenate([qp.hi[:n], qp.hi[rows]]),
-            0,
-            qp.n_in,
-            qp.n_soft,
-        )
-        x, _, _ = self._solve(relaxed)
-        if x is None:
-            return None
-        r_next = c.r2 + c.dt * (c.J_r2 @ x)
-        return x if float(np.hypot(r_next[0], r_next[1])) <= p.rcm_fallback_max_m else None
+        x = None
+        if self.qdot_prev.any():
+            self._q_est += self.qdot_prev * self._dt
+            try:
+                qp = self._assemble(self._q_est, np.zeros(3), self._dt, 0.0)
+                x = self._solve_braking(qp, qp.n_soft)
+            except Exception:  # the state that failed may be corrupt: the blind stop
+                logger.exception("%s: the braking QP failed, blind stop", self.name)
+        if x is None or not np.all(np.isfinite(x)):
+            return Controller._hold(self, status, message, t0, conflicting)
+        self._advance()
+        message = f"{message}; RCM kept"
+        return self._output(x, np.zeros(3), status, self._counts[-1], conflicting, message, t0)
+
+    def _solve_braking(self, qp: StackedQP, n_soft: int) -> np.ndarray | None:
+        """The stop of :func:`.qp_fallbacks.braking_problem` (``n_soft``: comfort rows)."""
+        c = self._cycle
+        first = qp.n_eq + sum(self._counts[:-1])  # the damper's rows in M, after the RCM's
+        cone = stop_cone(self.qdot_prev, self.stop_decel_rad_s2 * c.dt)
+        rows = slice(first, first + self._counts[-1] - n_soft)
+        braking = braking_problem(qp, c.J_r2, c.r2, self.params.rcm_gain_per_s, rows, cone)
+        return None if braking is None else self._solve(braking)[0]
+
+    def _solve_soft_rcm(self, qp: StackedQP) -> np.ndarray | None:
+        """The answer of :func:`.qp_fallbacks.soft_rcm_problem` if it is acceptable."""
+        c, p = self._cycle, self.params
+        x, _, _ = self._solve(soft_rcm_problem(qp, c.J_r2, c.r2, p.rcm_gain_per_s))
+        acceptable = x is not None and soft_rcm_acceptable(x, c, p.rcm_fallback_max_m)
+        return x if acceptable else None

@@ -60,6 +60,10 @@ class QPFilterParams:
         brake_share: :math:`\beta \in (0, 1]`, the share of the rate limit a row's
             deceleration budget may count on (the rest is left to the RCM and the other
             rows).
+        speed_headroom: In (0, 1]: above this share of its fastest joint's velocity limit
+            the operator's tip velocity is limited, so the arm settles near half way
+            between it and the limit and the RCM keeps room (1: off;
+            :mod:`vfix.control.speed_governor`).
         max_distance_rows: Distance rows the problem is built for, the closest first.
             Every capsule-fixture pair that needs a closest-point (safety) row gets one
             even beyond it (the problem grows with the pairs); the comfort rows (planes,
@@ -102,6 +106,7 @@ class QPFilterParams:
     max_approach_decel_mps2: float = 1.5
     damper_onset_time_s: float = 0.1
     brake_share: float = 0.5
+    speed_headroom: float = 0.7
     max_distance_rows: int = 24
     fixture_velocity: bool = True
     haptic: bool = False
@@ -123,6 +128,7 @@ class QPFilterParams:
             "max_joint_accel_rad_s2",
             "max_approach_decel_mps2",
             "brake_share",
+            "speed_headroom",
             "haptic_leak_time_s",
             "haptic_max_offset_m",
             "solver_eps_abs",
@@ -144,6 +150,10 @@ class QPFilterParams:
             raise InvalidInputError(
                 "QPFilterParams: safety_distance_m must be below activation_distance_m "
                 f"({self.safety_distance_m} >= {self.activation_distance_m})"
+            )
+        if self.speed_headroom > 1.0:
+            raise InvalidInputError(
+                f"QPFilterParams.speed_headroom must be in (0, 1], got {self.speed_headroom!r}"
             )
         if self.brake_share > 1.0:
             raise InvalidInputError(

@@ -38,8 +38,11 @@ gap closes.
 The controlled stop (IEC 60204-1 category 2): the previous command, scaled down so that
 no joint changes by more than :math:`a\Delta t` per cycle, to rest (:func:`stop_command`).
 It keeps the direction in joint space, so the instrument decelerates along the path it
-was on, the RCM rows stay satisfied to first order, and rows that the previous command
-respected are approached ever slower.
+was on and rows that the previous command respected are approached ever slower; the RCM
+rows hold only to first order: the straight line in joint space is a curve at the trocar,
+and from 1 m/s it levered the shaft 1-5 mm off it. It is the blind stop, for a controller
+with nothing better; the QP filter stops with a braking QP that keeps the RCM first
+(:mod:`vfix.control.qp_filter`).
 """
 
 from __future__ import annotations
