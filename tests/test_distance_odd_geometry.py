@@ -7,6 +7,7 @@ failed on the code before its fix.
 from __future__ import annotations
 
 import numpy as np
+import scipy.spatial
 
 from vfix.distance import DistanceEngine
 from vfix.errors import DegenerateHullError, DistanceError
@@ -120,3 +121,49 @@ def test_the_tracker_does_not_keep_a_vertex_past_a_near_duplicate_corner() -> No
                 assert abs(tracker.query(nxt, np.zeros(1)).distance[0, 0] - expected) <= 1e-9
                 checked += 1
     assert checked > 500  # the case still has its near-duplicate corners
+
+
+def _depth_reference(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Signed axis distance of a penetrating segment: minus the origin's distance to the
+    boundary of the Minkowski difference conv({v - a} U {v - b}) (qhull)."""
+    facets = scipy.spatial.ConvexHull(np.vstack([vertices - a, vertices - b])).equations
+    return float(facets[:, 3].max())  # n.x + d <= 0 inside: the origin's nearest facet
+
+
+def test_a_shaft_inside_a_hull_with_sliver_triangles_is_reported_inside() -> None:
+    """Margin hulls of pointed mark sets have zero-area sliver triangles carrying a
+    neighbour's normal; the depth's normal-cone test trusted them, and 19 of 445 shafts
+    inside such hulls were reported outside, up to 18.7 mm."""
+    rng = np.random.default_rng(0)
+    hulls = shafts = 0
+    for _ in range(200):
+        k, e = int(rng.integers(3, 13)), 10 ** rng.uniform(-2, 0)
+        t = np.linspace(0, 2 * np.pi, k, endpoint=False)
+        cone = np.vstack([[[0.0, 0.0, 1.0]], np.stack([e * np.cos(t), e * np.sin(t), 0 * t], 1)])
+        rotation, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        marks = cone * 0.05 @ rotation.T + [0.4, 0.1, 0.05]
+        try:
+            fixture = Fixture.from_points(
+                marks, merge_radius=1e-6, inflation=1.15, margin=10 ** rng.uniform(-4, -2),
+                name="cone",
+            )  # fmt: skip
+        except DegenerateHullError:
+            continue
+        V, T = fixture.hull.vertices, fixture.hull.triangles
+        area2 = np.linalg.norm(np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]), axis=1)
+        if not (area2 <= 1e-12 * (np.ptp(V, 0) @ np.ptp(V, 0))).any():
+            continue
+        hulls += 1
+        brute = DistanceEngine(FixtureSet([fixture]), "brute")
+        for _ in range(100):
+            p = V[rng.integers(len(V))] + rng.normal(size=3) * 0.01
+            u = rng.normal(size=3)
+            a, b = p - 0.1 * u / np.linalg.norm(u), p + 0.1 * u / np.linalg.norm(u)
+            expected = _depth_reference(V, a, b)
+            if expected >= 0.0:
+                continue
+            shafts += 1
+            assert (
+                abs(brute.query(np.array([[a, b]]), np.zeros(1)).distance[0, 0] - expected) <= 1e-9
+            )
+    assert hulls >= 5 and shafts > 100  # the case still has its slivers

@@ -33,6 +33,19 @@ PARALLEL_SIN2 = 1e-20
 CONE_TOL = 1e-12
 #: Plane-height difference [m] under which both endpoints count as equally deep.
 TIE_HEIGHT = 1e-12
+#: How far [m] a vertex may stand out beyond an edge's supporting plane (round-off) and
+#: the edge still count as supporting the hull.
+SUPPORT_TOL = 1e-9
+
+
+@njit(cache=True)
+def _support(n, m, X, G):
+    r""":math:`h_P(n) = \max_v n \cdot v` over fixture ``m``'s vertices [m]."""
+    row = fixture_row(G, m)
+    h = -math.inf
+    for v in range(G[row, 0], G[row, 1]):
+        h = max(h, n[0] * X[v, 0] + n[1] * X[v, 1] + n[2] * X[v, 2])
+    return h
 
 
 @njit(cache=True)
@@ -42,8 +55,12 @@ def segment_depth(a, b, m, X, G):
     An edge axis :math:`n = \pm (b - a) \times e` is a facet normal of
     :math:`P \ominus S` only if it lies in the normal cone of the edge, the wedge between
     its two face normals :math:`n_1, n_2`; then the edge supports :math:`P` in direction
-    :math:`n` and :math:`h_P(n) = n \cdot v_e` needs no search. Other edge axes are
-    skipped (they only give upper bounds), as are axes nearly parallel to the edge.
+    :math:`n` and :math:`h_P(n) = n \cdot v_e`. Other edge axes are skipped (they only
+    give upper bounds), as are axes nearly parallel to the edge. The support is checked
+    over the vertices all the same: a zero-area sliver triangle carries a neighbour's
+    normal (:meth:`~vfix.geometry.convex_hull.ConvexHull.from_mesh`), the cone test
+    trusted it, and an edge that supports nothing gave a depth too small, even negative:
+    a penetrating shaft was reported 18.7 mm outside.
 
     Returns:
         ``(depth, n_out, s, face)``: the depth [m] (negative if the segment is in fact
@@ -83,7 +100,10 @@ def segment_depth(a, b, m, X, G):
             n = (-n[0], -n[1], -n[2])
         if _dot(_cross(n1, n), c) < -CONE_TOL * cc or _dot(_cross(n, n2), c) < -CONE_TOL * cc:
             continue
-        depth = _dot(n, v0) - min(_dot(n, a), _dot(n, b))
+        h = _dot(n, v0)
+        if _support(n, m, X, G) > h + SUPPORT_TOL:
+            continue  # the cone test trusted a sliver's copied normal: no support here
+        depth = h - min(_dot(n, a), _dot(n, b))
         if depth < best:
             best, bn, bface, bedge = depth, n, -1, e
     if bedge >= 0:
