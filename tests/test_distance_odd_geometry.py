@@ -82,28 +82,31 @@ def test_coal_places_a_shaft_a_microradian_from_vertical_where_it_is() -> None:
         assert abs(d_coal - d_brute) <= 1e-9, tilt
 
 
+def _margin_cones(rng: np.random.Generator, trials: int):
+    """Fixtures of pointed mark sets (a 5 cm cone of 4-13 marks) with a 0.1-10 mm margin:
+    their offset hulls have corners 1e-11 m apart and zero-area sliver triangles."""
+    for _ in range(trials):
+        k, e = int(rng.integers(3, 13)), 10 ** rng.uniform(-2, 0)
+        t = np.linspace(0, 2 * np.pi, k, endpoint=False)
+        cone = np.vstack([[[0.0, 0.0, 1.0]], np.stack([e * np.cos(t), e * np.sin(t), 0 * t], 1)])
+        rotation, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        marks = cone * 0.05 @ rotation.T + [0.4, 0.1, 0.05]
+        margin = 10 ** rng.uniform(-4, -2)
+        try:
+            yield Fixture.from_points(
+                marks, merge_radius=1e-6, inflation=1.15, margin=margin, name="cone"
+            )
+        except DegenerateHullError:
+            continue
+
+
 def test_the_tracker_does_not_keep_a_vertex_past_a_near_duplicate_corner() -> None:
     """A margin hull of a pointed mark set has corners 1e-11 m apart; the tracker's
     certificate let a neighbour rise 1e-12 m (round-off) and so kept a vertex that a
     1e-11 m edge led away from: 19.5 mm farther than the closest one."""
     rng = np.random.default_rng(0)
     checked = 0
-    for _ in range(120):
-        k, e = int(rng.integers(3, 13)), 10 ** rng.uniform(-2, 0)
-        t = np.linspace(0, 2 * np.pi, k, endpoint=False)
-        cone = np.vstack([[[0.0, 0.0, 1.0]], np.stack([e * np.cos(t), e * np.sin(t), 0 * t], 1)])
-        rotation, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-        marks = cone * 0.05 @ rotation.T + [0.4, 0.1, 0.05]
-        try:
-            fixture = Fixture.from_points(
-                marks,
-                merge_radius=1e-6,
-                inflation=1.15,
-                margin=10 ** rng.uniform(-4, -2),
-                name="cone",
-            )
-        except DegenerateHullError:
-            continue
+    for fixture in _margin_cones(rng, 120):
         h = fixture.hull
         lengths = np.linalg.norm(h.vertices[h.edges[:, 0]] - h.vertices[h.edges[:, 1]], axis=1)
         fixtures = FixtureSet([fixture])
@@ -136,19 +139,7 @@ def test_a_shaft_inside_a_hull_with_sliver_triangles_is_reported_inside() -> Non
     inside such hulls were reported outside, up to 18.7 mm."""
     rng = np.random.default_rng(0)
     hulls = shafts = 0
-    for _ in range(200):
-        k, e = int(rng.integers(3, 13)), 10 ** rng.uniform(-2, 0)
-        t = np.linspace(0, 2 * np.pi, k, endpoint=False)
-        cone = np.vstack([[[0.0, 0.0, 1.0]], np.stack([e * np.cos(t), e * np.sin(t), 0 * t], 1)])
-        rotation, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-        marks = cone * 0.05 @ rotation.T + [0.4, 0.1, 0.05]
-        try:
-            fixture = Fixture.from_points(
-                marks, merge_radius=1e-6, inflation=1.15, margin=10 ** rng.uniform(-4, -2),
-                name="cone",
-            )  # fmt: skip
-        except DegenerateHullError:
-            continue
+    for fixture in _margin_cones(rng, 200):
         V, T = fixture.hull.vertices, fixture.hull.triangles
         area2 = np.linalg.norm(np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]), axis=1)
         if not (area2 <= 1e-12 * (np.ptp(V, 0) @ np.ptp(V, 0))).any():
