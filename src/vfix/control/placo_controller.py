@@ -55,6 +55,7 @@ import placo
 from vfix._numbers import check_numbers
 from vfix.control._validate import capsule_indices, check_capsules, check_flag
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
+from vfix.control.qp_fallbacks import lateral_error_after_m
 from vfix.errors import ControllerError, InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
@@ -240,10 +241,11 @@ class PlacoController(Controller):
             self._rcm.A, self._rcm.b = self._rcm_A, self._rcm_b
             status, dq = ControlStatus.RCM_RELAXED, self._solve()
             message = "placo QP infeasible: RCM band dropped, fixtures kept"
-            if dq is not None:
-                r_next = r2 + rows @ dq[_FBASE_V:]
-                if math.hypot(r_next[0], r_next[1]) > PLACO_RCM_FALLBACK_MAX_M:
-                    dq = None  # the shaft would leave the trocar: stop instead
+            leaves = dq is not None and (
+                lateral_error_after_m(r2, rows @ dq[_FBASE_V:], 1.0) > PLACO_RCM_FALLBACK_MAX_M
+            )
+            if leaves:
+                dq = None  # the shaft would leave the trocar: stop instead
         if dq is None:
             return self._hold(ControlStatus.HOLD_INFEASIBLE, "placo QP infeasible: holding", t0)
         # placo keeps its velocity limits to its solver's tolerance (commands up to 3e-7

@@ -66,6 +66,14 @@ def soft_rcm_problem(qp: StackedQP, J_r2, r2, gain_per_s: float) -> StackedQP:
     )  # fmt: skip
 
 
+def lateral_error_after_m(r2: np.ndarray, rate: np.ndarray, dt: float) -> float:
+    r"""The lateral RCM error [m] predicted after ``dt`` [s] at ``rate`` = :math:`J_r \dot q`
+    [m/s] from ``r2`` [m].
+    """
+    r_next = r2 + dt * rate
+    return float(np.hypot(r_next[0], r_next[1]))
+
+
 def soft_rcm_acceptable(x: np.ndarray, cycle, max_error_m: float) -> bool:
     r"""True if the soft-RCM answer ``x`` keeps the predicted lateral error
     :math:`|r + dt J_r \dot q|` within ``max_error_m`` [m] or makes it smaller than now
@@ -73,8 +81,7 @@ def soft_rcm_acceptable(x: np.ndarray, cycle, max_error_m: float) -> bool:
     would lever the abdominal wall). ``cycle``: the filter's
     :class:`~vfix.control.constraints.Cycle`.
     """
-    r_next = cycle.r2 + cycle.dt * (cycle.J_r2 @ x)
-    error = float(np.hypot(r_next[0], r_next[1]))
+    error = lateral_error_after_m(cycle.r2, cycle.J_r2 @ x, cycle.dt)
     return error <= max_error_m or error < float(np.hypot(cycle.r2[0], cycle.r2[1]))
 
 
