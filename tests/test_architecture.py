@@ -12,9 +12,9 @@ import vfix
 #: at or below its own, never from one above.
 LAYER = {
     "errors": 0, "_log": 0, "_paths": 0, "_numbers": 0, "_bound_kernel": 0, "_numpy_dot": 0,
-    "_kernel_cache": 0, "task_pool": 0,
+    "_kernel_cache": 0, "task_pool": 0, "cli_types": 0,
     "geometry": 1, "robot": 2, "fixtures": 3, "distance": 4, "control": 5, "scenarios": 6,
-    "sim": 7, "stress": 8, "bench": 8, "viewer": 8, "cli": 9, "__init__": 10,
+    "sim": 7, "stress": 8, "bench": 8, "viewer": 8, "cli": 9, "__init__": 10, "__main__": 10,
 }  # fmt: skip
 PACKAGE = Path(vfix.__file__).parent
 

@@ -371,3 +371,24 @@ def test_a_fixture_around_the_trocar_is_refused_and_reported_when_added_live(rob
     out = qp.step(robot.home_q, np.zeros(3), 1e-3)
     assert out.status is ControlStatus.RECOVERING
     assert "'wall'" in out.diagnostics.message and "contains the trocar" in out.diagnostics.message
+
+
+def test_another_user_of_the_robot_model_changes_no_command(robot) -> None:
+    """The speed governor read the robot's tip Jacobian itself, so a ``robot.update``
+    between two cycles (a display, a second controller on the same model) changed the
+    next command: with this operator (3 m/s back and forth, where the governor acts),
+    in 492 of 600 cycles from cycle 108 on, by up to 0.36 rad/s.
+    """
+    side = np.array([0.3, 1.0, 0.0])
+
+    def commands(between: bool) -> np.ndarray:
+        c = controller("qp", robot, FixtureSet([below_tip()]))
+        q, out = robot.home_q.copy(), []
+        for k in range(600):
+            out.append(c.step(q, 3.0 * side * np.sign(np.sin(k * 0.01)) + DOWN, DT).qdot)
+            q = q + out[-1] * DT
+            if between:
+                robot.update(robot.home_q)
+        return np.array(out)
+
+    assert np.array_equal(commands(False), commands(True))

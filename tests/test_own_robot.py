@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vfix.control import CONTROLLER_NAMES
+from vfix.control import CONTROLLER_NAMES, ControlStatus, make_controller
 from vfix.errors import RobotModelError
+from vfix.fixtures import FixtureSet
 from vfix.robot import RobotDescription, RobotModel, solve_tip_ik
 from vfix.scenarios import load_scenario
 from vfix.sim import compute_metrics, run_episode
@@ -114,4 +115,38 @@ def test_a_continuous_joint_is_refused_naming_it(tmp_path) -> None:
     revolute = '<joint name="j6" type="revolute">'
     scene = _edited(tmp_path, (revolute, revolute.replace("revolute", "continuous")), None)
     with pytest.raises(RobotModelError, match=r"joints 'j6' .*make it revolute"):
+        RobotModel(RobotDescription.from_toml(scene.parent / "robot.toml"))
+
+
+@pytest.mark.parametrize("limit", ["lower", "upper"])
+def test_a_home_pose_on_a_joint_limit_is_held_still_in_the_trocar(tmp_path, limit) -> None:
+    """Joint 3 at home (1.2 rad) exactly on its limit, the operator at rest: the joint
+    box demanded that the joint leave its margin, against the RCM equality, and the
+    filter itself levered the shaft 1.9 mm off the trocar, then stopped every cycle.
+    """
+    old = '<child link="l3"/>\n    <origin xyz="0 0 0.4"/>\n    <axis xyz="0 1 0"/>\n'
+    old += '    <limit lower="-2.8" upper="2.8"'
+    new = old.replace(f'{limit}="{"-" if limit == "lower" else ""}2.8"', f'{limit}="1.2"')
+    scene = _edited(tmp_path, (old, new), None)
+    robot = RobotModel(RobotDescription.from_toml(scene.parent / "robot.toml"))
+    assert getattr(robot, f"q_{limit}")[2] == robot.home_q[2]
+    controller = make_controller("qp", robot, FixtureSet([]), robot.description.trocar_in_base)
+    q = robot.home_q.copy()
+    for _ in range(1000):
+        out = controller.step(q, np.zeros(3), 1e-3)
+        assert out.status is ControlStatus.OK, out.diagnostics.message
+        q = q + out.qdot * 1e-3
+    assert np.abs(q - robot.home_q).max() < 1e-5  # the RCM's drift correction: 3e-7 rad
+    robot.update(q)
+    r, _ = robot.rcm(robot.description.trocar_in_base)
+    assert np.hypot(r[0], r[1]) < 1e-6
+
+
+def test_a_tip_frame_off_the_shaft_axis_is_refused_naming_both_frames(tmp_path) -> None:
+    """A tip 10 mm beside the shaft base frame's z axis was accepted: the filter holds
+    that axis through the trocar, and the shaft to the tip ran 6-13 mm off it, status OK.
+    """
+    tip = '<child link="tip"/>\n    <origin xyz="0 0 -0.35"/>'
+    scene = _edited(tmp_path, (tip, tip.replace('"0 0 -0.35"', '"0.01 0 -0.35"')), None)
+    with pytest.raises(RobotModelError, match=r"'tip' is 10.000 mm off the z axis .* 'sb'"):
         RobotModel(RobotDescription.from_toml(scene.parent / "robot.toml"))

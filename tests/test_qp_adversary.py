@@ -170,15 +170,16 @@ def test_an_operator_asking_for_any_speed_keeps_the_shaft_in_the_trocar(
 
 def test_a_stop_that_lost_the_trocar_comes_back_to_it(robot) -> None:
     """Without the governor (``speed_headroom=1``) the same operator still makes the RCM
-    infeasible, 2.2 s in, then lets go at 2.35 s. The stop was the blind one: 18 mm off
-    the trocar, and every cycle a stop to the end of the run (the RCM equality out of
-    reach); now the shaft is back in the trocar and the filter answers normally."""
+    infeasible, then lets go at 2.35 s. The stop was the blind one (seed 1: 18 mm off
+    the trocar), and every cycle a stop to the end of the run (the RCM equality out of
+    reach); now the shaft is back in the trocar and the filter answers normally. Seed 5:
+    seed 1 no longer stops since the instrument cannot be pushed in past its base."""
 
     def then_let_go(rng, fixtures, tip0):
         push = fast_slider(1e3)(rng, fixtures, tip0)
         return lambda k: push(k) if k < 2350 else np.zeros(3)
 
-    worst = run_adversary(robot, 1, then_let_go, speed_headroom=1.0, final_rcm=True)
+    worst = run_adversary(robot, 5, then_let_go, speed_headroom=1.0, final_rcm=True)
     assert worst["stops"] > 0, worst  # the case still needs its stop
     assert not worst["stopped_at_end"] and worst["final_rcm"] < 1e-4, worst
     assert worst["unreported"] == 0 and worst["rate"] <= 0.0, worst

@@ -47,9 +47,9 @@ def test_distance_rows_match_finite_differences(robot: RobotModel, below_tip: Fi
         q = robot.home_q + rng.normal(scale=0.02, size=robot.nq)
         problem = qp.build(q, np.zeros(3), DT)
         labels = qp.row_labels
-        assert labels and labels[0].startswith("distance[")
-        row = problem.G[0]  # first distance row: n^T J_p, and d' = -n^T J_p qdot
-        name = labels[0][len("distance[") : labels[0].index(",")]
+        assert labels[:2] == ("insertion", "distance[shaft,below]")
+        row = problem.G[1]  # first distance row: n^T J_p, and d' = -n^T J_p qdot
+        name = labels[1][len("distance[") : labels[1].index(",")]
         s = robot.capsule_names.index(name)
 
         def dist(qq, s=s):
@@ -556,7 +556,26 @@ def test_a_changed_fixture_set_rebinds_the_dampers_to_its_buffers(robot, change)
     assert reference.G is not None and len(reference.h) > 0
     k = fresh.damper.safety_rows
     assert k > 0 and qp.damper.safety_rows == k
-    assert qp.row_labels[:k] == fresh.row_labels[:k]
-    assert any("side" in label for label in qp.row_labels[:k]) == (change == "add")
-    assert np.allclose(built.G[:k], reference.G[:k], rtol=0, atol=1e-12)
+    rows = slice(1, 1 + k)  # the damper's, after the insertion row
+    assert qp.row_labels[rows] == fresh.row_labels[rows]
+    assert any("side" in label for label in qp.row_labels[rows]) == (change == "add")
+    assert np.allclose(built.G[rows], reference.G[rows], rtol=0, atol=1e-12)
     assert qp.damper.min_distance_m == pytest.approx(fresh.damper.min_distance_m, abs=1e-12)
+
+
+def test_the_insertion_row_matches_finite_differences(robot: RobotModel) -> None:
+    """The insertion row is the rate of the trocar's coordinate along the shaft."""
+    trocar = robot.description.trocar_in_base
+    qp = QPFilter(robot, FixtureSet([]), trocar)
+
+    def along(q: np.ndarray) -> float:
+        robot.update(q)
+        return float(robot.rcm(trocar)[0][2])
+
+    rng, h = np.random.default_rng(1), 1e-6
+    for _ in range(3):
+        q = robot.home_q + rng.normal(scale=0.02, size=robot.nq)
+        row = qp.build(q, np.zeros(3), DT).G[qp.row_labels.index("insertion")]
+        steps = np.eye(robot.nq) * h
+        fd = [(along(q + e) - along(q - e)) / (2 * h) for e in steps]
+        np.testing.assert_allclose(row, fd, rtol=0, atol=1e-7)

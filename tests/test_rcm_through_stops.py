@@ -15,7 +15,8 @@ import pytest
 from vfix.control import ControlStatus, make_controller
 from vfix.control.placo_controller import PlacoController
 from vfix.control.speed_governor import SpeedGovernor
-from vfix.fixtures import FixtureSet
+from vfix.distance import DistanceEngine
+from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel
 
 DT = 1e-3
@@ -63,6 +64,103 @@ def test_a_stop_on_bad_input_at_speed_keeps_the_shaft_in_the_trocar(robot, name)
     # the stop's diagnostics say where the shaft is (they said 0 and inf)
     assert all(abs(o.diagnostics.rcm_error_m - e) < 1e-4 for o, e in braking[1:])
     assert outs[-1][0].status in (ControlStatus.OK, ControlStatus.CONSTRAINED)
+
+
+def test_every_stop_reports_the_pose_it_stops_at(robot) -> None:
+    """At 0.3 m/s toward a box, a fault inside ``step``, then bad input at rest: each stop's
+    RCM error and distance are those of the arm where it is, judged by coal and the shaft's
+    axis. The fault's stop was planned one cycle ahead of the measured arm (0.3 mm nearer
+    the box than it was), and a stop at rest said 0 and inf.
+    """
+    box = Fixture.from_points(
+        np.array([[x, y, z] for x in (0.40, 0.50) for y in (-0.05, 0.05) for z in (0.0, 0.10)]),
+        merge_radius=1e-4, inflation=1.0, name="below",
+    )  # fmt: skip
+    fixtures = FixtureSet([box])
+    controller = make_controller("qp", robot, fixtures, robot.description.trocar_in_base)
+    coal = DistanceEngine(fixtures, backend="coal")
+
+    def assert_reports_the_pose(out, q) -> None:
+        assert out.status.is_safe_fallback and out.diagnostics.message
+        robot.update(q)
+        d = coal.query(robot.capsule_segments(), robot.capsule_radii).distance.min()
+        assert abs(out.diagnostics.min_distance_m - d) < 1e-6
+        assert abs(out.diagnostics.rcm_error_m - lateral_rcm_error_m(robot, q)) < 1e-7
+
+    down, q = np.array([0.0, 0.0, -0.3]), robot.home_q.copy()
+    _, outs = run(robot, controller, q, lambda k: (down, 0.0), 30)
+    q = robot.home_q + DT * np.sum([o.qdot for o, _ in outs], axis=0)
+    good_step = controller._step
+
+    def planted_fault(*args):
+        good_step(*args)
+        raise RuntimeError("planted fault")
+
+    controller._step = planted_fault
+    out = controller.step(q, down, DT)
+    assert "internal error" in out.diagnostics.message and out.qdot.any()
+    assert_reports_the_pose(out, q)
+    controller._step = good_step
+    for _ in range(200):  # to rest
+        q = q + out.qdot * DT
+        out = controller.step(q, np.full(3, np.nan), DT)
+    assert not out.qdot.any()
+    assert_reports_the_pose(out, q)
+
+
+@pytest.mark.parametrize("name", ["qp", "apf"])
+@pytest.mark.parametrize(("dt", "max_rcm_m"), [(0.05, 0.5e-3), (0.1, 2e-3)])
+def test_a_slow_loop_keeps_the_shaft_in_the_trocar(robot, name, dt, max_rcm_m) -> None:
+    """A 20 or 10 Hz loop, the operator sweeping at 0.15 m/s: the RCM's correction
+    (50/s) overshot by K dt - 1 a cycle and the shaft went 10-60 mm off the trocar with
+    status OK (qp; apf 17-39 mm); the gain now acts as at most 1/dt. What remains is one
+    cycle's curvature (the rows are linear in a step of 7-15 mm at the tip), corrected
+    the next cycle.
+    """
+    controller = make_controller(name, robot, FixtureSet([]), robot.description.trocar_in_base)
+    q, worst = robot.home_q.copy(), 0.0
+    q[0] += 2e-5  # 0.01 mm off the trocar
+    controller.reset(q)
+    for k in range(round(2.0 / dt)):
+        v = np.array([0.15 * np.sign(np.sin(5 * k * dt)), 0.1, -0.05])
+        out = controller.step(q, v, dt)
+        assert not out.status.is_fallback, out.diagnostics.message
+        q = q + out.qdot * dt
+        worst = max(worst, lateral_rcm_error_m(robot, q))
+    assert worst <= max_rcm_m
+
+
+def trocar_along_shaft_m(robot: RobotModel, q: np.ndarray) -> tuple[float, float]:
+    """(the trocar's distance along the shaft from its base [m], the shaft's length [m])."""
+    robot.update(q)
+    _, base = robot.shaft_pose()
+    axis = robot.tip_position() - base
+    length = float(np.linalg.norm(axis))
+    return float((robot.description.trocar_in_base - base) @ axis) / length, length
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0])  # out, in
+def test_the_instrument_is_neither_pulled_out_nor_pushed_through(robot, direction) -> None:
+    """An operator pulling the instrument out at 0.1 m/s (or pushing it in) for 6 s: the
+    RCM rows held the trocar on the shaft's axis line only, and the tip came 40 mm out of
+    the body (the trocar 51 mm behind the shaft's base) with status OK. Now the trocar
+    stays the insertion margin (10 mm) from both ends of the shaft.
+    """
+    controller = make_controller("qp", robot, FixtureSet([]), robot.description.trocar_in_base)
+    margin = 0.01  # QPFilterParams.insertion_margin_m, checked last (it is new)
+    q, along = robot.home_q.copy(), []
+    for _ in range(6000):
+        robot.update(q)
+        out_of_the_body = -robot.tip_rotation()[:, 2]  # toward the shaft's base
+        out = controller.step(q, direction * 0.1 * out_of_the_body, DT)
+        assert not out.status.is_fallback, out.diagnostics.message
+        q = q + out.qdot * DT
+        along.append(trocar_along_shaft_m(robot, q))
+    s, length = np.array(along).T
+    assert s.min() >= margin - 1e-4 and s.max() <= length.min() - margin + 1e-4
+    assert (s.max() if direction > 0 else length[-1] - s.min()) > length[-1] - 2 * margin
+    assert lateral_rcm_error_m(robot, q) < 1e-4
+    assert controller.params.insertion_margin_m == margin
 
 
 def test_a_roll_of_1000_rad_s_keeps_the_shaft_in_the_trocar(robot) -> None:

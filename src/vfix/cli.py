@@ -8,6 +8,7 @@ import logging
 import sys
 from pathlib import Path
 
+from vfix.cli_types import image_file, output_folder
 from vfix.errors import VfixError
 from vfix.task_pool import int_at_least
 
@@ -213,13 +214,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("demo", help="the paper's box scene with APF, APF+guiding and the QP filter")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT / "demo")
+    # A str default goes through `type` too: an unusable default stops here, not after.
+    p.add_argument("--out", type=output_folder, default=str(DEFAULT_OUT / "demo"))
     p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("run", help="run one scenario with one controller")
     p.add_argument("scenario", type=Path)
     p.add_argument("--controller", default="qp")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT / "run")
+    p.add_argument("--out", type=output_folder, default=str(DEFAULT_OUT / "run"))
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     p.set_defaults(func=_cmd_run)
 
@@ -235,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser("mark", help="simulated marking of a box organ and the fixture picture")
-    p.add_argument("--out", type=Path, default=DEFAULT_MARK_OUT)
+    p.add_argument("--out", type=image_file, default=str(DEFAULT_MARK_OUT))
     p.add_argument("--points", type=int, default=60)
     p.add_argument("--noise", type=float, default=0.0005, help="marking noise [m]")
     p.add_argument("--merge-radius", type=float, default=0.008, help="[m]")
@@ -268,7 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="run an experiment of comparisons/ (or all of them)")
     p.add_argument("name", choices=[*COMPARISONS, "all"])
     p.add_argument(
-        "--out", type=Path, default=None,
+        "--out", type=output_folder, default=None,
         help="output folder (with `all`: one sub-folder per experiment); "
         "default: comparisons/results/<name>/",
     )  # fmt: skip
@@ -299,7 +301,8 @@ def main(argv: list[str] | None = None) -> int:
 
     Returns:
         The sub-command's exit code (0 on success), or 2 after printing a
-        :class:`~vfix.errors.VfixError` to stderr.
+        :class:`~vfix.errors.VfixError`, or an OSError of writing its outputs (disk
+        full, no permission), to stderr as one line.
     """
     args = build_parser().parse_args(argv)
     logging.basicConfig(
@@ -310,6 +313,14 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except VfixError as e:
         print(f"vfix {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # the paths were checked when read; the disk can still refuse
+        what = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
+        print(
+            f"vfix {args.command}: error: {what} (check the output path, its permissions "
+            "and the free disk space)",
+            file=sys.stderr,
+        )
         return 2
 
 

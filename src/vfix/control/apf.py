@@ -190,7 +190,7 @@ class APFController(Controller):
         f_tip, used, min_d = self.forces(v_des)
         self.last_forces = used
         v_cmd = v_des + p.admittance_gain * f_tip if p.admittance_gain > 0.0 else v_des
-        track = self._tracker.qdot(q, self.trocar_in_base, v_cmd, roll_rate)
+        track = self._tracker.qdot(q, self.trocar_in_base, v_cmd, roll_rate, dt)
         status = ControlStatus.CONSTRAINED if used else ControlStatus.OK
         diagnostics = ControlDiagnostics(
             active_constraints=len(used),

@@ -344,7 +344,7 @@ class Controller(ABC):
         """Stop, and restart from the stop's command (the state that failed may be
         corrupt).
         """
-        out = self._hold(ControlStatus.HOLD, message, t0)
+        out = self._hold(ControlStatus.HOLD, message, t0, q_now=q)
         try:
             self.reset(q, out.qdot)
         except Exception:  # a failing reset must not escape either
@@ -352,9 +352,18 @@ class Controller(ABC):
         return out
 
     def _hold(
-        self, status: ControlStatus, message: str, t0: int, conflicting: tuple[str, ...] = ()
+        self,
+        status: ControlStatus,
+        message: str,
+        t0: int,
+        conflicting: tuple[str, ...] = (),
+        q_now: np.ndarray | None = None,
     ) -> ControlOutput:
-        """The controlled stop's command for this cycle (module docstring)."""
+        """The controlled stop's command for this cycle (module docstring); ``q_now``: the
+        joints [rad] if this cycle measured them (a fault after valid input), for a
+        controller that stops where the arm is. This one measures nothing: its diagnostics
+        say 0 and inf.
+        """
         qdot = stop_command(
             self.qdot_prev, self.stop_decel_rad_s2 * self._dt, np.empty(self.robot.nq)
         )

@@ -50,19 +50,13 @@ import numpy as np
 
 from vfix._bound_kernel import bind_kernel, caller_array, kernel_array
 from vfix._log import logger
-from vfix.control import constraints, qp_kernels
+from vfix.control import constraints, qp_fallbacks, qp_kernels
 from vfix.control._validate import capsule_indices
 from vfix.control.constraints import Cycle, FixtureDamper, JointBox, RCMBand, RCMEquality
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.haptic_proxy import HapticProxy
 from vfix.control.qp_backends import NO_BOUND, SolveOutcome, StackedQP, make_backend
 from vfix.control.qp_cycle import fixed_part
-from vfix.control.qp_fallbacks import (
-    braking_problem,
-    soft_rcm_acceptable,
-    soft_rcm_problem,
-    stop_cone,
-)
 from vfix.control.qp_kernels import COST_WEIGHTS, check_and_clip
 from vfix.control.qp_params import QPFilterParams
 from vfix.control.speed_governor import SpeedGovernor
@@ -137,20 +131,22 @@ class QPFilter(Controller):
             onset_time_s=p.damper_onset_time_s,
             fixture_velocity=p.fixture_velocity,
         )  # fmt: skip
-        self.haptic = (
-            HapticProxy(p.haptic_stiffness_n_per_m, p.haptic_leak_time_s, p.haptic_max_offset_m)
-            if p.haptic
-            else None
-        )
-        self._equalities = (self.rcm,) if equality else ()
-        self._inequalities = (self.damper,) if equality else (self.rcm, self.damper)
-        self._counts = [f.capacity for f in self._inequalities[:-1]] + [0]  # the damper's vary
-        self.solver = solver
-        self._weights = np.array([getattr(p, name) for name in COST_WEIGHTS], dtype=float)
+        haptic = p.haptic_stiffness_n_per_m, p.haptic_leak_time_s, p.haptic_max_offset_m
+        self.haptic = HapticProxy(*haptic) if p.haptic else None
         self._home = kernel_array(
             robot.home_q if robot.home_q is not None else (robot.q_lower + robot.q_upper) / 2
         )
         self._rcm = np.zeros(3), np.zeros((3, n))  # r and J_r; the cycle holds their rows 0:2
+        self.insertion = constraints.InsertionLimits(
+            self._rcm, constraints.insertion.tip_along_shaft_m(robot, self._home),
+            p.insertion_margin_m, p.joint_limit_gain_per_s, decel_per_m,
+        )  # fmt: skip
+        self._equalities = (self.rcm,) if equality else ()
+        rest = (self.insertion, self.damper)
+        self._inequalities = rest if equality else (self.rcm, *rest)
+        self._counts = [f.capacity for f in self._inequalities[:-1]] + [0]  # the damper's vary
+        self.solver = solver
+        self._weights = np.array([getattr(p, name) for name in COST_WEIGHTS], dtype=float)
         self._cycle = Cycle(
             robot, self._home, self.qdot_prev, 1e-3, self.trocar_in_base,
             self._rcm[0][:2], self._rcm[1][:2], np.zeros(n),
@@ -207,6 +203,8 @@ class QPFilter(Controller):
     # --- state --------------------------------------------------------------------------
     def _reset_state(self, q: np.ndarray) -> None:
         np.copyto(self._q_est, q)
+        self.robot.update(q)  # the governor's first cycle reads the tip's rows at q
+        self.governor.remember()
         for family in (*self._equalities, *self._inequalities):
             family.reset()
         self.backend.reset()
@@ -219,9 +217,8 @@ class QPFilter(Controller):
         one after a fixture is added mid-run).
         """
         tetrahedron = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float) * 0.01
-        probe = FixtureSet(
-            [Fixture.from_points(tetrahedron, merge_radius=1e-6, inflation=1.0, name="probe")]
-        )
+        probe = Fixture.from_points(tetrahedron, merge_radius=1e-6, inflation=1.0, name="probe")
+        probe = FixtureSet([probe])
         damper = self.damper
         live = damper.fixtures, damper.engine
         damper.fixtures, damper.engine = probe, DistanceEngine(probe, distance_backend)
@@ -294,7 +291,8 @@ class QPFilter(Controller):
         np.copyto(self._q_est, q)
         qp = self._assemble(q, v_des, dt, roll_rate)
         n_rows = self._counts[-1]
-        status = ControlStatus.CONSTRAINED if n_rows or self.governor.active else ControlStatus.OK
+        active = n_rows or self.governor.active or self.insertion.active
+        status = ControlStatus.CONSTRAINED if active else ControlStatus.OK
         x, outcome, message = self._solve(qp)
         conflicting: tuple[str, ...] = ()
         full, soft = qp.n_in, qp.n_soft
@@ -317,15 +315,16 @@ class QPFilter(Controller):
             x = self._solve_braking(qp, soft)
             message = f"{message}: controlled stop" + ("" if x is None else ", RCM kept")
         qp.n_in, qp.n_soft = full, soft
-        if x is not None and self.damper.min_distance_m < self._breach_below_m:
+        breach = "" if x is None else self._breach_message()
+        if breach:
             status = ControlStatus.RECOVERING if not status.is_fallback else status
-            message = "; ".join(filter(None, (message, self._breach_message())))
+            message = "; ".join(filter(None, (message, breach)))
         self._advance()  # the command is final either way: the families take their state
         if x is None:  # the blind stop
             x = Controller._hold(self, status, message, t0).qdot
             return self._output(x, np.zeros(3), status, n_rows, conflicting, message, t0)
         force = np.zeros(3)
-        if self.haptic is not None:
+        if self.haptic is not None and not status.is_safe_fallback:  # a stop pulls nothing
             # What the constraints removed, not what the tip filter smoothed: the spring
             # pulls toward the filter's own unconstrained answer.
             J, tau = self.robot.tip_linear_jacobian, self.params.tip_filter_time_s
@@ -346,55 +345,56 @@ class QPFilter(Controller):
         return ControlOutput(x, force, status, diagnostics)
 
     def _breach_message(self) -> str:
-        capsule, fixture, d = self.damper.closest_pair()
-        text = (
-            f"{capsule} {d * 1e3:.2f} mm from fixture {fixture!r}, inside its safety "
-            f"distance {self.params.safety_distance_m * 1e3:.2f} mm: moving it out"
-        )
-        if (
-            fixture in self.fixtures
-            and self.fixtures[fixture].contains(self.trocar_in_base[None])[0]
-        ):
-            text += " (it cannot: the fixture contains the trocar; remove it or mark it again)"
-        return text
+        """What is beyond its limit (the trocar's insertion, a capsule inside a fixture's
+        safety distance) and what the rows do about it; "" if nothing.
+        """
+        insertion = self.insertion.breach_message()
+        if self.damper.min_distance_m >= self._breach_below_m:
+            return insertion
+        return "; ".join(filter(None, (insertion, self.damper.breach_message(self.trocar_in_base))))
 
     def _advance(self) -> None:
         for family in self._inequalities:
             family.advance()
+        self.governor.remember()
 
-    def _hold(
-        self, status: ControlStatus, message: str, t0: int, conflicting: tuple[str, ...] = ()
-    ) -> ControlOutput:
-        """A stop :meth:`step` did not solve for (bad input, a fault, the watchdog): the
-        braking QP where the arm is estimated to be (the last measurement advanced by the
-        commands since); the blind stop at rest (the rejected step changes nothing).
+    def _hold(self, status, message, t0, conflicting=(), q_now=None) -> ControlOutput:
+        """A stop :meth:`step` did not solve for (bad input, a fault, the watchdog) where the
+        arm is (``q_now`` if measured, else the last measurement moved on by the commands
+        since): the braking QP, or at rest none, with that pose's RCM error and distance.
         """
-        x = None
-        if self.qdot_prev.any():
+        if q_now is not None:
+            np.copyto(self._q_est, q_now)
+        else:
             self._q_est += self.qdot_prev * self._dt
-            try:
-                qp = self._assemble(self._q_est, np.zeros(3), self._dt, 0.0)
-                x = self._solve_braking(qp, qp.n_soft)
-            except Exception:  # the state that failed may be corrupt: the blind stop
-                logger.exception("%s: the braking QP failed, blind stop", self.name)
-        if x is None or not np.all(np.isfinite(x)):
+        moving = self.qdot_prev.any()
+        try:
+            qp = self._assemble(self._q_est, np.zeros(3), self._dt, 0.0)
+            x = self._solve_braking(qp, qp.n_soft) if moving else np.zeros(self.robot.nq)
+        except Exception:  # the state that failed may be corrupt: the blind stop
+            logger.exception("%s: the braking QP failed, blind stop", self.name)
             return Controller._hold(self, status, message, t0, conflicting)
-        self._advance()
-        message = f"{message}; RCM kept"
+        if x is None or not np.all(np.isfinite(x)):
+            x = Controller._hold(self, status, message, t0, conflicting).qdot
+        elif moving:
+            self._advance()
+            message = f"{message}; RCM kept"
         return self._output(x, np.zeros(3), status, self._counts[-1], conflicting, message, t0)
 
     def _solve_braking(self, qp: StackedQP, n_soft: int) -> np.ndarray | None:
         """The stop of :func:`.qp_fallbacks.braking_problem` (``n_soft``: comfort rows)."""
         c = self._cycle
         first = qp.n_eq + sum(self._counts[:-1])  # the damper's rows in M, after the RCM's
-        cone = stop_cone(self.qdot_prev, self.stop_decel_rad_s2 * c.dt)
+        cone = qp_fallbacks.stop_cone(self.qdot_prev, self.stop_decel_rad_s2 * c.dt)
         rows = slice(first, first + self._counts[-1] - n_soft)
-        braking = braking_problem(qp, c.J_r2, c.r2, self.params.rcm_gain_per_s, rows, cone)
+        gain = min(self.params.rcm_gain_per_s, 1.0 / c.dt)  # as in qp_cycle
+        braking = qp_fallbacks.braking_problem(qp, c.J_r2, c.r2, gain, rows, cone)
         return None if braking is None else self._solve(braking)[0]
 
     def _solve_soft_rcm(self, qp: StackedQP) -> np.ndarray | None:
         """The answer of :func:`.qp_fallbacks.soft_rcm_problem` if it is acceptable."""
         c, p = self._cycle, self.params
-        x, _, _ = self._solve(soft_rcm_problem(qp, c.J_r2, c.r2, p.rcm_gain_per_s))
-        acceptable = x is not None and soft_rcm_acceptable(x, c, p.rcm_fallback_max_m)
+        gain = min(p.rcm_gain_per_s, 1.0 / c.dt)  # as in qp_cycle
+        x, _, _ = self._solve(qp_fallbacks.soft_rcm_problem(qp, c.J_r2, c.r2, gain))
+        acceptable = x is not None and qp_fallbacks.soft_rcm_acceptable(x, c, p.rcm_fallback_max_m)
         return x if acceptable else None

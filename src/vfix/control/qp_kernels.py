@@ -38,7 +38,8 @@ def assemble_cost(jacobians, targets, weights, H, g):  # pragma: no cover  (comp
     Args:
         jacobians: (J_v (3,n), roll row (n,), J_r (2,n)).
         targets: (v* (3,) [m/s], rho* [rad/s], r (2,) [m], q (n,), q_home (n,) [rad],
-            qdot_prev (n,) [rad/s], dt [s]).
+            qdot_prev (n,) [rad/s], dt [s]); the gains act as at most :math:`1/\Delta t`
+            (:mod:`vfix.control.qp_cycle`).
         weights: (w_t, w_rho, w_r, K, lambda, w_p, k_p, tau [s]) (:data:`COST_WEIGHTS`
             order).
         H: (n,n) Hessian, written (both triangles).
@@ -46,8 +47,8 @@ def assemble_cost(jacobians, targets, weights, H, g):  # pragma: no cover  (comp
     """
     J_tip_v, roll_row, J_rcm2 = jacobians
     v_des, roll_rate, r2, q, q_home, qdot_prev, dt = targets
-    w_track, w_roll, w_rcm, k_rcm = weights[0], weights[1], weights[2], weights[3]
-    damping, w_post, k_post = weights[4], weights[5], weights[6]
+    w_track, w_roll, w_rcm, k_rcm = weights[0], weights[1], weights[2], min(weights[3], 1.0 / dt)
+    damping, w_post, k_post = weights[4], weights[5], min(weights[6], 1.0 / dt)
     w_filter = w_track * weights[7] / dt
     n = q.size
     v_prev = np.zeros(3)  # the tip's velocity under the previous command

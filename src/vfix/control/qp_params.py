@@ -31,6 +31,9 @@ class QPFilterParams:
             mode; the lateral distance stays below sqrt(2) times it).
         rcm_fallback_max_m: Largest predicted lateral RCM error the soft-RCM fallback
             may accept [m]; beyond it the filter holds.
+        insertion_margin_m: The trocar stays this far [m] from both ends of the shaft:
+            the tip inside the body, the shaft's base outside it
+            (:mod:`vfix.control.constraints.insertion`).
         tracking_weight: Weight of the tip-velocity tracking term.
         tip_filter_hz: Cut-off [Hz] of the first-order low-pass on the tip's commanded
             velocity (0: none). Physiological tremor is 8-12 Hz and surgical teleoperators
@@ -93,6 +96,7 @@ class QPFilterParams:
     rcm_gain_per_s: float = 50.0
     rcm_band_m: float = 0.5e-3
     rcm_fallback_max_m: float = 1e-3
+    insertion_margin_m: float = 0.01
     tracking_weight: float = 1.0
     tip_filter_hz: float = 6.0
     roll_weight: float = 1e-3
@@ -123,6 +127,7 @@ class QPFilterParams:
             "rcm_gain_per_s",
             "rcm_band_m",
             "rcm_fallback_max_m",
+            "insertion_margin_m",
             "tracking_weight",
             "joint_limit_gain_per_s",
             "max_joint_accel_rad_s2",

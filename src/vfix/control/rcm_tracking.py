@@ -118,7 +118,7 @@ class RCMTracker(BoundKernels):
         q = np.zeros(robot.nq)
         self._kernel = bind_kernel(
             _tracking_qdot, (shaft, J_tip_v, R_tip, self._r, self._J_r, self._limits, gains),
-            np.zeros(3), np.zeros(3), 0.0, q, q,
+            np.zeros(3), np.zeros(3), 0.0, q, q, 0.0,
         )  # fmt: skip
 
     def qdot(
@@ -127,27 +127,34 @@ class RCMTracker(BoundKernels):
         trocar_in_base: np.ndarray,
         v_tip_in_base: np.ndarray,
         roll_rate: float = 0.0,
+        dt: float = 0.0,
     ) -> RCMTrackingResult:
-        """Joint velocities on the kinematics of the last ``robot.update(q)``; see
-        :func:`rcm_tracking_qdot`.
+        r"""Joint velocities on the kinematics of the last ``robot.update(q)``; see
+        :func:`rcm_tracking_qdot`. A control period ``dt`` > 0 [s] caps the position gains
+        :math:`K` and :math:`g` at :math:`1/\Delta t` (a larger one overshoots each cycle,
+        and beyond :math:`2/\Delta t` the RCM correction diverges: 0.04 s for K = 50/s).
         """
         qdot = np.empty(self.robot.nq)
         scale = self._kernel(
             kernel_vector(trocar_in_base, 3, "trocar_in_base"),
             kernel_vector(v_tip_in_base, 3, "v_tip_in_base"), float(roll_rate),
-            kernel_vector(q, self.robot.nq, "q"), qdot,
+            kernel_vector(q, self.robot.nq, "q"), qdot, float(dt),
         )  # fmt: skip
         return RCMTrackingResult(qdot, math.hypot(self._r[0], self._r[1]), scale)
 
 
 @njit(cache=True)
-def _tracking_qdot(bound, trocar, v, roll, q, out):  # pragma: no cover  (compiled)
+def _tracking_qdot(bound, trocar, v, roll, q, out, dt):  # pragma: no cover  (compiled)
     """The RCM error and Jacobian (:func:`~vfix.robot.rcm.rcm_kernel`), then the rows,
     the damped least squares and the scaling into the limits; writes ``out`` and returns
     the scale (module docstring). ``bound.args`` = (rcm_kernel's arguments before the
-    trocar, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax), (w_r, K, w_roll, mu, g)).
+    trocar, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax), (w_r, K, w_roll, mu, g)); ``dt``
+    > 0 caps K and g at 1/dt (:meth:`RCMTracker.qdot`).
     """
     shaft, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax), (w_r, K, w_roll, mu, g) = bound.args
+    c = 1.0  # the joint-limit damper's factor: g c = min(g, 1/dt)
+    if dt > 0.0:
+        K, c = min(K, 1.0 / dt), min(1.0, 1.0 / (g * dt))
     R, p, J_world, support = shaft
     rcm_kernel(R, p, J_world, support, trocar, r, J_r)
     nq = J_tip_v.shape[1]
@@ -173,25 +180,25 @@ def _tracking_qdot(bound, trocar, v, roll, q, out):  # pragma: no cover  (compil
         for i in range(n):
             x += J[i, j] * y[i]
         out[j] = x
-        lo, hi = _joint_box(hi0, lo0, vmax, g, q, j)  # it contains 0, so s >= 0
+        lo, hi = _joint_box(hi0, lo0, vmax, g, c, q, j)  # it contains 0, so s >= 0
         if x > hi:
             s = min(s, hi / x)
         elif x < lo:
             s = min(s, lo / x)
     for j in range(nq):
         # x (lo / x) can land one ulp beyond lo: the bound itself is the command then.
-        lo, hi = _joint_box(hi0, lo0, vmax, g, q, j)
+        lo, hi = _joint_box(hi0, lo0, vmax, g, c, q, j)
         out[j] = min(max(out[j] * s, lo), hi)
     return s
 
 
 @njit(cache=True)
-def _joint_box(hi0, lo0, vmax, g, q, j):  # pragma: no cover  (compiled)
+def _joint_box(hi0, lo0, vmax, g, c, q, j):  # pragma: no cover  (compiled)
     """Joint ``j``'s velocity bounds (lo, hi) [rad/s]: ``v_max`` tightened near the
-    position limits (module docstring).
+    position limits (module docstring), the damper's gain ``g`` scaled by ``c``.
     """
-    hi = min(max(hi0[j] - g * q[j], 0.0), vmax[j])
-    lo = max(min(lo0[j] - g * q[j], 0.0), -vmax[j])
+    hi = min(max(c * (hi0[j] - g * q[j]), 0.0), vmax[j])
+    lo = max(min(c * (lo0[j] - g * q[j]), 0.0), -vmax[j])
     return lo, hi
 
 

@@ -74,10 +74,15 @@ class SpeedGovernor:
     Args:
         qdot_prev: The filter's previous command [rad/s] (nq,), read each call.
         v_max: Joint velocity limits [rad/s] (nq,).
-        tip_jacobian: The tip's linear Jacobian (3, nq) of the last kinematics update,
-            read each call (the previous cycle's: the previous command's tip velocity).
-        roll_row: The tip's roll row (nq,) of the same update.
+        tip_jacobian: The robot's tip linear Jacobian (3, nq), copied by :meth:`remember`.
+        roll_row: The robot's tip roll row (nq,), copied with it.
         headroom: :math:`\beta \in (0, 1]`; 1 turns the governor off.
+
+    The governor reads its own copies, taken when the filter's command is final (the
+    previous command's tip velocity is :math:`J_{tip}\dot q_{prev}` at the pose it was
+    computed for): it read the robot's arrays themselves, and anyone's ``robot.update``
+    between two cycles (a display, a second controller on the same model) changed the
+    next command, by up to 0.35 rad/s.
     """
 
     def __init__(
@@ -88,14 +93,21 @@ class SpeedGovernor:
         roll_row: np.ndarray,
         headroom: float,
     ) -> None:
+        self._sources = tip_jacobian, roll_row
+        self._copies = tip_jacobian.copy(), roll_row.copy()
         self._scale = bind_kernel(
             governed_scale,
-            (qdot_prev, v_max, tip_jacobian, roll_row, float(headroom)),
+            (qdot_prev, v_max, *self._copies, float(headroom)),
             np.zeros(3),
             0.0,
         )
         #: The last call limited the request.
         self.active = False
+
+    def remember(self) -> None:
+        """Copy the robot's tip Jacobian and roll row of its last update."""
+        for copy, source in zip(self._copies, self._sources, strict=True):
+            np.copyto(copy, source)
 
     def target(self, v_des: np.ndarray, roll_rate: float) -> tuple[np.ndarray, float]:
         """The tip velocity [m/s] (3,) and roll rate [rad/s] to track for the operator's

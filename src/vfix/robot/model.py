@@ -24,7 +24,7 @@ from vfix.robot.chain_kinematics import ChainKinematics, chain_update
 from vfix.robot.description import RobotDescription
 from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, tip_rows, warm_up
 from vfix.robot.rcm import rcm_kernel, shaft_inside_into
-from vfix.robot.urdf_checks import check_home, check_joints
+from vfix.robot.urdf_checks import check_home, check_joints, check_tip_on_shaft_axis
 
 _IDENTITY = np.eye(3)
 _F64 = np.dtype(np.float64)
@@ -80,6 +80,9 @@ class RobotModel(BoundKernels):
         self.v_max = np.array(self.model.velocityLimit, dtype=float)
         self.tip_frame_id = self._frame_id(description.tip_frame)
         self.shaft_frame_id = self._frame_id(description.shaft_base_frame)
+        home = description.home_q
+        q_check = np.zeros(self.nq) if home is None else np.asarray(home, dtype=float)
+        check_tip_on_shaft_axis(self.model, description, q_check)
         caps = description.capsules
         self.capsule_names = tuple(c.name for c in caps)
         self.capsule_frame_ids = tuple(self._frame_id(c.frame) for c in caps)
@@ -113,7 +116,6 @@ class RobotModel(BoundKernels):
         warm_up()
         self._bind()  # compiles (or loads) the chain kernel now
         self.update(np.zeros(self.nq))
-        home = description.home_q
         # A copy no one can write: `q = robot.home_q; q += dq` would move the home of the
         # description, and of every controller's posture term, with it.
         self.home_q = None if home is None else self.check_q(home).copy()

@@ -14,9 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from vfix.errors import RobotModelError
 from vfix.robot.description import RobotDescription, joint_positions
+
+#: How far the tip may lie off the shaft base frame's z axis [m] (rounding of a URDF).
+TIP_OFF_AXIS_TOLERANCE_M = 1e-6
 
 
 def coordinate_names(model: Any) -> list[str]:
@@ -85,6 +89,30 @@ def _refuse_mimic(urdf_path: Path) -> None:
             )
 
 
+def check_tip_on_shaft_axis(model: Any, description: RobotDescription, q: np.ndarray) -> None:
+    """Refuse a tip frame off the shaft base frame's z axis at ``q`` [rad] (by more than
+    :data:`TIP_OFF_AXIS_TOLERANCE_M`): the RCM holds that axis through the trocar, and a
+    tip 10 mm beside it was accepted, its shaft then 6-13 mm off the trocar with status OK.
+
+    Raises:
+        RobotModelError: Naming both frames, the offset and what to change.
+    """
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    shaft = data.oMf[model.getFrameId(description.shaft_base_frame)]
+    tip = data.oMf[model.getFrameId(description.tip_frame)]
+    x, y, _ = shaft.rotation.T @ (tip.translation - shaft.translation)
+    off = float(np.hypot(x, y))
+    if off > TIP_OFF_AXIS_TOLERANCE_M:
+        raise RobotModelError(
+            f"robot description {description.name!r}: the tip frame "
+            f"{description.tip_frame!r} is {off * 1e3:.3f} mm off the z axis of the shaft "
+            f"base frame {description.shaft_base_frame!r}; the shaft runs along that axis "
+            "through the trocar, so put the tip on it (the frames' origins in the URDF) or "
+            "name frames on the shaft"
+        )
+
+
 def check_home(home: object, model: Any, description: RobotDescription) -> None:
     """Refuse a ``home`` configuration of ``description`` that is not one finite position
     per coordinate of its Pinocchio ``model``, within the joint limits (a start no
@@ -111,4 +139,4 @@ def check_home(home: object, model: Any, description: RobotDescription) -> None:
             )
 
 
-__all__ = ["check_home", "check_joints", "coordinate_names"]
+__all__ = ["check_home", "check_joints", "check_tip_on_shaft_axis", "coordinate_names"]

@@ -74,7 +74,8 @@ class FixtureDef:
         source: ``"marking"`` (simulated marking of ``organ`` with the instrument),
             ``"surface"`` (``n_points`` points sampled on ``organ``'s surface, for regions the
             instrument cannot reach, e.g. near the arm's links) or ``"points"`` (``points_m``).
-        organ: Organ name (marking and surface sources).
+        organ: Organ name (marking and surface sources; optional for points: the organ
+            the fixture moves with and whose coverage is reported).
         merge_radius_m: Marked points closer than this become one key point [m].
         inflation: Hull scale factor (paper: 1.1-1.2); ``margin_m`` clearance outside it [m].
         n_points: Number of marks (marking) or samples (surface).

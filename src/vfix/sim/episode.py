@@ -21,12 +21,7 @@ import numpy as np
 from vfix._log import logger
 from vfix.control.controller import Controller, ControlStatus
 from vfix.control.registry import CONTROLLER_NAMES, make_controller
-from vfix.errors import (
-    InvalidInputError,
-    InvalidStartError,
-    ScenarioError,
-    UnknownBackendError,
-)
+from vfix.errors import InvalidInputError, UnknownBackendError
 from vfix.fixtures import FixtureSet
 from vfix.fixtures.fixture_group import FixtureGroup
 from vfix.robot import RobotModel
@@ -40,13 +35,12 @@ from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.marking_phase import run_marking_phase
 from vfix.sim.operator import Hand, Operator
 from vfix.sim.results import EpisodeLog, EpisodeResult, MarkingSummary
+from vfix.sim.start_check import check_start, refuse_fixtures_around_the_trocar
 
 if TYPE_CHECKING:
-    from vfix.scenarios.schema import Scenario
+    from vfix.scenarios.schema import FixtureDef, Scenario
 
 _STATUS_CODE = {s: i for i, s in enumerate(ControlStatus)}
-#: The task starts only with the shaft this close (laterally) to the trocar [m].
-START_RCM_TOLERANCE_M = 1e-3
 
 
 class EpisodeRunner:
@@ -65,7 +59,7 @@ class EpisodeRunner:
         self.robot = RobotModel(scenario.robot)
         self.scene, built = build_scene(scenario, self.robot, seed)
         self.fixtures = {name: b.fixture for name, b in built.items()}
-        self._refuse_fixtures_around_the_trocar()
+        refuse_fixtures_around_the_trocar(scenario, self.fixtures)
         self.marks = {name: b.mark_qs for name, b in built.items()}
         self.skipped = {name: b.skipped for name, b in built.items() if b.skipped}
         sim = scenario.sim
@@ -97,23 +91,6 @@ class EpisodeRunner:
         self.controller_name = controller_name
         self.controller: Controller | None = None
         self.messages: dict[str, int] = {}
-
-    def _refuse_fixtures_around_the_trocar(self) -> None:
-        """A fixture holding the trocar, present from the start or added later, leaves
-        the instrument no way out: the run could only report it inside, cycle after cycle.
-
-        Raises:
-            ScenarioError: Naming the fixture.
-        """
-        trocar = self.scenario.trocar_in_base[None]
-        for name, fixture in self.fixtures.items():
-            if any(piece.contains(trocar)[0] for piece in fixture_pieces(fixture)):
-                raise ScenarioError(
-                    f"scenario {self.scenario.name!r}: fixture {name!r} contains the trocar "
-                    f"{self.scenario.trocar_in_base.tolist()} m: the instrument could never "
-                    "leave it; move its organ or points away from the trocar, or lower its "
-                    "inflation or margin"
-                )
 
     def prepare(self) -> tuple[MarkingSummary, float]:
         """The marking phase in the loop, the fixtures present from the start, and the
@@ -181,44 +158,18 @@ class EpisodeRunner:
             self.scene.show_fixture(piece.name)
             self.fixture_judge.set_active(self._piece_index[piece.name])
 
-    def check_start(self) -> None:
-        """Raise InvalidStartError unless the task can start here: every joint within its
-        limits, every arm capsule outside every protected organ and every present fixture
-        (MuJoCo's distances), the shaft within :data:`START_RCM_TOLERANCE_M` of the
-        trocar.
+    def pending_names(self) -> dict[str, FixtureDef]:
+        """The names the schedule's pending adds will take (a fixture's, or a group's and
+        its pieces') -> that scheduled fixture (after :meth:`start_task`).
         """
-        s, scene = self.scenario, self.scene
-        scene.begin_cycle()
-        q, robot = scene.data.qpos, self.robot
-        bad = np.flatnonzero((q < robot.q_lower) | (q > robot.q_upper))
-        if bad.size:
-            j = int(bad[0])
-            raise InvalidStartError(
-                f"scenario {s.name!r}: at the task's start joint {j + 1} is at {q[j]:.4f} rad, "
-                f"outside [{robot.q_lower[j]:.4f}, {robot.q_upper[j]:.4f}] rad"
-            )
-        self.odometer.reset()
-        for judge, what in ((self.organ_judge, "protected organ"), (self.fixture_judge, "fixture")):
-            if not judge.active.any():  # nothing watched (no protected organ, no fixture)
-                continue
-            judge.reset()
-            depth = -judge.measure(0.0)
-            report = judge.report()
-            judge.reset()
-            if depth >= 0.0 and report.min_pair is not None:
-                capsule, target = report.min_pair
-                raise InvalidStartError(
-                    f"scenario {s.name!r}: at the task's start {capsule} is {depth * 1e3:.1f} mm "
-                    f"inside {what} {target!r}; move home_q, the trocar or the organ apart "
-                    "(after marking, the arm returns to home_q)"
-                )
-        rcm = scene.rcm_error()
-        if rcm > START_RCM_TOLERANCE_M:
-            raise InvalidStartError(
-                f"scenario {s.name!r}: at the task's start the shaft is {rcm * 1e3:.1f} mm off "
-                f"the trocar (at most {START_RCM_TOLERANCE_M * 1e3:.0f} mm); check home_q and "
-                "the trocar position"
-            )
+        pieces = {f.name: fixture_pieces(self.fixtures[f.name]) for f in self.pending}
+        return {n: f for f in self.pending for n in (f.name, *(p.name for p in pieces[f.name]))}
+
+    def check_start(self) -> None:
+        """Raise InvalidStartError unless the task can start here, in the state its first
+        cycle measures (:func:`vfix.sim.start_check.check_start`).
+        """
+        check_start(self)
 
     def new_log(self, n: int) -> dict[str, np.ndarray]:
         """Zeroed per-cycle arrays of ``n`` rows, the fields of :class:`EpisodeLog` but ``t``

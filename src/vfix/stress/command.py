@@ -21,6 +21,7 @@ import json
 import sys
 from pathlib import Path
 
+from vfix.cli_types import output_folder
 from vfix.stress.campaign import DEFAULT_CONTROLLERS, DEFAULT_DURATION_S
 from vfix.task_pool import add_pool_options, int_at_least
 
@@ -117,7 +118,7 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--replay", type=int_at_least(0), metavar="SEED", help="an episode seed")
     p.add_argument("--controller", help="controller of --replay (default qp)")
-    p.add_argument("--out", type=Path, default=None, help="output folder of --replay")
+    p.add_argument("--out", type=output_folder, default=None, help="output folder of --replay")
     p.set_defaults(func=run_stress_command)
 
 

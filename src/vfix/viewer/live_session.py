@@ -34,7 +34,12 @@ from vfix._log import logger
 from vfix._numbers import finite_vector
 from vfix.control.registry import CONTROLLER_NAMES
 from vfix.distance import DistanceEngine
-from vfix.errors import InvalidInputError, UnknownBackendError, UnknownFixtureError
+from vfix.errors import (
+    DuplicateFixtureError,
+    InvalidInputError,
+    UnknownBackendError,
+    UnknownFixtureError,
+)
 from vfix.fixtures import Fixture
 from vfix.robot import RobotModel
 from vfix.scenarios.bounds import MAX_POSITION_M
@@ -103,8 +108,9 @@ class LiveSession:
         r, s = self.runner, self.scenario
         r.scene.set_q(s.home_q)
         self.controller = r.start_task()
-        # Fixtures already present stay; the schedule only adds those still missing.
-        r.pending = [f for f in r.pending if f.name not in r.fixture_set]
+        # Fixtures present (a group: by its group name) stay; the schedule adds the others.
+        fs = r.fixture_set
+        r.pending = [f for f in r.pending if f.name not in fs and f.name not in fs.group_names]
         p = s.operator.params
         self.hand = HandleHand(r.scene.tip_position(), p.tracking_gain_per_s, p.max_speed_m_s)
         self._log = r.new_log(1)
@@ -324,12 +330,20 @@ class LiveSession:
             DegenerateHullError: Fewer than 4 key points, or coplanar ones (the marks are
                 kept: mark more and close again).
             FixtureOnArmError: The arm is inside it (the marks are kept).
-            DuplicateFixtureError: ``name`` is taken.
+            DuplicateFixtureError: ``name`` is taken, by a fixture of the set or by one the
+                scenario schedules for later (the marks are kept).
         """
 
         def act() -> Fixture:
-            fs = self.runner.fixture_set
-            n = name or next(f"marked_{i}" for i in range(1, 10**6) if f"marked_{i}" not in fs)
+            fs, scheduled = self.runner.fixture_set, self.runner.pending_names()
+            taken = {*fs.names, *fs.group_names, *scheduled}
+            n = name or next(f"marked_{i}" for i in range(1, 10**6) if f"marked_{i}" not in taken)
+            if n in scheduled:  # else the schedule's add would raise inside the cycle
+                f = scheduled[n]
+                raise DuplicateFixtureError(
+                    f"fixture name {n!r} is taken by the scenario's fixture {f.name!r}, added "
+                    f"at t = {f.t_s:g} s; pick another name"
+                )
             fixture = self._fixture_from_marks(n)
             fs.add(fixture)
             self._marks.clear()

@@ -304,6 +304,19 @@ class FixtureDamper(ConstraintFamily):
         s, m = np.unravel_index(int(np.argmin(d)), d.shape)
         return self._names[self._caps[s]], self._fixture_names[m], float(d[s, m])
 
+    def breach_message(self, trocar_in_base: np.ndarray) -> str:
+        """The closest pair of the last write, inside the safety distance: which, how far,
+        and, if its fixture contains the trocar, that it cannot get out.
+        """
+        capsule, fixture, d = self.closest_pair()
+        text = (
+            f"{capsule} {d * 1e3:.2f} mm from fixture {fixture!r}, inside its safety "
+            f"distance {self._settings[1] * 1e3:.2f} mm: moving it out"
+        )
+        if fixture in self.fixtures and self.fixtures[fixture].contains(trocar_in_base[None])[0]:
+            text += " (it cannot: the fixture contains the trocar; remove it or mark it again)"
+        return text
+
     def labels(self, count: int) -> tuple[str, ...]:
         """``kind[capsule,fixture]`` of each row, kind one of :data:`KIND_NAMES`."""
         return tuple(

@@ -6,12 +6,15 @@ interval is
 
 .. math::
 
-    \underline v = \max(-v_{max},\, -k g^-,\, -\bar v(g^-)), \qquad
-    \overline v = \min(v_{max},\, k g^+,\, \bar v(g^+))
+    \underline v = \min\big(0, \max(-v_{max},\, -k g^-,\, -\bar v(g^-))\big), \qquad
+    \overline v = \max\big(0, \min(v_{max},\, k g^+,\, \bar v(g^+))\big)
 
 with the position damper gain :math:`k` and the viability bound :math:`\bar v` of
 :mod:`~vfix.control.constraints.braking` at the rate limit :math:`a`: the joint can
-always stop before :math:`q_{max} - \mu`. The rate limit
+always stop before :math:`q_{max} - \mu`. A joint inside a margin (a start there) may
+stay, not go deeper: the box never demands motion. Pushing it out as a hard bound
+fought the RCM equality when the operator was at rest: a home pose on a joint limit
+levered the shaft 1.9 mm off the trocar, and every cycle after was a stop. The rate limit
 :math:`|\dot q - \dot q_{prev}| \le a\Delta t` is never dropped: the bounds are the
 nominal interval *projected* onto the rate interval,
 
@@ -52,17 +55,15 @@ def joint_box_bounds(q, limits, qdot_prev, gains, dt, lb, ub):  # pragma: no cov
         lb: (nq,) lower bounds, written [rad/s].
         ub: (nq,) upper bounds, written [rad/s].
     """
-    k, accel = gains[0], gains[1]
+    k, accel = min(gains[0], 1.0 / dt), gains[1]  # k dt > 1 would overshoot the margin
     step = accel * dt
     for j in range(q.size):
         margin = limits[3, j]
         gap_hi = limits[1, j] - margin - q[j]
         gap_lo = q[j] - limits[0, j] - margin
         v = limits[2, j]
-        hi = min(v, k * gap_hi, braking_speed(gap_hi, accel, dt))
-        lo = max(-v, -k * gap_lo, -braking_speed(gap_lo, accel, dt))
-        if hi < lo:  # beyond a margin by more than v_max / k: go back at the speed limit
-            hi = lo
+        hi = max(min(v, k * gap_hi, braking_speed(gap_hi, accel, dt)), 0.0)
+        lo = min(max(-v, -k * gap_lo, -braking_speed(gap_lo, accel, dt)), 0.0)
         lo_rate, hi_rate = qdot_prev[j] - step, qdot_prev[j] + step
         lb[j] = min(max(lo, lo_rate), hi_rate)
         ub[j] = min(max(hi, lo_rate), hi_rate)

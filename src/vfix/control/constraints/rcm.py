@@ -37,7 +37,8 @@ class RCMEquality(ConstraintFamily):
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
         """Write the two lateral RCM equality rows (lower = upper = -K r); returns 2."""
-        equality_rows(cycle.J_r2, cycle.r2, self.gain_per_s, rows, lower, upper)
+        K = min(self.gain_per_s, 1.0 / cycle.dt)  # as in vfix.control.qp_cycle
+        equality_rows(cycle.J_r2, cycle.r2, K, rows, lower, upper)
         return 2
 
     def labels(self, count: int) -> tuple[str, ...]:
@@ -95,9 +96,10 @@ class RCMBand(ConstraintFamily):
         """Write the two lateral band rows, bounds reachable from the previous command;
         returns 2.
         """
+        K = min(self.gain_per_s, 1.0 / cycle.dt)  # as in vfix.control.qp_cycle
         band_rows(
-            cycle.J_r2, cycle.r2, self.band_m, self.gain_per_s, cycle.qdot_prev,
-            self.decel_per_m, cycle.dt, rows, lower, upper,
+            cycle.J_r2, cycle.r2, self.band_m, K, cycle.qdot_prev, self.decel_per_m, cycle.dt,
+            rows, lower, upper,
         )  # fmt: skip
         return 2
 

@@ -1,0 +1,91 @@
+"""argparse ``type`` functions for the paths the ``vfix`` commands write.
+
+They check an output path when the command line is read, so one that cannot be written
+(a file where a folder is wanted, a folder under a file, an image format matplotlib
+cannot save) stops the command with argparse's ``vfix <cmd>: error: ...`` and exit
+code 2 before anything runs, not with a traceback after the episode was simulated.
+Shared by :mod:`vfix.cli` and :mod:`vfix.stress.command`; it imports nothing of vfix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+
+def output_folder(text: str) -> Path:
+    """An argparse ``type``: the folder a command writes into, created if missing.
+
+    Args:
+        text: The path as given.
+
+    Returns:
+        ``Path(text)``, unchanged (relative stays relative).
+
+    Raises:
+        argparse.ArgumentTypeError: ``text`` is empty, names an existing non-folder, or
+            a folder that does not exist and cannot be created (its nearest existing
+            ancestor is not a folder, or not writable).
+    """
+    if not text:
+        raise argparse.ArgumentTypeError("expected a folder path, got ''")
+    path = Path(text)
+    _check_writable_folder(path, "output folder")
+    return path
+
+
+def image_file(text: str) -> Path:
+    """An argparse ``type``: an image file matplotlib can save (format by suffix), in a
+    folder that exists or can be created.
+
+    Args:
+        text: The path as given.
+
+    Returns:
+        ``Path(text)``, unchanged.
+
+    Raises:
+        argparse.ArgumentTypeError: The suffix is not a format matplotlib saves, the
+            path is a folder, or its folder cannot be written (as :func:`output_folder`).
+    """
+    # Imported only when a path is checked: `vfix --help` does not load matplotlib.
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    path = Path(text)
+    if path.suffix.lower().removeprefix(".") not in formats:
+        raise argparse.ArgumentTypeError(
+            f"expected an image file name ending in one of "
+            f"{', '.join('.' + f for f in formats)}, got {text!r}"
+        )
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder; give an image file name in it")
+    _check_writable_folder(path.parent, f"cannot write {text!r}")
+    return path
+
+
+def _check_writable_folder(path: Path, what: str) -> None:
+    """Refuse ``path`` unless it is a folder, or can be made one, that we may write in.
+
+    Raises:
+        argparse.ArgumentTypeError: ``what``, then the part of the path at fault.
+    """
+    if path.exists() or path.is_symlink():  # a dangling link cannot be made a folder
+        if not path.is_dir():
+            raise argparse.ArgumentTypeError(
+                f"{what}: {str(path)!r} exists and is not a folder; give a folder or a new path"
+            )
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise argparse.ArgumentTypeError(f"{what}: no permission to write in {str(path)!r}")
+        return
+    # exists() is False for a path under a file (ENOTDIR): find the part that exists.
+    ancestor = next(p for p in path.absolute().parents if p.exists())
+    if not ancestor.is_dir():
+        raise argparse.ArgumentTypeError(
+            f"{what}: cannot create {str(path)!r}: {str(ancestor)!r} exists and is not a folder"
+        )
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(
+            f"{what}: cannot create {str(path)!r}: no permission to write in {str(ancestor)!r}"
+        )

@@ -1,0 +1,143 @@
+r"""The instrument's insertion through the trocar, kept on the shaft.
+
+The RCM rows hold the trocar on the shaft's axis line, not on the shaft itself: an
+operator pulling the instrument out took its tip 40 mm out through the trocar, and one
+pushing it in took the trocar past the shaft's base, both with status OK. With
+:math:`s = r_2`, the trocar's coordinate along the shaft axis in the shaft base frame
+(:mod:`vfix.robot.rcm`; the shaft runs from :math:`s = 0` at that frame to
+:math:`s_{tip}` at the tip), and the margin :math:`m`, one two-sided row keeps
+
+.. math::
+
+    s_{lo} = \min(0, s_{tip}) + m \;\le\; s \;\le\; \max(0, s_{tip}) - m = s_{hi}
+
+as a brake-aware damper on :math:`\dot s = J_{r,2}\dot q`, with the gaps
+:math:`g_{hi} = s_{hi} - s`, :math:`g_{lo} = s - s_{lo}`:
+
+.. math::
+
+    -\max\big(\min(K g_{lo}, \bar v(g_{lo})),\, -\dot s_{base} - \alpha\Delta t\big)
+    \;\le\; J_{r,2}\dot q \;\le\;
+    \max\big(\min(K g_{hi}, \bar v(g_{hi})),\, \dot s_{base} - \alpha\Delta t\big)
+
+:math:`K = \min(k, 1/\Delta t)` (:mod:`vfix.control.qp_cycle`), :math:`\bar v` the
+viability bound (:mod:`~vfix.control.constraints.braking`) at the row's deceleration
+:math:`\alpha = \beta a \|J_{r,2}\|_2` (the RCM band's budget), and
+:math:`\dot s_{base} = J_{r,2}\dot q_{base}` the previous command's rate corrected onto
+the RCM rows (:class:`~vfix.control.constraints.Cycle`): the bound is never more than
+one cycle of :math:`\alpha` below it, so it is reachable within the rate limit. Beyond
+a limit (a start there) the row moves the trocar back onto the shaft.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from vfix.control.constraints.base import ConstraintFamily, Cycle
+from vfix.control.constraints.braking import braked_upper, braking_speed
+from vfix.errors import InvalidInputError
+from vfix.robot import RobotModel
+
+#: Beyond a limit by more than this [m], the cycle is ``RECOVERING`` (a discrete step
+#: may overshoot the damped approach by microns).
+OVERSHOOT_TOLERANCE_M = 1e-4
+
+
+@njit(cache=True)
+def insertion_row(J_s, s, limits, K, qdot_base, decel_per_m, dt, row, bounds):  # pragma: no cover
+    """Write the row ``J_s`` (n,) and its two bounds (module docstring) into ``row`` and
+    ``bounds`` (2,) = (lower, upper) [m/s]; ``limits`` = (s_lo, s_hi) [m].
+    """
+    rate, norm = 0.0, 0.0
+    for j in range(qdot_base.size):
+        row[j] = J_s[j]
+        rate += J_s[j] * qdot_base[j]
+        norm += J_s[j] * J_s[j]
+    decel = decel_per_m * math.sqrt(norm)
+    g_lo, g_hi = s - limits[0], limits[1] - s
+    lo = min(K * g_lo, braking_speed(g_lo, decel, dt))
+    hi = min(K * g_hi, braking_speed(g_hi, decel, dt))
+    bounds[0] = -braked_upper(lo, np.inf, -rate, decel, decel, dt)
+    bounds[1] = braked_upper(hi, np.inf, rate, decel, decel, dt)
+
+
+class InsertionLimits(ConstraintFamily):
+    r""":math:`s_{lo} \le s \le s_{hi}`, the trocar on the shaft (one inequality row).
+
+    Args:
+        rcm: The filter's (r (3,) [m], J_r (3, n)) buffers, written each cycle before
+            the families write (:func:`~vfix.control.qp_cycle.fixed_part`).
+        tip_s_m: :math:`s_{tip}`, the tip's coordinate along the shaft axis [m].
+        margin_m: :math:`m` [m], > 0.
+        gain_per_s: :math:`k` [1/s].
+        decel_per_m: :math:`\beta a` [1/s^2].
+
+    Attributes:
+        active: The last write found the trocar within ``margin_m`` of a limit (the
+            cycle's status is then ``CONSTRAINED``).
+
+    Raises:
+        InvalidInputError: The shaft is not longer than twice the margin.
+    """
+
+    capacity = 1
+
+    def __init__(self, rcm, tip_s_m, margin_m, gain_per_s, decel_per_m) -> None:
+        self._r, self._J_r = rcm
+        lo, hi = min(0.0, tip_s_m) + margin_m, max(0.0, tip_s_m) - margin_m
+        if not lo < hi:
+            raise InvalidInputError(
+                f"the shaft is {abs(tip_s_m) * 1e3:.1f} mm long, not longer than twice "
+                f"insertion_margin_m = {margin_m * 1e3:.1f} mm: lower the margin"
+            )
+        self.limits_m = np.array([lo, hi])
+        self.gain_per_s, self.decel_per_m = float(gain_per_s), float(decel_per_m)
+        self._inside = lo + margin_m, hi - margin_m
+        self._bounds = np.zeros(2)
+        self.active = False
+
+    def write(self, cycle: Cycle, rows, lower, upper) -> int:
+        """Write the insertion row and its brake-aware bounds; returns 1."""
+        K = min(self.gain_per_s, 1.0 / cycle.dt)
+        insertion_row(
+            self._J_r[2], self._r[2], self.limits_m, K, cycle.qdot_base, self.decel_per_m,
+            cycle.dt, rows[0], self._bounds,
+        )  # fmt: skip
+        lower[0], upper[0] = self._bounds
+        self.active = not self._inside[0] < self._r[2] < self._inside[1]
+        return 1
+
+    def labels(self, count: int) -> tuple[str, ...]:
+        """``insertion`` (if ``count``)."""
+        return ("insertion",)[:count]
+
+    def breach_message(self) -> str:
+        """Empty unless the trocar of the last write is beyond a limit by more than
+        :data:`OVERSHOOT_TOLERANCE_M`; else where it is and what the row does.
+        """
+        s, (lo, hi) = self._r[2], self.limits_m
+        beyond = max(lo - s, s - hi)
+        if beyond <= OVERSHOOT_TOLERANCE_M:
+            return ""
+        return (
+            f"the trocar is {beyond * 1e3:.2f} mm beyond the shaft's insertion limits "
+            f"[{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm from its base: moving it back"
+        )
+
+
+def tip_along_shaft_m(robot: RobotModel, q: np.ndarray) -> float:
+    """:math:`s_{tip}` [m]: the tip's coordinate along the shaft base frame's z axis at
+    ``q`` (the shaft is rigid from that frame to the tip).
+    """
+    robot.update(q)
+    R, p = robot.shaft_pose()
+    return float((robot.tip_position() - p) @ R[:, 2])
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) before the first control cycle."""
+    z = np.zeros(2)
+    insertion_row(z, 0.0, np.array([-1.0, 1.0]), 1.0, z, 1.0, 1e-3, z.copy(), z.copy())
