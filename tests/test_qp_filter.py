@@ -10,6 +10,7 @@ import pytest
 
 from vfix._bound_kernel import kernel_array
 from vfix.control import ControlStatus, QPFilter, QPFilterParams
+from vfix.control.constraints import InsertionLimits
 from vfix.control.qp_filter import BREACH_TOLERANCE_M
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError, UnknownBackendError
@@ -579,3 +580,15 @@ def test_the_insertion_row_matches_finite_differences(robot: RobotModel) -> None
         steps = np.eye(robot.nq) * h
         fd = [(along(q + e) - along(q - e)) / (2 * h) for e in steps]
         np.testing.assert_allclose(row, fd, rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize(("tip_s_m", "refused"), [(0.03, True), (-0.03, True), (0.0301, False)])
+def test_a_shaft_too_short_for_its_insertion_margins_is_refused(tip_s_m, refused) -> None:
+    """Shorter than three margins, the trocar would have under a margin to move along the
+    shaft (at twice the margin, an interval 1.4e-17 m wide was accepted)."""
+    rcm = np.zeros(3), np.zeros((3, 7))
+    if refused:
+        with pytest.raises(InvalidInputError, match="insertion_margin_m"):
+            InsertionLimits(rcm, tip_s_m, 0.01, 10.0, 7.5)
+    else:
+        assert np.ptp(InsertionLimits(rcm, tip_s_m, 0.01, 10.0, 7.5).limits_m) > 0.01

@@ -163,6 +163,36 @@ def test_the_instrument_is_neither_pulled_out_nor_pushed_through(robot, directio
     assert controller.params.insertion_margin_m == margin
 
 
+@pytest.mark.parametrize("case", ["reversing, seed 0", "reversing, seed 3", "pull, then NaN"])
+def test_a_fast_pull_keeps_the_insertion_limit(robot, case) -> None:
+    """1000 m/s along the shaft: reversing with a lateral slide, or out and then NaN (from
+    cycle 260 every cycle a stop). The insertion row braked from the rate alone at its
+    full budget, and the trocar went 8-22 mm past its limit (the tip 12 mm out of the
+    body); the stop left the row out (the tip 6.6 mm out).
+    """
+    seed = 3 if case.endswith("3") else 0
+    rng = np.random.default_rng(seed)
+    f_rev, phase, up = 0.7, 0.0, np.array([0.0, 0.0, 1.0])
+    if seed:
+        f_rev, phase, up = rng.uniform(0.3, 2.0), rng.uniform(0, 6.28), rng.normal(size=3)
+    controller = make_controller("qp", robot, FixtureSet([]), robot.description.trocar_in_base)
+    q, ends = robot.home_q.copy(), []
+    for k in range(3000 if case.startswith("reversing") else 1500):
+        robot.update(q)
+        z, t = robot.tip_rotation()[:, 2], k * DT
+        x = np.cross(z, up) / np.linalg.norm(np.cross(z, up))
+        v = 1e3 * (
+            z * np.sign(np.sin(2 * np.pi * f_rev * t + phase)) + 0.5 * x * np.sign(np.cos(5 * t))
+        )
+        if case == "pull, then NaN":
+            v = -1e3 * z if k < 260 else np.full(3, np.nan)
+        q = q + controller.step(q, v, DT).qdot * DT
+        s, length = trocar_along_shaft_m(robot, q)
+        ends.append(min(s, length - s))
+    assert min(ends) >= 0.01 - 1e-4
+    assert lateral_rcm_error_m(robot, q) < 1e-4
+
+
 def test_a_roll_of_1000_rad_s_keeps_the_shaft_in_the_trocar(robot) -> None:
     """The tip held still and a roll of 1000 rad/s asked for: 39 mm, then stopped to the end."""
     controller = make_controller("qp", robot, FixtureSet([]), robot.description.trocar_in_base)

@@ -11,18 +11,16 @@ replaced cost 16,000 instructions more a step (``vfix bench instructions``: 351,
 335,614). Its buffers are bound once (:func:`vfix._bound_kernel.bind_kernel`): passed one
 by one, its 39 arrays cost 6.7 µs a call to unpack, more than its work.
 
-Every position gain :math:`k` (the RCM's drift correction, the joint box's damper, the
-posture pull) acts as :math:`\min(k, 1/\Delta t)`: one cycle corrects an error
-:math:`e` by :math:`k \Delta t\, e`, so a slow loop (:math:`\Delta t > 2/k`, 0.04 s
-for the RCM's default 50/s) turned the correction into an oscillation that grew by
-:math:`|1 - k\Delta t|` a cycle, with the shaft 10-60 mm off the trocar and status OK.
-At 1 kHz the gains are untouched.
+Every position gain (the RCM's drift correction, the joint box's damper, the posture
+pull) acts as :func:`~vfix.control.constraints.braking.discrete_gain`: a slow loop
+turned the correction into an oscillation that grew by :math:`|1 - k\Delta t|` a cycle.
 """
 
 from __future__ import annotations
 
 from numba import njit
 
+from vfix.control.constraints.braking import discrete_gain
 from vfix.control.constraints.joint_box import joint_box_bounds
 from vfix.control.constraints.rcm import band_rows, equality_rows
 from vfix.control.constraints.reach import rcm_corrected
@@ -69,7 +67,7 @@ def fixed_part(bound, q, v_des, roll_rate, dt):  # pragma: no cover  (compiled)
         (tip[2], tip[3], J_r2), (v_des, roll_rate, r2, q, q_home, qdot_prev, dt), weights, H, g
     )
     equality, K, band, decel_per_m, rows, lower, upper = rcm_rows
-    K = min(K, 1.0 / dt)  # K dt > 1 overshoots the trocar, > 2 diverges (module docstring)
+    K = discrete_gain(K, dt)
     if equality:
         equality_rows(J_r2, r2, K, rows, lower, upper)
         rcm_corrected(J_r2, lower, qdot_prev, qdot_base)

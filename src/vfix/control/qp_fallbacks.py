@@ -95,20 +95,21 @@ def stop_cone(qdot_prev: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarra
 
 
 def braking_problem(
-    qp: StackedQP, J_r2, r2, gain_per_s: float, damper_rows: slice, cone
+    qp: StackedQP, J_r2, r2, gain_per_s: float, rows: slice, cone
 ) -> StackedQP | None:
     """The stop (module docstring) over the cycle's box intersected with ``cone`` (from
-    :func:`stop_cone`) and the damper's safety rows ``damper_rows`` of ``qp.M``; None if
-    that box is empty.
+    :func:`stop_cone`) and the safety rows ``rows`` of ``qp.M`` (the insertion row and the
+    dampers': a stop ignoring the insertion row pulled the tip 6.6 mm out of the body);
+    None if that box is empty.
     """
     n = qp.n
     lo, hi = np.maximum(qp.lo[:n], cone[0]), np.minimum(qp.hi[:n], cone[1])
     if np.any(lo > hi):
         return None
-    bounds = slice(n + damper_rows.start, n + damper_rows.stop)
+    bounds = slice(n + rows.start, n + rows.stop)
     H, g = _rcm_cost(J_r2, r2, gain_per_s, BRAKING_RCM_WEIGHT)
     return StackedQP(
-        H + np.eye(n), g, qp.M[damper_rows].copy(),
+        H + np.eye(n), g, qp.M[rows].copy(),
         np.concatenate([lo, qp.lo[bounds]]), np.concatenate([hi, qp.hi[bounds]]),
-        0, damper_rows.stop - damper_rows.start,
+        0, rows.stop - rows.start,
     )  # fmt: skip

@@ -384,17 +384,17 @@ class QPFilter(Controller):
     def _solve_braking(self, qp: StackedQP, n_soft: int) -> np.ndarray | None:
         """The stop of :func:`.qp_fallbacks.braking_problem` (``n_soft``: comfort rows)."""
         c = self._cycle
-        first = qp.n_eq + sum(self._counts[:-1])  # the damper's rows in M, after the RCM's
+        end = qp.n_eq + sum(self._counts) - n_soft  # the damper's safety rows end there
         cone = qp_fallbacks.stop_cone(self.qdot_prev, self.stop_decel_rad_s2 * c.dt)
-        rows = slice(first, first + self._counts[-1] - n_soft)
-        gain = min(self.params.rcm_gain_per_s, 1.0 / c.dt)  # as in qp_cycle
+        rows = slice(end - self._counts[-1] + n_soft - 1, end)  # the insertion row first
+        gain = constraints.discrete_gain(self.params.rcm_gain_per_s, c.dt)
         braking = qp_fallbacks.braking_problem(qp, c.J_r2, c.r2, gain, rows, cone)
         return None if braking is None else self._solve(braking)[0]
 
     def _solve_soft_rcm(self, qp: StackedQP) -> np.ndarray | None:
         """The answer of :func:`.qp_fallbacks.soft_rcm_problem` if it is acceptable."""
         c, p = self._cycle, self.params
-        gain = min(p.rcm_gain_per_s, 1.0 / c.dt)  # as in qp_cycle
+        gain = constraints.discrete_gain(p.rcm_gain_per_s, c.dt)
         x, _, _ = self._solve(qp_fallbacks.soft_rcm_problem(qp, c.J_r2, c.r2, gain))
         acceptable = x is not None and qp_fallbacks.soft_rcm_acceptable(x, c, p.rcm_fallback_max_m)
         return x if acceptable else None

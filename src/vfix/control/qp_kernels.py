@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vfix.control.constraints.braking import discrete_gain
+
 #: The QPFilterParams fields of :func:`assemble_cost`'s ``weights``, in order.
 COST_WEIGHTS = (
     "tracking_weight", "roll_weight", "rcm_weight", "rcm_gain_per_s", "damping",
@@ -38,8 +40,8 @@ def assemble_cost(jacobians, targets, weights, H, g):  # pragma: no cover  (comp
     Args:
         jacobians: (J_v (3,n), roll row (n,), J_r (2,n)).
         targets: (v* (3,) [m/s], rho* [rad/s], r (2,) [m], q (n,), q_home (n,) [rad],
-            qdot_prev (n,) [rad/s], dt [s]); the gains act as at most :math:`1/\Delta t`
-            (:mod:`vfix.control.qp_cycle`).
+            qdot_prev (n,) [rad/s], dt [s]); the gains act as
+            :func:`~vfix.control.constraints.braking.discrete_gain`.
         weights: (w_t, w_rho, w_r, K, lambda, w_p, k_p, tau [s]) (:data:`COST_WEIGHTS`
             order).
         H: (n,n) Hessian, written (both triangles).
@@ -47,8 +49,9 @@ def assemble_cost(jacobians, targets, weights, H, g):  # pragma: no cover  (comp
     """
     J_tip_v, roll_row, J_rcm2 = jacobians
     v_des, roll_rate, r2, q, q_home, qdot_prev, dt = targets
-    w_track, w_roll, w_rcm, k_rcm = weights[0], weights[1], weights[2], min(weights[3], 1.0 / dt)
-    damping, w_post, k_post = weights[4], weights[5], min(weights[6], 1.0 / dt)
+    w_track, w_roll, w_rcm = weights[0], weights[1], weights[2]
+    k_rcm, k_post = discrete_gain(weights[3], dt), discrete_gain(weights[6], dt)
+    damping, w_post = weights[4], weights[5]
     w_filter = w_track * weights[7] / dt
     n = q.size
     v_prev = np.zeros(3)  # the tip's velocity under the previous command

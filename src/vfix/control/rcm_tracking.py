@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 
 from vfix._bound_kernel import BoundKernels, bind_kernel, kernel_vector
+from vfix.control.constraints.braking import discrete_gain
 from vfix.errors import InvalidInputError
 from vfix.robot import RobotModel
 from vfix.robot.rcm import rcm_kernel
@@ -154,7 +155,7 @@ def _tracking_qdot(bound, trocar, v, roll, q, out, dt):  # pragma: no cover  (co
     shaft, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax), (w_r, K, w_roll, mu, g) = bound.args
     c = 1.0  # the joint-limit damper's factor: g c = min(g, 1/dt)
     if dt > 0.0:
-        K, c = min(K, 1.0 / dt), min(1.0, 1.0 / (g * dt))
+        K, c = discrete_gain(K, dt), discrete_gain(g, dt) / g
     R, p, J_world, support = shaft
     rcm_kernel(R, p, J_world, support, trocar, r, J_r)
     nq = J_tip_v.shape[1]

@@ -24,7 +24,12 @@ its place in the filter's stack.
 
 from vfix.control.constraints import braking, insertion, joint_box, rcm, reach
 from vfix.control.constraints.base import ConstraintFamily, Cycle
-from vfix.control.constraints.braking import braked_upper, braking_speed, stop_command
+from vfix.control.constraints.braking import (
+    braked_upper,
+    braking_speed,
+    discrete_gain,
+    stop_command,
+)
 from vfix.control.constraints.fixture_damper import FixtureDamper
 from vfix.control.constraints.insertion import InsertionLimits
 from vfix.control.constraints.joint_box import JointBox
@@ -47,6 +52,7 @@ __all__ = [
     "RCMEquality",
     "braked_upper",
     "braking_speed",
+    "discrete_gain",
     "stop_command",
     "warm_up",
 ]

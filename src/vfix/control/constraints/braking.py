@@ -54,6 +54,17 @@ from numba import njit
 
 
 @njit(cache=True)
+def discrete_gain(gain_per_s: float, dt: float) -> float:  # pragma: no cover
+    r"""A position gain :math:`k` [1/s] as a cycle of ``dt`` [s] > 0 may apply it,
+    :math:`\min(k, 1/\Delta t)`: one cycle corrects an error :math:`e` by
+    :math:`k\Delta t\, e`, so :math:`k\Delta t > 1` overshoots and :math:`> 2` diverges
+    (the RCM's 50/s at 0.04 s: the shaft 10-60 mm off the trocar with status OK). At 1 kHz
+    every gain here is untouched.
+    """
+    return min(gain_per_s, 1.0 / dt)
+
+
+@njit(cache=True)
 def braking_speed(gap: float, decel: float, dt: float) -> float:  # pragma: no cover
     r"""Largest rate toward a bound ``gap`` away [m or rad] that still stops in time at
     ``decel`` [m/s^2 or rad/s^2] with period ``dt`` [s]: :math:`\bar v(g)` above.
@@ -93,5 +104,6 @@ def stop_command(
 def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     braking_speed(0.01, 1.0, 1e-3)
+    discrete_gain(1.0, 1e-3)
     braked_upper(0.0, np.inf, 0.1, 1.0, 2.0, 1e-3)
     stop_command(np.ones(2), 0.1, np.zeros(2))

@@ -12,21 +12,26 @@ pushing it in took the trocar past the shaft's base, both with status OK. With
     s_{lo} = \min(0, s_{tip}) + m \;\le\; s \;\le\; \max(0, s_{tip}) - m = s_{hi}
 
 as a brake-aware damper on :math:`\dot s = J_{r,2}\dot q`, with the gaps
-:math:`g_{hi} = s_{hi} - s`, :math:`g_{lo} = s - s_{lo}`:
+:math:`g_{hi} = s_{hi} - s`, :math:`g_{lo} = s - s_{lo}`, the upper bound (the lower one
+likewise, mirrored)
 
 .. math::
 
-    -\max\big(\min(K g_{lo}, \bar v(g_{lo})),\, -\dot s_{base} - \alpha\Delta t\big)
-    \;\le\; J_{r,2}\dot q \;\le\;
-    \max\big(\min(K g_{hi}, \bar v(g_{hi})),\, \dot s_{base} - \alpha\Delta t\big)
+    u_k = \max\big(\min(K g_{hi}, \bar v_{\alpha/2}(g_{hi})),\;
+    \min(u_{k-1}, \dot s_{base}) - \alpha\Delta t\big)
 
-:math:`K = \min(k, 1/\Delta t)` (:mod:`vfix.control.qp_cycle`), :math:`\bar v` the
-viability bound (:mod:`~vfix.control.constraints.braking`) at the row's deceleration
-:math:`\alpha = \beta a \|J_{r,2}\|_2` (the RCM band's budget), and
+:math:`K = \min(k, 1/\Delta t)`
+(:func:`~vfix.control.constraints.braking.discrete_gain`); :math:`\bar v_{\alpha/2}` the
+viability bound (:mod:`~vfix.control.constraints.braking`) at half the row's
+deceleration :math:`\alpha = \beta a \|J_{r,2}\|_2` (the RCM band's budget), as the
+fixture dampers plan theirs: the row's budget changes with the arm's pose;
 :math:`\dot s_{base} = J_{r,2}\dot q_{base}` the previous command's rate corrected onto
-the RCM rows (:class:`~vfix.control.constraints.Cycle`): the bound is never more than
-one cycle of :math:`\alpha` below it, so it is reachable within the rate limit. Beyond
-a limit (a start there) the row moves the trocar back onto the shaft.
+the RCM rows (:class:`~vfix.control.constraints.Cycle`). The bound is never more than one
+cycle of :math:`\alpha` below that rate, so it is reachable within the rate limit, and
+it goes on from its own last value :math:`u_{k-1}` (:meth:`InsertionLimits.advance`): a
+row turning with a sliding arm adds rate of its own, and braked from the rate alone, at
+the full budget, a 1.5-1000 m/s pull took the trocar 3.7-22 mm past its limit. Beyond a
+limit (a start there) the row moves the trocar back onto the shaft.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from vfix.control.constraints.base import ConstraintFamily, Cycle
-from vfix.control.constraints.braking import braked_upper, braking_speed
+from vfix.control.constraints.braking import braked_upper, braking_speed, discrete_gain
 from vfix.errors import InvalidInputError
 from vfix.robot import RobotModel
 
@@ -47,9 +52,12 @@ OVERSHOOT_TOLERANCE_M = 1e-4
 
 
 @njit(cache=True)
-def insertion_row(J_s, s, limits, K, qdot_base, decel_per_m, dt, row, bounds):  # pragma: no cover
+def insertion_row(
+    J_s, s, limits, K, qdot_base, decel_per_m, dt, last, row, bounds
+):  # pragma: no cover
     """Write the row ``J_s`` (n,) and its two bounds (module docstring) into ``row`` and
-    ``bounds`` (2,) = (lower, upper) [m/s]; ``limits`` = (s_lo, s_hi) [m].
+    ``bounds`` (2,) = (lower, upper) [m/s]; ``limits`` = (s_lo, s_hi) [m], ``last`` the
+    bounds of the previous command's cycle (-inf, inf: none).
     """
     rate, norm = 0.0, 0.0
     for j in range(qdot_base.size):
@@ -58,10 +66,10 @@ def insertion_row(J_s, s, limits, K, qdot_base, decel_per_m, dt, row, bounds):  
         norm += J_s[j] * J_s[j]
     decel = decel_per_m * math.sqrt(norm)
     g_lo, g_hi = s - limits[0], limits[1] - s
-    lo = min(K * g_lo, braking_speed(g_lo, decel, dt))
-    hi = min(K * g_hi, braking_speed(g_hi, decel, dt))
-    bounds[0] = -braked_upper(lo, np.inf, -rate, decel, decel, dt)
-    bounds[1] = braked_upper(hi, np.inf, rate, decel, decel, dt)
+    lo = min(K * g_lo, braking_speed(g_lo, 0.5 * decel, dt))
+    hi = min(K * g_hi, braking_speed(g_hi, 0.5 * decel, dt))
+    bounds[0] = -braked_upper(lo, -last[0], -rate, decel, decel, dt)
+    bounds[1] = braked_upper(hi, last[1], rate, decel, decel, dt)
 
 
 class InsertionLimits(ConstraintFamily):
@@ -80,7 +88,8 @@ class InsertionLimits(ConstraintFamily):
             cycle's status is then ``CONSTRAINED``).
 
     Raises:
-        InvalidInputError: The shaft is not longer than twice the margin.
+        InvalidInputError: The shaft is not longer than three times the margin (the trocar
+            would have less than a margin to move along it).
     """
 
     capacity = 1
@@ -88,23 +97,25 @@ class InsertionLimits(ConstraintFamily):
     def __init__(self, rcm, tip_s_m, margin_m, gain_per_s, decel_per_m) -> None:
         self._r, self._J_r = rcm
         lo, hi = min(0.0, tip_s_m) + margin_m, max(0.0, tip_s_m) - margin_m
-        if not lo < hi:
+        if not hi - lo > margin_m:  # a margin-wide band at least
             raise InvalidInputError(
-                f"the shaft is {abs(tip_s_m) * 1e3:.1f} mm long, not longer than twice "
+                f"the shaft is {abs(tip_s_m) * 1e3:.1f} mm long, not longer than three times "
                 f"insertion_margin_m = {margin_m * 1e3:.1f} mm: lower the margin"
             )
         self.limits_m = np.array([lo, hi])
         self.gain_per_s, self.decel_per_m = float(gain_per_s), float(decel_per_m)
-        self._inside = lo + margin_m, hi - margin_m
-        self._bounds = np.zeros(2)
+        # "Active" within a margin of a limit, or of the middle of a short shaft.
+        zone = min(margin_m, (hi - lo) / 4)
+        self._inside = lo + zone, hi - zone
+        self._bounds, self._last = np.zeros(2), np.array([-np.inf, np.inf])
         self.active = False
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
         """Write the insertion row and its brake-aware bounds; returns 1."""
-        K = min(self.gain_per_s, 1.0 / cycle.dt)
+        K = discrete_gain(self.gain_per_s, cycle.dt)
         insertion_row(
             self._J_r[2], self._r[2], self.limits_m, K, cycle.qdot_base, self.decel_per_m,
-            cycle.dt, rows[0], self._bounds,
+            cycle.dt, self._last, rows[0], self._bounds,
         )  # fmt: skip
         lower[0], upper[0] = self._bounds
         self.active = not self._inside[0] < self._r[2] < self._inside[1]
@@ -113,6 +124,14 @@ class InsertionLimits(ConstraintFamily):
     def labels(self, count: int) -> tuple[str, ...]:
         """``insertion`` (if ``count``)."""
         return ("insertion",)[:count]
+
+    def advance(self) -> None:
+        """Keep the last write's bounds: the next cycle's braking profile goes on from them."""
+        np.copyto(self._last, self._bounds)
+
+    def reset(self) -> None:
+        """Forget the bounds (no profile to go on from)."""
+        self._last[:] = -np.inf, np.inf
 
     def breach_message(self) -> str:
         """Empty unless the trocar of the last write is beyond a limit by more than
@@ -140,4 +159,5 @@ def tip_along_shaft_m(robot: RobotModel, q: np.ndarray) -> float:
 def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     z = np.zeros(2)
-    insertion_row(z, 0.0, np.array([-1.0, 1.0]), 1.0, z, 1.0, 1e-3, z.copy(), z.copy())
+    limits, last = np.array([-1.0, 1.0]), np.array([-np.inf, np.inf])
+    insertion_row(z, 0.0, limits, 1.0, z, 1.0, 1e-3, last, z.copy(), z.copy())

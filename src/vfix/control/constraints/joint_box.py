@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vfix.control.constraints.braking import braking_speed
+from vfix.control.constraints.braking import braking_speed, discrete_gain
 
 
 @njit(cache=True)
@@ -55,7 +55,7 @@ def joint_box_bounds(q, limits, qdot_prev, gains, dt, lb, ub):  # pragma: no cov
         lb: (nq,) lower bounds, written [rad/s].
         ub: (nq,) upper bounds, written [rad/s].
     """
-    k, accel = min(gains[0], 1.0 / dt), gains[1]  # k dt > 1 would overshoot the margin
+    k, accel = discrete_gain(gains[0], dt), gains[1]
     step = accel * dt
     for j in range(q.size):
         margin = limits[3, j]

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from vfix.control.constraints.base import ConstraintFamily, Cycle
-from vfix.control.constraints.braking import braked_upper
+from vfix.control.constraints.braking import braked_upper, discrete_gain
 
 _LABELS = ("rcm_x", "rcm_y")
 _BAND_LABELS = ("rcm_band_x", "rcm_band_y")
@@ -37,7 +37,7 @@ class RCMEquality(ConstraintFamily):
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
         """Write the two lateral RCM equality rows (lower = upper = -K r); returns 2."""
-        K = min(self.gain_per_s, 1.0 / cycle.dt)  # as in vfix.control.qp_cycle
+        K = discrete_gain(self.gain_per_s, cycle.dt)
         equality_rows(cycle.J_r2, cycle.r2, K, rows, lower, upper)
         return 2
 
@@ -96,7 +96,7 @@ class RCMBand(ConstraintFamily):
         """Write the two lateral band rows, bounds reachable from the previous command;
         returns 2.
         """
-        K = min(self.gain_per_s, 1.0 / cycle.dt)  # as in vfix.control.qp_cycle
+        K = discrete_gain(self.gain_per_s, cycle.dt)
         band_rows(
             cycle.J_r2, cycle.r2, self.band_m, K, cycle.qdot_prev, self.decel_per_m, cycle.dt,
             rows, lower, upper,
