@@ -197,12 +197,9 @@ def test_python_dash_m_vfix_runs_the_command():
 
 # --- live fixtures and the schedule -----------------------------------------------------
 
-LIVE = """name = "live"
-seed = 1
-duration_s = 5.0
-[controller]
-threshold_m = 0.02
-[[organs]]
+LIVE = (
+    HEAD.replace("duration_s = 0.05", "duration_s = 5.0")
+    + """[[organs]]
 name = "box"
 shape = "box"
 half_extents_m = [0.02, 0.02, 0.02]
@@ -215,13 +212,8 @@ n_points = 100
 merge_radius_m = 0.001
 split_radius_m = 0.02
 t_s = 0.02
-[sim]
-marking_phase = false
-[operator]
-[[operator.goals]]
-position_m = [0.45, 0.0, 0.12]
-t_s = 0.1
 """
+)
 
 
 def _live_session():

@@ -68,6 +68,14 @@ def governed_scale(bound, v_des, roll_rate):  # pragma: no cover  (compiled)
     return scale
 
 
+@njit(cache=True)
+def _copy_rows(bound):  # pragma: no cover  (compiled)
+    """Copy the robot's tip Jacobian and roll row into the governor's own."""
+    J_tip, roll_row, J_copy, roll_copy = bound.args
+    J_copy[:] = J_tip
+    roll_copy[:] = roll_row
+
+
 class SpeedGovernor:
     r""":math:`v^*` of the module docstring for one filter's buffers.
 
@@ -93,8 +101,8 @@ class SpeedGovernor:
         roll_row: np.ndarray,
         headroom: float,
     ) -> None:
-        self._sources = tip_jacobian, roll_row
         self._copies = tip_jacobian.copy(), roll_row.copy()
+        self._remember = bind_kernel(_copy_rows, (tip_jacobian, roll_row, *self._copies))
         self._scale = bind_kernel(
             governed_scale,
             (qdot_prev, v_max, *self._copies, float(headroom)),
@@ -106,8 +114,7 @@ class SpeedGovernor:
 
     def remember(self) -> None:
         """Copy the robot's tip Jacobian and roll row of its last update."""
-        for copy, source in zip(self._copies, self._sources, strict=True):
-            np.copyto(copy, source)
+        self._remember()
 
     def target(self, v_des: np.ndarray, roll_rate: float) -> tuple[np.ndarray, float]:
         """The tip velocity [m/s] (3,) and roll rate [rad/s] to track for the operator's

@@ -41,6 +41,7 @@ import math
 import numpy as np
 from numba import njit
 
+from vfix._bound_kernel import bind_kernel
 from vfix.control.constraints.base import ConstraintFamily, Cycle
 from vfix.control.constraints.braking import braked_upper, braking_speed, discrete_gain
 from vfix.errors import InvalidInputError
@@ -52,24 +53,27 @@ OVERSHOOT_TOLERANCE_M = 1e-4
 
 
 @njit(cache=True)
-def insertion_row(
-    J_s, s, limits, K, qdot_base, decel_per_m, dt, last, row, bounds
-):  # pragma: no cover
-    """Write the row ``J_s`` (n,) and its two bounds (module docstring) into ``row`` and
-    ``bounds`` (2,) = (lower, upper) [m/s]; ``limits`` = (s_lo, s_hi) [m], ``last`` the
-    bounds of the previous command's cycle (-inf, inf: none).
+def insertion_row(bound, dt):  # pragma: no cover  (compiled)
+    """Write the row :math:`J_{r,2}` and its two bounds (module docstring) for period ``dt``
+    [s]; returns how far inside its limits the trocar is [m] (negative: beyond one).
+
+    ``bound.args`` = (J_r (3, n), r (3,), limits (s_lo, s_hi) [m], (k [1/s], beta a
+    [1/s^2]), last (2,) the bounds of the previous command's cycle (-inf, inf: none),
+    bounds (2,) written, row (1, n), lower (1,), upper (1,) written, qdot_base (n,)).
     """
+    J_r, r, limits, gains, last, bounds, row, lower, upper, qdot_base = bound.args
     rate, norm = 0.0, 0.0
     for j in range(qdot_base.size):
-        row[j] = J_s[j]
-        rate += J_s[j] * qdot_base[j]
-        norm += J_s[j] * J_s[j]
-    decel = decel_per_m * math.sqrt(norm)
-    g_lo, g_hi = s - limits[0], limits[1] - s
+        row[0, j] = J_r[2, j]
+        rate += J_r[2, j] * qdot_base[j]
+        norm += J_r[2, j] * J_r[2, j]
+    K, decel = discrete_gain(gains[0], dt), gains[1] * math.sqrt(norm)
+    g_lo, g_hi = r[2] - limits[0], limits[1] - r[2]
     lo = min(K * g_lo, braking_speed(g_lo, 0.5 * decel, dt))
     hi = min(K * g_hi, braking_speed(g_hi, 0.5 * decel, dt))
-    bounds[0] = -braked_upper(lo, -last[0], -rate, decel, decel, dt)
-    bounds[1] = braked_upper(hi, last[1], rate, decel, decel, dt)
+    bounds[0] = lower[0] = -braked_upper(lo, -last[0], -rate, decel, decel, dt)
+    bounds[1] = upper[0] = braked_upper(hi, last[1], rate, decel, decel, dt)
+    return min(g_lo, g_hi)
 
 
 class InsertionLimits(ConstraintFamily):
@@ -84,6 +88,8 @@ class InsertionLimits(ConstraintFamily):
         decel_per_m: :math:`\beta a` [1/s^2].
 
     Attributes:
+        inside_m: How far inside its limits the trocar was at the last write [m]
+            (negative: beyond one).
         active: The last write found the trocar within ``margin_m`` of a limit (the
             cycle's status is then ``CONSTRAINED``).
 
@@ -103,22 +109,24 @@ class InsertionLimits(ConstraintFamily):
                 f"insertion_margin_m = {margin_m * 1e3:.1f} mm: lower the margin"
             )
         self.limits_m = np.array([lo, hi])
-        self.gain_per_s, self.decel_per_m = float(gain_per_s), float(decel_per_m)
-        # "Active" within a margin of a limit, or of the middle of a short shaft.
-        zone = min(margin_m, (hi - lo) / 4)
-        self._inside = lo + zone, hi - zone
+        self._gains = np.array([gain_per_s, decel_per_m], dtype=float)
+        self._zone = min(margin_m, (hi - lo) / 4)  # "active": near a limit, or a short shaft
         self._bounds, self._last = np.zeros(2), np.array([-np.inf, np.inf])
-        self.active = False
+        self._rows = self._kernel = self._kernel_qdot_base = None
+        self.inside_m, self.active = np.inf, False
 
     def write(self, cycle: Cycle, rows, lower, upper) -> int:
         """Write the insertion row and its brake-aware bounds; returns 1."""
-        K = discrete_gain(self.gain_per_s, cycle.dt)
-        insertion_row(
-            self._J_r[2], self._r[2], self.limits_m, K, cycle.qdot_base, self.decel_per_m,
-            cycle.dt, self._last, rows[0], self._bounds,
-        )  # fmt: skip
-        lower[0], upper[0] = self._bounds
-        self.active = not self._inside[0] < self._r[2] < self._inside[1]
+        if rows is not self._rows or cycle.qdot_base is not self._kernel_qdot_base:
+            # Bound to the filter's slices once (per problem size): passed each cycle,
+            # the ten arrays cost 8 µs of argument handling, more than the row itself.
+            self._rows, self._kernel_qdot_base = rows, cycle.qdot_base
+            bound = self._J_r, self._r, self.limits_m, self._gains, self._last, self._bounds
+            self._kernel = bind_kernel(
+                insertion_row, (*bound, rows, lower, upper, cycle.qdot_base), 1e-3
+            )
+        self.inside_m = inside = self._kernel(cycle.dt)
+        self.active = inside < self._zone
         return 1
 
     def labels(self, count: int) -> tuple[str, ...]:
@@ -137,10 +145,10 @@ class InsertionLimits(ConstraintFamily):
         """Empty unless the trocar of the last write is beyond a limit by more than
         :data:`OVERSHOOT_TOLERANCE_M`; else where it is and what the row does.
         """
-        s, (lo, hi) = self._r[2], self.limits_m
-        beyond = max(lo - s, s - hi)
+        beyond = -self.inside_m
         if beyond <= OVERSHOOT_TOLERANCE_M:
             return ""
+        lo, hi = self.limits_m
         return (
             f"the trocar is {beyond * 1e3:.2f} mm beyond the shaft's insertion limits "
             f"[{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm from its base: moving it back"
@@ -158,6 +166,6 @@ def tip_along_shaft_m(robot: RobotModel, q: np.ndarray) -> float:
 
 def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
-    z = np.zeros(2)
-    limits, last = np.array([-1.0, 1.0]), np.array([-np.inf, np.inf])
-    insertion_row(z, 0.0, limits, 1.0, z, 1.0, 1e-3, last, z.copy(), z.copy())
+    J, two = np.zeros((3, 2)), np.array([-1.0, 1.0])
+    args = J, np.zeros(3), two, two + 2.0, two * np.inf, np.zeros(2), np.zeros((1, 2))
+    bind_kernel(insertion_row, (*args, np.zeros(1), np.zeros(1), np.zeros(2)), 1e-3)(1e-3)
