@@ -138,8 +138,8 @@ class QPFilter(Controller):
         )
         self._rcm = np.zeros(3), np.zeros((3, n))  # r and J_r; the cycle holds their rows 0:2
         self.insertion = constraints.InsertionLimits(
-            self._rcm, constraints.insertion.tip_along_shaft_m(robot, self._home),
-            p.insertion_margin_m, p.joint_limit_gain_per_s, decel_per_m,
+            self._rcm, robot.tip_along_shaft_m, p.insertion_margin_m, p.joint_limit_gain_per_s,
+            decel_per_m,
         )  # fmt: skip
         self._equalities = (self.rcm,) if equality else ()
         rest = (self.insertion, self.damper)

@@ -45,6 +45,8 @@ class RobotModel(BoundKernels):
         q_lower, q_upper: Joint position limits [rad]; ``v_max`` velocity limits [rad/s].
         capsule_radii: (S,) capsule radii [m], in ``description.capsules`` order.
         shaft_index: Index of the shaft capsule.
+        tip_along_shaft_m: The tip's coordinate along the shaft base frame's z axis [m]
+            (the shaft is rigid from that frame to the tip; negative: the tip on -z).
     """
 
     def __init__(self, description: RobotDescription) -> None:
@@ -82,7 +84,7 @@ class RobotModel(BoundKernels):
         self.shaft_frame_id = self._frame_id(description.shaft_base_frame)
         home = description.home_q
         q_check = np.zeros(self.nq) if home is None else np.asarray(home, dtype=float)
-        check_tip_on_shaft_axis(self.model, description, q_check)
+        self.tip_along_shaft_m = check_tip_on_shaft_axis(self.model, description, q_check)
         caps = description.capsules
         self.capsule_names = tuple(c.name for c in caps)
         self.capsule_frame_ids = tuple(self._frame_id(c.frame) for c in caps)

@@ -89,10 +89,13 @@ def _refuse_mimic(urdf_path: Path) -> None:
             )
 
 
-def check_tip_on_shaft_axis(model: Any, description: RobotDescription, q: np.ndarray) -> None:
+def check_tip_on_shaft_axis(model: Any, description: RobotDescription, q: np.ndarray) -> float:
     """Refuse a tip frame off the shaft base frame's z axis at ``q`` [rad] (by more than
     :data:`TIP_OFF_AXIS_TOLERANCE_M`): the RCM holds that axis through the trocar, and a
     tip 10 mm beside it was accepted, its shaft then 6-13 mm off the trocar with status OK.
+
+    Returns:
+        The tip's coordinate along that axis [m] (the shaft's signed length).
 
     Raises:
         RobotModelError: Naming both frames, the offset and what to change.
@@ -101,7 +104,7 @@ def check_tip_on_shaft_axis(model: Any, description: RobotDescription, q: np.nda
     pin.framesForwardKinematics(model, data, q)
     shaft = data.oMf[model.getFrameId(description.shaft_base_frame)]
     tip = data.oMf[model.getFrameId(description.tip_frame)]
-    x, y, _ = shaft.rotation.T @ (tip.translation - shaft.translation)
+    x, y, z = shaft.rotation.T @ (tip.translation - shaft.translation)
     off = float(np.hypot(x, y))
     if off > TIP_OFF_AXIS_TOLERANCE_M:
         raise RobotModelError(
@@ -111,6 +114,7 @@ def check_tip_on_shaft_axis(model: Any, description: RobotDescription, q: np.nda
             "through the trocar, so put the tip on it (the frames' origins in the URDF) or "
             "name frames on the shaft"
         )
+    return float(z)
 
 
 def check_home(home: object, model: Any, description: RobotDescription) -> None:

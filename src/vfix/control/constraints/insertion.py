@@ -45,7 +45,6 @@ from vfix._bound_kernel import bind_kernel
 from vfix.control.constraints.base import ConstraintFamily, Cycle
 from vfix.control.constraints.braking import braked_upper, braking_speed, discrete_gain
 from vfix.errors import InvalidInputError
-from vfix.robot import RobotModel
 
 #: Beyond a limit by more than this [m], the cycle is ``RECOVERING`` (a discrete step
 #: may overshoot the damped approach by microns).
@@ -153,15 +152,6 @@ class InsertionLimits(ConstraintFamily):
             f"the trocar is {beyond * 1e3:.2f} mm beyond the shaft's insertion limits "
             f"[{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm from its base: moving it back"
         )
-
-
-def tip_along_shaft_m(robot: RobotModel, q: np.ndarray) -> float:
-    """:math:`s_{tip}` [m]: the tip's coordinate along the shaft base frame's z axis at
-    ``q`` (the shaft is rigid from that frame to the tip).
-    """
-    robot.update(q)
-    R, p = robot.shaft_pose()
-    return float((robot.tip_position() - p) @ R[:, 2])
 
 
 def warm_up() -> None:
