@@ -43,8 +43,11 @@ format: install
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# Two workers (the CI machine's cores), one test file each at a time: a file's
+# module-scoped fixtures are built once. 13 min in one process, 7.5 in two.
+PYTEST_WORKERS ?= 2
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile
 
 bench: install
 	$(BIN)/vfix bench distance --json comparisons/results/bench/distance.json

@@ -45,6 +45,17 @@ def test_hull_contains_every_input_point_and_keeps_only_vertices(points):
     assert np.array_equal(hull.vertices, points[qh.vertices])
 
 
+def test_plane_distance_of_many_points_is_each_points_own():
+    """Many points at once go through in blocks (all at once, 1e5 key points of a dense
+    marking asked numpy for 149 GB), with the answer of all at once."""
+    rng = np.random.default_rng(3)
+    sphere = rng.normal(size=(3000, 3))
+    hull = ConvexHull.from_points(sphere / np.linalg.norm(sphere, axis=1)[:, None])
+    points = rng.normal(size=(2 * (1 << 22) // len(hull.offsets) + 7, 3))
+    at_once = (points @ hull.normals.T - hull.offsets).max(axis=1)
+    assert np.array_equal(hull.plane_distance(points), at_once)
+
+
 def test_interior_points_are_dropped():
     hull = ConvexHull.from_points(np.vstack([CUBE, [[0.5, 0.5, 0.5], [0.5, 0.5, 0.0]]]))
     assert len(hull.vertices) == 8

@@ -6,6 +6,8 @@ failed on the code before its fix.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import scipy.spatial
 
@@ -158,3 +160,38 @@ def test_a_shaft_inside_a_hull_with_sliver_triangles_is_reported_inside() -> Non
                 abs(brute.query(np.array([[a, b]]), np.zeros(1)).distance[0, 0] - expected) <= 1e-9
             )
     assert hulls >= 5 and shafts > 100  # the case still has its slivers
+
+
+def test_coals_answer_does_not_depend_on_the_queries_before_it() -> None:
+    """pinocchio writes each answer's GJK direction and support hints back into its request
+    as the next query's start (NaN after a degenerate one): after two or three other queries
+    on one engine a penetration came out 9.1 mm shallower, a touching capsule 37 um clear.
+    The cases (hulls and query sequences) are a fuzzer's, in ``data/coal_history_cases.npz``."""
+    cases = np.load(Path(__file__).parent / "data" / "coal_history_cases.npz")
+    for i in range(3):
+        hull = ConvexHull.from_points(cases[f"V{i}"])
+        fixtures = FixtureSet([Fixture("f", hull, hull.vertices.copy())])
+        used = DistanceEngine(fixtures, "coal")
+        brute = DistanceEngine(fixtures, "brute")
+        for segment, radius in zip(cases[f"segments{i}"], cases[f"radii{i}"], strict=True):
+            args = segment[None], np.array([radius])
+            fresh = DistanceEngine(fixtures, "coal").query(*args).distance[0, 0]
+            assert used.query(*args).distance[0, 0] == fresh
+            assert abs(fresh - brute.query(*args).distance[0, 0]) < 1e-6  # coal: near contact
+
+
+def test_a_shaft_along_a_face_has_its_witness_in_the_part_inside() -> None:
+    """A shaft parallel to a box's top face, 0.1 mm below it, running from inside to 0.95 m
+    out: the depth was right, but the witness was the segment's middle, 450 mm outside the
+    box, and the damper took its row's Jacobian there."""
+    box = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float) * 0.05
+    hull = ConvexHull.from_points(box)
+    fixtures = FixtureSet([Fixture("box", hull, hull.vertices.copy())])
+    for z_m, x_end_m in ((0.05 - 1e-4, 1.0), (0.05, 0.3), (-0.05 + 1e-3, -0.7)):
+        segment = np.array([[[0.0, 0.01, z_m], [x_end_m, 0.01, z_m]]])
+        for backend in ("brute", "tracker"):
+            q = DistanceEngine(fixtures, backend).query(segment, np.array([0.004]))
+            depth = 0.05 - abs(z_m)
+            assert abs(q.distance[0, 0] - (-depth - 0.004)) < 1e-12
+            assert hull.signed_distance(q.point_on_segment[0, 0]) <= 1e-12
+            assert abs(hull.signed_distance(q.point_on_fixture[0, 0])) < 1e-12

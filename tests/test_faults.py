@@ -19,7 +19,7 @@ import pytest
 
 from vfix.control import CONTROLLER_NAMES, CommandWatchdog, ControlStatus, make_controller
 from vfix.errors import FixtureFileError, InvalidInputError
-from vfix.fixtures import Fixture, FixtureSet
+from vfix.fixtures import Fixture, FixtureMotion, FixtureSet
 from vfix.robot import RobotModel
 from vfix.scenarios import loads_scenario
 from vfix.sim import EpisodeLog, run_episode
@@ -172,6 +172,32 @@ def test_an_impossible_problem_holds(robot, name) -> None:
         out = c.step(robot.home_q, DOWN, DT)
         assert_safe(out, [ControlStatus.HOLD_INFEASIBLE])
         assert "infeasible" in out.diagnostics.message
+
+
+def test_every_stop_inside_a_fixture_names_the_pair_and_depth(robot) -> None:
+    """Two slabs closing on the shaft from both sides (30 mm at 3 Hz): the QP, the soft-RCM
+    QP and the braking QP all fail, and the blind stop's message named nothing while the
+    shaft was up to 14 mm inside a slab."""
+    robot.update(robot.home_q)
+    tip = robot.tip_position()
+    left = box("left", tip + [-0.02, 0.02, 0.01], tip + [0.02, 0.04, 0.05])
+    right = box("right", tip + [-0.02, -0.04, 0.01], tip + [0.02, -0.02, 0.05])
+    fixtures = FixtureSet([left, right])
+    c = controller("qp", robot, fixtures)
+    q, stops, d_s = robot.home_q.copy(), 0, c.params.safety_distance_m
+    for k in range(450):
+        s, v = np.sin(3 * np.pi * k * DT) ** 2, 0.09 * np.pi * np.sin(6 * np.pi * k * DT)
+        fixtures.set_motions({
+            "left": FixtureMotion(np.eye(3), [0, -0.03 * s, 0], [0, -v, 0]),
+            "right": FixtureMotion(np.eye(3), [0, 0.03 * s, 0], [0, v, 0]),
+        })  # fmt: skip
+        out = c.step(q, np.zeros(3), DT)
+        assert_safe(out)
+        if out.diagnostics.min_distance_m < d_s - 1e-4:
+            assert "mm from fixture" in out.diagnostics.message, (k, out.diagnostics.message)
+            stops += out.status in HOLDS
+        q = q + out.qdot * DT
+    assert stops  # the case: stops inside a fixture
 
 
 @pytest.mark.parametrize("name", [n for n in SOLVERS if n.startswith("qp")])

@@ -196,3 +196,16 @@ def test_a_hull_error_of_far_off_points_names_float64_rounding():
     far = np.random.default_rng(1).normal(size=(40, 3)) * 0.03 + 1e6  # a fine 3-D blob
     with pytest.raises(DegenerateHullError, match=r"1e\+06 m from the base frame origin"):
         Fixture.from_points(far, merge_radius=1e-3, inflation=1.15, margin=0.002, name="far")
+
+
+def test_a_nan_mark_is_named_by_its_row():
+    points = np.random.default_rng(0).normal(size=(8, 3)) * 0.01
+    points[5, 1] = np.nan
+    with pytest.raises(InvalidInputError, match=r"1 of 8 rows .*row 5"):
+        Fixture.from_points(points, merge_radius=1e-3, name="organ")
+
+
+def test_no_marks_at_all_says_to_mark_points_not_to_lower_the_radius():
+    with pytest.raises(DegenerateHullError, match="no marked points") as error:
+        Fixture.from_points(np.zeros((0, 3)), merge_radius=1e-3, name="organ")
+    assert "merge_radius" not in str(error.value)

@@ -189,10 +189,6 @@ def _cmd_view(args: argparse.Namespace) -> int:
     viewer = open_viewer(
         args.target, controller=args.controller, seed=args.seed, host=args.host, port=args.port
     )
-    # Ctrl-C stops the server even when vfix was started with SIGINT ignored: a job that a
-    # non-interactive shell puts in the background inherits that, Python then leaves it
-    # ignored, and the command never stopped (its test hung so under a backgrounded make).
-    signal.signal(signal.SIGINT, signal.default_int_handler)
     if hasattr(signal, "SIGUSR1"):  # a server that seems stuck: kill -USR1 PID prints stacks
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     with viewer:
@@ -216,21 +212,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the paper's box scene with APF, APF+guiding and the QP filter")
     # A str default goes through `type` too: an unusable default stops here, not after.
     p.add_argument("--out", type=output_folder, default=str(DEFAULT_OUT / "demo"))
-    p.set_defaults(func=_cmd_demo)
+    p.set_defaults(func=_cmd_demo, on_interrupt=_out_kept)
 
     p = sub.add_parser("run", help="run one scenario with one controller")
     p.add_argument("scenario", type=Path)
     p.add_argument("--controller", default="qp")
     p.add_argument("--out", type=output_folder, default=str(DEFAULT_OUT / "run"))
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
-    p.set_defaults(func=_cmd_run)
+    p.set_defaults(func=_cmd_run, on_interrupt=_out_kept)
 
     p = sub.add_parser("check", help="run scenarios and compare metrics with golden values")
     p.add_argument("scenarios", type=Path, nargs="+")
     p.add_argument("--golden", type=Path, required=True)
     p.add_argument("--controller", default="qp")
     p.add_argument("--update", action="store_true", help="rewrite the golden file")
-    p.set_defaults(func=_cmd_check)
+    p.set_defaults(func=_cmd_check, on_interrupt=lambda a: f"{a.golden} is unchanged")
 
     p = sub.add_parser("list", help="shipped scenarios or controller names, one per line")
     p.add_argument("what", choices=["scenarios", "controllers"])
@@ -292,8 +288,65 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="live: override the scenario's seed")
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on")
     p.add_argument("--port", type=_port, default=8080, help="taken: the next free one; 0: any")
-    p.set_defaults(func=_cmd_view)
+    p.set_defaults(func=_cmd_view, on_interrupt=lambda a: "nothing was written")
     return parser
+
+
+def _out_kept(args: argparse.Namespace) -> str:
+    """What an interrupted ``vfix run`` / ``demo`` keeps (:func:`vfix.sim.outputs.output_set`)."""
+    return f"{args.out} keeps its previous files (they are replaced only once all are written)"
+
+
+def allow_ctrl_c() -> None:
+    """Let Ctrl-C (SIGINT) raise KeyboardInterrupt even when vfix was started with SIGINT
+    ignored: a job that a non-interactive shell puts in the background inherits that,
+    Python leaves it ignored, and ``vfix view`` or a ``vfix stress`` campaign never
+    stopped (the viewer's test hung so under a backgrounded make). Also deliver again a
+    Ctrl-C that Python dropped (:func:`_redeliver_dropped_ctrl_c`).
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():  # else signal() refuses
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if not getattr(sys.unraisablehook, "redelivers_ctrl_c", False):
+        sys.unraisablehook = _redeliver_dropped_ctrl_c(sys.unraisablehook)
+
+
+def _redeliver_dropped_ctrl_c(previous):
+    """A ``sys.unraisablehook``: a KeyboardInterrupt raised in a finalizer or a weakref
+    callback is printed and dropped by Python ("Exception ignored in ..."), and the
+    command ran on to exit code 0 (seen during ``vfix run``'s setup); raise it again in
+    the main thread. From a thread 10 ms later: raised from the hook itself, it would
+    land in the hook and be dropped again. Other exceptions go to ``previous``.
+    """
+    import _thread
+    import contextlib
+    import threading
+
+    def hook(unraisable) -> None:
+        if unraisable.exc_type is None or not issubclass(unraisable.exc_type, KeyboardInterrupt):
+            previous(unraisable)
+            return
+        with contextlib.suppress(RuntimeError):  # shutting down: nothing left to interrupt
+            threading.Timer(0.01, _thread.interrupt_main).start()
+
+    hook.redelivers_ctrl_c = True
+    return hook
+
+
+def interrupted(args: argparse.Namespace | None) -> int:
+    """Report Ctrl-C as one line on stderr, with what the command keeps (its parser's
+    ``on_interrupt(args)``, if it sets one; ``args`` None: still parsing), and return the
+    shell's code for it, 130.
+    """
+    if args is None:
+        print("vfix: interrupted; nothing was written", file=sys.stderr)
+        return 130
+    kept = getattr(args, "on_interrupt", None)
+    what = kept(args) if kept else "what it had not finished writing may be incomplete"
+    print(f"vfix {args.command}: interrupted; {what}", file=sys.stderr)
+    return 130
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -302,15 +355,22 @@ def main(argv: list[str] | None = None) -> int:
     Returns:
         The sub-command's exit code (0 on success), or 2 after printing a
         :class:`~vfix.errors.VfixError`, or an OSError of writing its outputs (disk
-        full, no permission), to stderr as one line.
+        full, no permission), to stderr as one line, or 130 after Ctrl-C (one line:
+        :func:`interrupted`).
     """
-    args = build_parser().parse_args(argv)
+    allow_ctrl_c()
+    try:  # building the parser imports much of vfix: a Ctrl-C can come that early
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt:
+        return interrupted(None)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
     try:
         return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return interrupted(args)
     except VfixError as e:
         print(f"vfix {args.command}: error: {e}", file=sys.stderr)
         return 2

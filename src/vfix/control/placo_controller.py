@@ -59,6 +59,7 @@ from vfix.control.qp_fallbacks import lateral_error_after_m
 from vfix.errors import ControllerError, InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
+from vfix.robot.kinematic_urdf import kinematic_urdf
 from vfix.robot.rcm import rcm_error_and_jacobian
 
 _FBASE_Q, _FBASE_V = 7, 6  # placo always adds a floating base: (xyz, quaternion)
@@ -138,10 +139,11 @@ class PlacoController(Controller):
         caps = capsule_indices(robot.capsule_names, p.capsules)
         desc = robot.description
         try:
+            # Its own meshes would be opened, and a URDF's package:// ones refused.
             self.placo_robot = placo.RobotWrapper(
-                str(desc.urdf_path), placo.Flags.ignore_collisions
+                str(desc.urdf_path), placo.Flags.ignore_collisions, kinematic_urdf(desc.urdf_path)
             )
-        except RuntimeError as e:
+        except (RuntimeError, ValueError) as e:
             raise ControllerError(f"placo could not load {desc.urdf_path}: {e}") from e
         pr = self.placo_robot
         if pr.model.nq != robot.nq + _FBASE_Q:

@@ -315,8 +315,7 @@ class QPFilter(Controller):
             x = self._solve_braking(qp, soft)
             message = f"{message}: controlled stop" + ("" if x is None else ", RCM kept")
         qp.n_in, qp.n_soft = full, soft
-        breach = "" if x is None else self._breach_message()
-        if breach:
+        if breach := self._breach_message():  # the blind stop's too: its rows were written
             status = ControlStatus.RECOVERING if not status.is_fallback else status
             message = "; ".join(filter(None, (message, breach)))
         self._advance()  # the command is final either way: the families take their state
@@ -379,6 +378,7 @@ class QPFilter(Controller):
         elif moving:
             self._advance()
             message = f"{message}; RCM kept"
+        message = "; ".join(filter(None, (message, self._breach_message())))
         return self._output(x, np.zeros(3), status, self._counts[-1], conflicting, message, t0)
 
     def _solve_braking(self, qp: StackedQP, n_soft: int) -> np.ndarray | None:

@@ -38,6 +38,8 @@ COAL_TOLERANCE = 1e-12
 CHUNK = 16
 #: Vertices within this height [m] of the support plane belong to the support set.
 SUPPORT_TOL = 1e-9
+#: coal's own start of every query (GJK direction, support vertex hints).
+_FIRST_GUESS = np.array([1.0, 0.0, 0.0]), np.zeros(2, dtype=np.int32)
 
 
 @njit(cache=True)
@@ -171,6 +173,7 @@ class CoalBackend:
         self._shape_now = np.full((n_seg, 2), -1.0)  # (radius, halfLength) set in coal
         self._changed = np.zeros(n_seg, dtype=np.bool_)
         self._capsules = [cap for chunk in self._chunks for cap in chunk[5]]
+        self._requests = [req for chunk in self._chunks for req in chunk[3].distanceRequests]
         self._n_seg = n_seg
         self._apply_placements()
 
@@ -235,6 +238,11 @@ class CoalBackend:
                 cap.halfLength = float(self._half[s])
                 cap.computeLocalAABB()
                 now[s] = radii[s], self._half[s]
+        # pinocchio writes each answer's GJK direction and support vertices back into its
+        # request as the next query's start (NaN after a degenerate one): a penetration
+        # depth then came out 9 mm shallower than the same query on a fresh engine.
+        for req in self._requests:
+            req.cached_gjk_guess, req.cached_support_func_guess = _FIRST_GUESS
         try:
             for model, data, geom, gdata, (s0, n), _, _ in self._chunks:
                 q = self._q if n == self._n_seg else self._q[7 * s0 : 7 * (s0 + n)]

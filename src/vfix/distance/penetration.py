@@ -66,8 +66,8 @@ def segment_depth(a, b, m, X, G):
         ``(depth, n_out, s, face)``: the depth [m] (negative if the segment is in fact
         separated along the best axis), the unit outward escape direction ``n_out``
         (3-tuple), the segment parameter of the deepest point (a face axis picks the
-        deeper endpoint, the midpoint on a tie; an edge axis the point closest to the
-        edge) and the face ID of the axis, or -1 for an edge axis.
+        deeper endpoint, on a tie the middle of the part inside; an edge axis the point
+        closest to the edge) and the face ID of the axis, or -1 for an edge axis.
     """
     d = _sub(b, a)
     dd = _dot(d, d)
@@ -110,8 +110,27 @@ def segment_depth(a, b, m, X, G):
         _, s, _ = segment_segment(a, b, point(X, G[bedge, 0]), point(X, G[bedge, 1]))
     else:
         hd = _dot(bn, d)
-        s = 0.5 if abs(hd) <= TIE_HEIGHT else (1.0 if hd < 0.0 else 0.0)
+        s = _inside_middle(a, d, m, X, G) if abs(hd) <= TIE_HEIGHT else (1.0 if hd < 0.0 else 0.0)
     return best, bn, s, bface
+
+
+@njit(cache=True)
+def _inside_middle(a, d, m, X, G):
+    r"""Middle of the segment's part inside fixture ``m`` (parameter in [0, 1]; 0.5 if
+    round-off leaves no part): every point of a segment parallel to the escape face is
+    equally deep, and the segment's own middle was 450 mm outside a box for a shaft
+    running out of it along a face.
+    """
+    lo, hi = 0.0, 1.0
+    row = fixture_row(G, m)
+    for f in range(G[row, 2], G[row, 3]):
+        n = point(X, f)
+        over, rate = _dot(n, a) - X[f, 3], _dot(n, d)  # height above the plane at s = 0, 1/ds
+        if rate > 0.0:
+            hi = min(hi, -over / rate)
+        elif rate < 0.0:
+            lo = max(lo, -over / rate)
+    return 0.5 * (lo + hi) if lo <= hi else 0.5
 
 
 @njit(cache=True)

@@ -311,7 +311,16 @@ class ConvexHull:
     def plane_distance(self, points: ArrayLike) -> FloatArray:
         r"""Largest plane distance :math:`\max_f (n_f \cdot x - o_f)` [m], shape (N,) or ()."""
         p = _check_points(points, "points", InvalidInputError)
-        return (p @ self.normals.T - self.offsets).max(axis=-1)
+        step = max(1, (_BLOCK << 6) // len(self.offsets))
+        if p.ndim == 1 or len(p) <= step:
+            return (p @ self.normals.T - self.offsets).max(axis=-1)
+        # (N, F) at once: 1e5 key points of a dense marking asked numpy for 149 GB.
+        return np.concatenate(
+            [
+                (p[i : i + step] @ self.normals.T - self.offsets).max(axis=1)
+                for i in range(0, len(p), step)
+            ]
+        )
 
     def contains(self, points: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_]:
         """True where a point [m] is inside or within ``tol`` [m] of every face plane.

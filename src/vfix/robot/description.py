@@ -19,6 +19,13 @@ from vfix.errors import RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
 
 REPO_ROBOTS_DIR = shipped("robots")
+#: The keys of a robot.toml, and of each of its ``[[capsules]]`` tables: any other is
+#: refused (a misspelt key was silently ignored, its default taken).
+TOML_KEYS = (
+    "name", "urdf", "tip_frame", "shaft_base_frame", "home_q_rad", "trocar_in_base_m",
+    "capsules",
+)  # fmt: skip
+CAPSULE_KEYS = ("name", "frame", "from_m", "to_m", "radius_m")
 
 
 @dataclass(frozen=True)
@@ -84,7 +91,8 @@ class RobotDescription:
 
         Raises:
             RobotModelError: The file is missing or unreadable, not TOML, or a key is
-                missing or has a bad value (named with the file).
+                missing, unknown (:data:`TOML_KEYS`, :data:`CAPSULE_KEYS`) or has a bad
+                value (named with the file).
         """
         try:
             path = Path(path)
@@ -101,6 +109,15 @@ class RobotDescription:
                 f"cannot read robot description {path}: {e}; give the path of a robot.toml "
                 f"file (UTF-8 TOML){hint}"
             ) from e
+        _refuse_unknown_keys(raw, TOML_KEYS, f"{path}:")
+        tables = raw.get("capsules", [])
+        if not (isinstance(tables, list) and all(isinstance(c, dict) for c in tables)):
+            raise RobotModelError(
+                f"{path}: capsules must be an array of tables ([[capsules]] sections, each "
+                f"with keys {list(CAPSULE_KEYS)}), got {tables!r}"
+            )
+        for i, c in enumerate(tables):
+            _refuse_unknown_keys(c, CAPSULE_KEYS, f"{path}: capsules[{i}] ({c.get('name')!r}):")
         home, trocar = raw.get("home_q_rad"), raw.get("trocar_in_base_m")
         if home is not None:
             home = joint_positions(home, f"{path}: home_q_rad")
@@ -115,7 +132,7 @@ class RobotDescription:
                     p_to_in_frame=np.asarray(c["to_m"], dtype=float),
                     radius=float(c["radius_m"]),
                 )
-                for c in raw.get("capsules", [])
+                for c in tables
             )
             return cls(
                 name=str(raw.get("name", path.stem)),
@@ -132,6 +149,18 @@ class RobotDescription:
             raise RobotModelError(f"{path}: {e}") from e
         except (TypeError, ValueError) as e:
             raise RobotModelError(f"{path}: bad value: {e}") from e
+
+
+def _refuse_unknown_keys(table: dict, allowed: tuple[str, ...], where: str) -> None:
+    """RobotModelError naming ``where``, the first key of ``table`` not in ``allowed``
+    and the allowed ones.
+    """
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise RobotModelError(
+            f"{where} unknown key {unknown[0]!r}; the keys here are {list(allowed)} "
+            "(see robots/panda_lap/robot.toml)"
+        )
 
 
 def joint_positions(value: object, what: str) -> np.ndarray:

@@ -22,9 +22,10 @@ from vfix.errors import InvalidInputError, RobotModelError
 from vfix.robot.capsule import SHAFT_CAPSULE_NAME, CapsuleSpec
 from vfix.robot.chain_kinematics import ChainKinematics, chain_update
 from vfix.robot.description import RobotDescription
+from vfix.robot.instrument_checks import instrument_frames
 from vfix.robot.point_rows import capsule_axes, normal_velocity_rows, tip_rows, warm_up
 from vfix.robot.rcm import rcm_kernel, shaft_inside_into
-from vfix.robot.urdf_checks import check_home, check_joints, check_tip_on_shaft_axis
+from vfix.robot.urdf_checks import check_home, check_joints, check_urdf_xml
 
 _IDENTITY = np.eye(3)
 _F64 = np.dtype(np.float64)
@@ -56,6 +57,7 @@ class RobotModel(BoundKernels):
                 "file use RobotModel.from_toml(path), for a URDF RobotModel.from_urdf(...)"
             )
         self.description = description
+        check_urdf_xml(description.urdf_path)  # names what urdfdom only prints to stderr
         try:
             self.model = pin.buildModelFromUrdf(str(description.urdf_path))
         except Exception as e:  # pinocchio raises plain RuntimeError / ValueError
@@ -80,14 +82,14 @@ class RobotModel(BoundKernels):
         self.q_lower = np.array(self.model.lowerPositionLimit, dtype=float)
         self.q_upper = np.array(self.model.upperPositionLimit, dtype=float)
         self.v_max = np.array(self.model.velocityLimit, dtype=float)
-        self.tip_frame_id = self._frame_id(description.tip_frame)
-        self.shaft_frame_id = self._frame_id(description.shaft_base_frame)
         home = description.home_q
         q_check = np.zeros(self.nq) if home is None else np.asarray(home, dtype=float)
-        self.tip_along_shaft_m = check_tip_on_shaft_axis(self.model, description, q_check)
+        frames = instrument_frames(self.model, description, q_check)  # links, rigid shaft
+        self.tip_frame_id, self.shaft_frame_id = frames.tip, frames.shaft_base
+        self.tip_along_shaft_m = frames.tip_along_shaft_m
         caps = description.capsules
         self.capsule_names = tuple(c.name for c in caps)
-        self.capsule_frame_ids = tuple(self._frame_id(c.frame) for c in caps)
+        self.capsule_frame_ids = frames.capsules
         self.capsule_radii = np.array([c.radius for c in caps])
         self._p_from = np.array([c.p_from_in_frame for c in caps])
         self._p_to = np.array([c.p_to_in_frame for c in caps])
@@ -108,7 +110,10 @@ class RobotModel(BoundKernels):
         self._segments = np.zeros((s, 2, 3))
         self._J_tip_v, self._roll_row = np.zeros((3, self.nq)), np.zeros(self.nq)
         H_shaft = self._H[self._shaft_slot]  # rcm()'s arguments, bound once
-        self._shaft = (H_shaft[:3, :3], H_shaft[:3, 3], self._J_world, self._instrument_support[0])
+        # The shaft axis moves with the joints that move the shaft base frame (checked
+        # above to be the tip's too).
+        shaft_support = self._support(self.shaft_frame_id)
+        self._shaft = (H_shaft[:3, :3], H_shaft[:3, 3], self._J_world, shaft_support)
         chain = ChainKinematics.from_model(self.model, self._frames)
         self._kinematics = (  # update_kinematics' arguments, bound once
             (chain.chain, chain.frames, chain.oMi, self._H, self._J_world),
@@ -172,12 +177,6 @@ class RobotModel(BoundKernels):
                 home_q=home_q,
             )
         )
-
-    def _frame_id(self, name: str) -> int:
-        if not self.model.existFrame(name):
-            names = sorted({f.name for f in self.model.frames})
-            raise RobotModelError(f"frame {name!r} is not in the URDF; frames are {names}")
-        return int(self.model.getFrameId(name))
 
     def _support(self, frame_id: int) -> np.ndarray:
         mask = np.zeros(self.nq)

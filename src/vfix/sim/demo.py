@@ -10,9 +10,14 @@ from vfix.fixtures.picture import box_organ_marking_picture
 from vfix.scenarios import shipped_scenarios
 from vfix.sim.comparison_plots import plot_overlay
 from vfix.sim.episode import run_episode
-from vfix.sim.outputs import write_episode
+from vfix.sim.outputs import RUN_FILES, output_set, write_episode
 
 DEMO_CONTROLLERS = ("apf", "apf-guided", "qp")
+#: Every file the demo writes: its own, then one run folder per controller.
+DEMO_FILES = (
+    "fixture_generation.png", "overlay_trajectory.png", "overlay_force.png",
+    "overlay_distance.png", "table.md", *(f"{c}/{f}" for c in DEMO_CONTROLLERS for f in RUN_FILES),
+)  # fmt: skip
 TABLE_COLUMNS = (
     ("judge_collisions", "collisions", "{:d}"),
     ("min_clearance_m", "clearance [mm]", "{:.1f}", 1e3),
@@ -39,18 +44,24 @@ def format_table(rows: dict[str, dict]) -> str:
 
 
 def run_demo(out_dir: str | Path, scenario: str | Path | None = None) -> int:
-    """Run the demo into ``out_dir``; prints the table; returns an exit code."""
+    """Run the demo into ``out_dir``; prints the table; returns an exit code.
+
+    Its files are one set (:func:`~vfix.sim.outputs.output_set` with :data:`DEMO_FILES`):
+    an error or Ctrl-C leaves the previous demo's files as they were.
+    """
     out = Path(out_dir)
-    print(box_organ_marking_picture(out / "fixture_generation.png"))
-    scenario = scenario or next(p for p in shipped_scenarios() if p.stem == "paper_box")
-    results, rows = {}, {}
-    for name in DEMO_CONTROLLERS:
-        result = run_episode(scenario, name, progress=True)
-        rows[name] = write_episode(result, out / name)
-        results[name] = result
-    plot_overlay(results, out)
-    table = format_table(rows)
-    (out / "table.md").write_text(table + "\n")
+    with output_set(out, DEMO_FILES) as stage:
+        summary = box_organ_marking_picture(stage / "fixture_generation.png")
+        print(summary.replace(str(stage), str(out)))  # where the picture ends up
+        scenario = scenario or next(p for p in shipped_scenarios() if p.stem == "paper_box")
+        results, rows = {}, {}
+        for name in DEMO_CONTROLLERS:
+            result = run_episode(scenario, name, progress=True)
+            rows[name] = write_episode(result, stage / name)
+            results[name] = result
+        plot_overlay(results, stage)
+        table = format_table(rows)
+        (stage / "table.md").write_text(table + "\n")
     print(table)
     print(f"\nwrote {out}/<controller>/ (metrics, time series, plots, renders) and {out}/*.png")
     return 0

@@ -186,9 +186,12 @@ def check_scenarios(
         if problems:
             failed.append(scenario.name)
     if update:
-        golden_path.parent.mkdir(parents=True, exist_ok=True)
+        from vfix.sim.outputs import output_set  # loads the plots' matplotlib: only here
+
         data = {"controller": controller, "tolerances": TOLERANCES, "scenarios": new}
-        golden_path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        text = json.dumps(data, indent=2, sort_keys=True) + "\n"
+        with output_set(golden_path.parent, ()) as stage:  # all of it, or the old file
+            (stage / golden_path.name).write_text(text)
         tqdm.write(f"wrote {golden_path}")
     tqdm.write(f"{len(scenarios) - len(failed)} passed, {len(failed)} failed")
     return 1 if failed else 0

@@ -88,6 +88,8 @@ class Scene(BoundKernels):
         self.description, self.config = description, config
         try:
             self.model = build_spec(description, config).compile()
+        except SimulationError:  # the spec's own, naming the description: as it is
+            raise
         except Exception as e:  # mujoco raises ValueError with the compiler's message
             raise SimulationError(f"MuJoCo could not compile the scene: {e}") from e
         self.data = mujoco.MjData(self.model)

@@ -41,6 +41,12 @@ Choices, and why:
   Contacts are counted per piece (a crossing at a seam of two pieces counts twice).
 - The body wall is visual only: a translucent slab with a square hole and a cannula marker
   at the RCM point.
+- **The URDF without its geometry**: MuJoCo gets the URDF's links, joints and inertials
+  only (:func:`~vfix.robot.kinematic_urdf.kinematic_urdf`). The robot's collision
+  geometry is ``robot.toml``'s capsules; a URDF's ``<collision>`` and ``<visual>``
+  elements are dropped, since MuJoCo cannot open most robot descriptions' meshes
+  (``package://`` paths, ASCII STL, ``.dae``: the scene failed to compile) and the scene
+  draws the capsules the filter and judge use.
 """
 
 from __future__ import annotations
@@ -57,6 +63,7 @@ from vfix.fixtures.convex_decomposition import DecompositionSettings, decompose
 from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Sphere
 from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.robot import RobotDescription
+from vfix.robot.kinematic_urdf import kinematic_urdf
 from vfix.scenarios.schema import ACTUATIONS, OrganDef, SimDef
 
 PROTECTED_RGBA = (0.35, 0.75, 0.35, 1.0)
@@ -210,9 +217,26 @@ def _add_organ(spec, organ: OrganDef) -> None:
     _no_contact(geom)
 
 
+def _robot_body(spec, name: str, what: str, description: RobotDescription):
+    """The body of the URDF link ``name``, or a SimulationError naming ``what`` and the
+    links (a joint's name is a Pinocchio frame, no MuJoCo body).
+    """
+    body = spec.body(name)
+    if body is None:
+        links = [b.name for b in spec.bodies[1:]]
+        raise SimulationError(
+            f"robot description {description.name!r}: {what} {name!r} is not a link of "
+            f"{description.urdf_path}; name one of {links}"
+        )
+    return body
+
+
 def _add_robot(spec, description: RobotDescription, config: SceneConfig) -> None:
+    for name, what in ((description.tip_frame, "tip_frame"),
+                       (description.shaft_base_frame, "shaft_base_frame")):  # fmt: skip
+        _robot_body(spec, name, what, description)  # Scene looks both up by name
     for c in description.capsules:
-        geom = spec.body(c.frame).add_geom()
+        geom = _robot_body(spec, c.frame, f"capsule {c.name!r}: frame", description).add_geom()
         geom.name = f"capsule/{c.name}"
         geom.type = mujoco.mjtGeom.mjGEOM_CAPSULE
         geom.fromto = np.concatenate([c.p_from_in_frame, c.p_to_in_frame])
@@ -280,15 +304,18 @@ def _add_environment(spec, config: SceneConfig) -> None:
 
 
 def robot_spec(description: RobotDescription) -> mujoco.MjSpec:
-    """The robot's URDF as an uncompiled MuJoCo model that keeps what vfix adds: the
-    fixed-joint tool frames stay bodies (``fusestatic``) and geoms without contacts stay
+    """The robot's URDF without its ``<collision>`` and ``<visual>`` elements (module
+    docstring) as an uncompiled MuJoCo model that keeps what vfix adds: the fixed-joint
+    tool frames stay bodies (``fusestatic``) and geoms without contacts stay
     (``discardvisual``: MuJoCo's URDF import drops them by default, and a user's URDF
     carries no ``<mujoco>`` tag that says otherwise).
     """
+    urdf = description.urdf_path
     try:
-        spec = mujoco.MjSpec.from_file(str(description.urdf_path))
-    except Exception as e:  # mujoco raises ValueError with the parser's message
-        raise SimulationError(f"MuJoCo could not read {description.urdf_path}: {e}") from e
+        # From a string: with no mesh left, nothing is resolved against the URDF's folder.
+        spec = mujoco.MjSpec.from_string(kinematic_urdf(urdf))
+    except Exception as e:  # RobotModelError (not XML), mujoco's ValueError (its parser's)
+        raise SimulationError(f"MuJoCo could not read {urdf}: {e}") from e
     spec.compiler.fusestatic = False
     spec.compiler.discardvisual = False
     return spec

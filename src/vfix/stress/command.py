@@ -119,7 +119,23 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--replay", type=int_at_least(0), metavar="SEED", help="an episode seed")
     p.add_argument("--controller", help="controller of --replay (default qp)")
     p.add_argument("--out", type=output_folder, default=None, help="output folder of --replay")
-    p.set_defaults(func=run_stress_command)
+    p.set_defaults(func=run_stress_command, on_interrupt=_kept_on_interrupt)
+
+
+def _replay_out(args: argparse.Namespace) -> Path:
+    return args.out or Path("out") / f"stress_{args.replay}"
+
+
+def _kept_on_interrupt(args: argparse.Namespace) -> str:
+    """What an interrupted ``vfix stress`` keeps (``vfix.cli.main`` prints it)."""
+    if args.replay is not None:
+        return f"{_replay_out(args)} keeps the previous run's metrics, time series and plots"
+    if args.json is not None:
+        return (
+            f"the finished episodes are kept in {args.json}.jsonl: run the same command "
+            "again to resume"
+        )
+    return "nothing was written"
 
 
 def _table(summary: dict) -> str:
@@ -147,7 +163,7 @@ def run_stress_command(args: argparse.Namespace) -> int:
         overrides.setdefault(name, {})[field] = value
     if args.replay is not None:
         controller = args.controller or "qp"
-        out = args.out or Path("out") / f"stress_{args.replay}"
+        out = _replay_out(args)
         metrics = replay(
             args.replay, controller, out, duration_s=args.duration, overrides=overrides,
             moving_fraction=args.moving_fraction,
@@ -166,19 +182,12 @@ def run_stress_command(args: argparse.Namespace) -> int:
     if args.json is None:
         print("vfix stress: error: give --json FILE (or --replay SEED)", file=sys.stderr)
         return 2
-    try:
-        summary = run_campaign(
-            args.episodes, args.seed, args.json, controllers=args.controllers,
-            workers=args.workers, duration_s=args.duration, overrides=overrides, ray=args.ray,
-            moving_fraction=args.moving_fraction,
-        )  # fmt: skip
-    except KeyboardInterrupt:
-        print(
-            f"\nvfix stress: interrupted; the finished episodes are kept in {args.json}.jsonl: "
-            "run the same command again to resume",
-            file=sys.stderr,
-        )
-        return 130
+    # Ctrl-C: vfix.cli.main says so (what is kept: _kept_on_interrupt), exit code 130.
+    summary = run_campaign(
+        args.episodes, args.seed, args.json, controllers=args.controllers,
+        workers=args.workers, duration_s=args.duration, overrides=overrides, ray=args.ray,
+        moving_fraction=args.moving_fraction,
+    )  # fmt: skip
     print(_table(summary))
     print(f"wrote {args.json} ({summary['timing']['wall_time_s_this_run']} s this run)")
     return 0
