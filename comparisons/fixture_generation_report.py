@@ -181,7 +181,7 @@ def reading_of(
         sentences.append(
             f"The {o} is covered by its 8 corners with few marks at low noise; what limits "
             "it is noise, "
-            "because scaling about the centroid gives the thinnest side the smallest clearance "
+            "because scaling about the vertex mean gives the thinnest side the smallest clearance "
             f"((s - 1) x {1e3 * h:g} mm = {1e3 * h * (min(inflations) - 1):.1f} mm at "
             f"x{min(inflations):g}), so the marks must average the noise down below that."
         )

@@ -1,5 +1,5 @@
 """What the paper does not give (gains, merge radius, hand, ...) and how each was chosen
-for ``paper_manipulations.py``; the guiding force's sign reading; the master's saturation.
+for ``paper_manipulations.py``; the sign readings of both forces; the master's saturation.
 """
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import math
 
 
 def parameters_section(config: dict) -> list[str]:
-    """The parameters the paper does not give and how each was chosen; the sign reading."""
+    """The parameters the paper does not give and how each was chosen; the sign readings."""
     op, fdef, d_th = config["operator"], config["fixture_def"], config["threshold_m"]
     lam, gam, limit = config["repulsive_gain"], config["gain"], config["max_force_n"]
     zeta = op.damping_ns_per_m / (2 * math.sqrt(op.stiffness_n_per_m * op.mass_kg))
@@ -54,6 +54,12 @@ def parameters_section(config: dict) -> list[str]:
         "the tangential part of the motion (`vfix/control/apf_forces.py`, docstring). "
         "Taken literally, the printed formula is a brake on the motion along the fixture, "
         "not a guide (not run here: vfix's force law takes gamma >= 0 only).",
+        "",
+        "**The repulsive force's sign.** The paper prints F_r = grad E_P = -lambda (1/d - "
+        "1/d_th) (1/d^2) grad D. With grad D read literally as the gradient of d = |P1S| at "
+        "P1, -D/d, that force points toward the fixture. vfix implements F_r = -grad E_P, "
+        "away from the fixture, i.e. it reads grad D as the unit vector D/d "
+        "(`vfix/control/apf_forces.py`).",
         "",
         f"**Peak master force.** The master force saturates at {limit:g} N "
         "(`APFParams.max_force_n`). Where the table says 'limit', the peak is that limit, "

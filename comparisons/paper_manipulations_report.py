@@ -73,7 +73,8 @@ def fixture_section(episodes: list[dict], config: dict, hulls: dict) -> list[str
         f"Both: {fdef.n_points} marks shared among the key positions, scattered "
         f"{1e3 * fdef.cluster_radius_m:g} mm around each (+ {1e3 * fdef.noise_m:g} mm "
         f"noise), merge radius {1e3 * fdef.merge_radius_m:g} mm, hull inflated "
-        f"x{fdef.inflation:g} about its centroid (margin {1e3 * fdef.margin_m:g} mm). "
+        f"x{fdef.inflation:g} about the mean of its vertices (margin "
+        f"{1e3 * fdef.margin_m:g} mm). "
         "Coverage: the fraction of 2000 organ-surface samples plus the 8 corners inside "
         "the fixture (`vfix.fixtures.coverage`; exact for a box at 100 %).",
         "",
@@ -103,11 +104,14 @@ def fixture_section(episodes: list[dict], config: dict, hulls: dict) -> list[str
         lines += [
             "",
             "What the 4-key fixture is: the 4 key points lie in the plane of the top face, "
-            "so their hull is a lid "
+            "so the fixture is a lid "
             f"{st['fixture_thickness_mm'][1]:.2f} mm thick (the marking noise makes it a "
             f"tetrahedron, not a flat quad) at z = {z[0]:.1f}-{z[1]:.1f} mm, "
-            f"x{fdef.inflation:g} the top face's area; inflation about the centroid does "
-            "not thicken it. It covers "
+            f"x{fdef.inflation:g} the top face's length and width. The inflation scales the "
+            f"key points' hull by x{fdef.inflation:g} in every direction, so it thickens the "
+            "lid by the same factor (the width above is after it), "
+            f"but the lid stays under 1 mm (at most {st['fixture_thickness_mm'][2]:.2f} mm "
+            "over the seeds). It covers "
             f"{100 * st['coverage'][1]:.1f} % of the organ's surface (the paper's 'cover the "
             "organ completely' fails: no 4 points on a box's surface span a hull that "
             "contains the box). The organ's sides and bottom are not in the forbidden "
@@ -334,9 +338,10 @@ FIGURES = [
     "positions.",
     "- `fig13_force.png` (cf. Fig. 13): force at the tip against time, seed 0: the "
     "repulsive and guiding parts and the master force (`_key8`: the variant).",
-    "- `fig14_distance.png` (cf. Fig. 14): the instrument's (shaft inside the body, the "
-    "paper's quantity) and the whole arm's minimum distance to the fixture against time, "
-    "axes from 0 (`_key8`: the variant).",
+    "- `fig14_distance.png` (cf. Fig. 14): the instrument's (shaft inside the body) and the "
+    "whole arm's minimum distance to the fixture against time, axes from 0 (`_key8`: the "
+    "variant). Not quite the paper's quantity: the paper measures from the instrument as "
+    "a line segment, vfix to the shaft capsule's surface, 4 mm (the shaft's radius) less.",
     "- `fig_fixtures.png`: the organ and the two fixtures; `trajectories_by_intent.png`: "
     "seed 0 at every intent height; `claim_metrics.png`: the claim's numbers against "
     "intent height (both fixtures) and guiding gain.",
@@ -356,10 +361,15 @@ def write_markdown(path: Path, rows: list[dict], episodes: list[dict], config: d
         f"{config['noise_n']:g} N, tremor {1e3 * config['tremor_m']:g} mm, marking noise); "
         "every number is the mean over seeds with (min-max). Oscillations: approach-retreat "
         "cycles of the instrument's distance to the fixture below d_th, reversals > 1 mm "
-        "(the instrument is the shaft inside the body, the paper's PQ; the whole arm's count "
+        "(the instrument is the shaft inside the body, the paper's segment PQ; the whole "
+        "arm's count "
         "is `arm_oscillations_mean` in results.csv); jerk: RMS of the tip's third "
         "derivative at 10 ms [m/s^3]; guiding impulse: the integral of |F_g| over that of "
-        "|F_r| at the tip (replayed).",
+        "|F_r| at the tip (replayed). Distances: vfix queries the shaft as a capsule of its "
+        "radius (4 mm), so every instrument distance here (the force law's d, the tables' "
+        "min distance, Fig. 14) is to the shaft's surface, 4 mm less than the paper's "
+        "distance from the instrument as a line segment; d_th thus acts from d_th + 4 mm "
+        "off the shaft's axis.",
         "",
         *fixture_section(episodes, config, config["hulls"]),
         "",
@@ -367,7 +377,8 @@ def write_markdown(path: Path, rows: list[dict], episodes: list[dict], config: d
         "",
         "Intent height: the hand's straight line from start to goal, relative to the "
         "organ's top (0: along the top; -10 mm: through the organ; +10 mm: above it). Min "
-        "distance: the closest any seed came, instrument (replayed) / whole arm (judge).",
+        "distance: the closest any seed came, instrument (replayed) / whole arm (judge), to "
+        "the capsules' surfaces.",
         "",
         *_main_table(rows, n),
         "",

@@ -109,7 +109,8 @@ def plot_force(path: Path, runs: dict, scenario: Scenario, seed: int, saturation
 
 
 def plot_distance(path: Path, seed0: dict, scenario: Scenario, seed: int) -> Path:
-    """The instrument's distance to each fixture (top, the paper's quantity, cf. Fig. 14)
+    """The instrument's distance to each fixture (top, from the shaft's surface: the
+    paper's Fig. 14 measures from its axis, 4 mm more)
     and its clearance to each organ with the whole arm's (bottom), against time.
     """
     plt = pyplot()

@@ -34,9 +34,12 @@ def tables(rows: list[dict], config: dict, fixtures: tuple, organs: tuple) -> li
     lines = [
         "## Safety: closest distances over the seeds [mm], judge collisions",
         "",
-        "Instrument: the shaft capsule inside the body (the paper's segment QP), to an "
-        "organ by MuJoCo, to a fixture by vfix's engine (negative: inside). Whole arm: "
-        "MuJoCo's judge (every capsule), which also counts the collisions (contact events).",
+        "Instrument: the shaft inside the body (the paper's segment QP) as a capsule of the "
+        "shaft's radius (4 mm), to an organ by MuJoCo, to a fixture by vfix's engine "
+        "(negative: inside). The paper treats the instrument as a line segment; these "
+        "distances are to the shaft's surface, 4 mm less than the paper's from the segment, "
+        "and the force law's d_th = 1 cm acts from 14 mm off the axis. Whole arm: MuJoCo's "
+        "judge (every capsule), which also counts the collisions (contact events).",
         "",
     ]
     head = ["controller", "judge collisions", "whole arm-organs"]
@@ -127,18 +130,21 @@ def verdicts(rows, episodes, config: dict, fixtures: tuple, organs: tuple) -> li
         f"{closer}/{n} ({_c(gui, 'goal1_closest_mm')} vs {_c(apf, 'goal1_closest_mm')} mm; qp, "
         f"which slides along the fixture, {_c(qp, 'goal1_closest_mm')} mm)."
     )
+    # The paper gives no force range: the 20 N cap is vfix's (APFParams.max_force_n), so
+    # clipping does not count against the paper's claim; only the cycle time does.
     claim4 = (
         "4. *The master device gives real-time feedback*: "
-        f"**{_grade(p99 < 1000 and max(clipped) == 0, p99 < 1000)}**: the force is computed "
-        f"in every 1 ms cycle (controller step CPU p99 <= {p99:.0f} us); the law's raw force "
+        f"**{_grade(p99 < 1000, False)}**: the force is computed "
+        f"in every 1 ms cycle (controller step CPU p99 <= {p99:.0f} us). The law's raw force "
         f"peaks at {_c(apf, 'raw_peak_n', 'max', '.0f')} / {_c(gui, 'raw_peak_n', 'max', '.0f')} "
-        f"N (apf / apf-guided, worst seed), the master renders at most "
+        f"N (apf / apf-guided, worst seed); the master renders at most "
         f"{_c(apf, 'master_peak_n', 'max', '.0f')} / {_c(gui, 'master_peak_n', 'max', '.0f')} N"
         + (
-            f": saturated (direction kept) in up to {clipped[0]:.0f} / {clipped[1]:.0f} cycles "
-            "of an episode, so near a fixture the hand feels the clipped force."
+            f", clipped (direction kept) in up to {clipped[0]:.0f} / {clipped[1]:.0f} cycles "
+            "of an episode by vfix's own 20 N cap (`APFParams.max_force_n`, this project's "
+            "choice: the paper gives no force range)."
             if max(clipped)
-            else ": never saturated."
+            else ", never clipped by vfix's 20 N cap (`APFParams.max_force_n`)."
         )
     )
     for r in earlier:
@@ -188,7 +194,8 @@ def write_markdown(path: Path, rows, episodes, config, scenario, fixtures, organ
         "d_th / 4 (12 N s/m) exceeds the hand's damping (8 N s/m), the rule of "
         "paper_manipulations.py scaled with d_th^2 (the scene's earlier "
         f"{config['earlier_gain']:g} gives 2.4 N s/m and barely acts: see the sweep); merge "
-        "radius 8 mm (the loader's default); master saturation 20 N (the APF default). The "
+        "radius 8 mm (the loader's default); master saturation 20 N (the APF default; the "
+        "paper gives no force range). The "
         "guiding force follows the text ('guide ... towards its original goal'): the printed "
         "formula's leading minus would brake the tangential motion "
         "(`vfix.control.apf_forces`). qp is this project's whole-arm QP filter: it renders "

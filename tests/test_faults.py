@@ -418,3 +418,28 @@ def test_another_user_of_the_robot_model_changes_no_command(robot) -> None:
         return np.array(out)
 
     assert np.array_equal(commands(False), commands(True))
+
+
+def test_a_stop_releases_the_master_spring(robot) -> None:
+    """The proxy spring kept its offset through a stop (force 0 meanwhile) and pushed
+    2.25 N again on the first cycle after it, however long the stop."""
+    c = controller("qp-haptic", robot, FixtureSet([below_tip(0.003)]))
+    q = robot.home_q.copy()
+    for _ in range(400):  # press down into the box: the master feels it
+        out = c.step(q, 3 * DOWN, DT)
+        q = q + out.qdot * DT
+    assert np.linalg.norm(out.force) > 0.2
+    for _ in range(30):  # a stop (bad input), then the hand at rest
+        stop = c.step(q, np.full(3, np.nan), DT)
+        assert stop.status is ControlStatus.INVALID_INPUT and not stop.force.any()
+        q = q + stop.qdot * DT
+    after = c.step(q, np.zeros(3), DT)
+    assert np.linalg.norm(after.force) < 0.01  # one cycle of spring from zero
+
+
+def test_build_refuses_what_step_refuses(robot) -> None:
+    c = controller("qp", robot, FixtureSet([]))
+    for dt, roll in [(np.inf, 0.0), (DT, np.nan), (DT, np.inf)]:
+        with pytest.raises(InvalidInputError, match="finite"):
+            c.build(robot.home_q, np.zeros(3), dt, roll)
+        assert c.step(robot.home_q, np.zeros(3), dt, roll).status is ControlStatus.INVALID_INPUT

@@ -95,3 +95,23 @@ def test_a_negative_seed_and_a_port_out_of_range_are_refused(capsys) -> None:
             main(["view", str(SCENARIO), "--port", port])
         assert info.value.code == 2
     assert "65535" in capsys.readouterr().err
+
+
+def test_a_controller_switch_goes_on_from_the_last_command() -> None:
+    """placo -> qp: reset from the measured joint rate (the servo lags the command by
+    0.07 rad/s), the first command of qp jumped 0.17 rad/s, 11x the rate limit, from
+    placo's last one."""
+    s = LiveSession(SCENARIO, "placo")
+    s.start()
+    try:
+        s.set_goal(s.frame.tip_m + [0.05, -0.05, -0.03])
+        run_sim_for(s, 0.25)
+        s.set_paused(True)
+        old = s.controller
+        s.set_controller("qp")
+        np.testing.assert_array_equal(
+            s.controller.qdot_prev, np.clip(old.qdot_prev, -old.robot.v_max, old.robot.v_max)
+        )
+        assert np.any(old.qdot_prev)  # moving when switched
+    finally:
+        s.stop()

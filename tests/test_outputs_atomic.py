@@ -174,6 +174,22 @@ def test_ctrl_c_while_writing_leaves_the_previous_run_untouched(
     assert _snapshot(previous_run) == before
 
 
+def test_an_interrupted_stress_replay_leaves_the_previous_run_untouched(previous_run, monkeypatch):
+    """``vfix stress --replay`` wrote its scenario.toml into the folder before the run: an
+    interrupted replay left it beside the last run's results."""
+    from vfix.stress import replay
+
+    before = _snapshot(previous_run)
+
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("vfix.sim.outputs.plot_episode", ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        replay(3, "apf", previous_run, duration_s=0.1)
+    assert _snapshot(previous_run) == before
+
+
 def test_ctrl_c_between_two_moves_is_held_until_the_set_is_in_place(tmp_path, monkeypatch):
     """A real SIGINT as the first staged file is moved: the rest follow, then it raises."""
     from vfix.sim import outputs

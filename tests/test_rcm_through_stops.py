@@ -123,8 +123,13 @@ def test_a_slow_loop_keeps_the_shaft_in_the_trocar(robot, name, dt, max_rcm_m) -
     controller.reset(q)
     for k in range(round(2.0 / dt)):
         v = np.array([0.15 * np.sign(np.sin(5 * k * dt)), 0.1, -0.05])
+        off_m = lateral_rcm_error_m(robot, q)
         out = controller.step(q, v, dt)
-        assert not out.status.is_fallback, out.diagnostics.message
+        if name == "qp" and off_m > controller.params.rcm_fallback_max_m:  # said, not hidden
+            assert out.status is ControlStatus.RECOVERING
+            assert f"{off_m * 1e3:.2f} mm off the trocar" in out.diagnostics.message
+        else:
+            assert not out.status.is_fallback, out.diagnostics.message
         q = q + out.qdot * dt
         worst = max(worst, lateral_rcm_error_m(robot, q))
     assert worst <= max_rcm_m
@@ -221,6 +226,76 @@ def test_a_start_off_the_trocar_comes_back_to_it(robot, offset_mm) -> None:
     assert not any(o.status.is_safe_fallback for o, _ in outs)
     assert outs[-1][1] < 1e-6
     assert outs[-1][0].status is ControlStatus.OK
+
+
+def _off_trocar(robot: RobotModel, offset_m: float, joint: int = 0) -> np.ndarray:
+    """The home pose with joint ``joint`` turned until the shaft is ``offset_m`` off."""
+    q, lo, hi = robot.home_q.copy(), 0.0, 0.2
+    for _ in range(60):
+        q[joint] = robot.home_q[joint] + (lo + hi) / 2
+        lo, hi = (
+            ((lo + hi) / 2, hi) if lateral_rcm_error_m(robot, q) < offset_m else (lo, (lo + hi) / 2)
+        )
+    q[joint] = robot.home_q[joint] + hi
+    return q
+
+
+@pytest.mark.parametrize("rcm_mode", ["equality", "band"])
+@pytest.mark.parametrize("offset_mm", [2.0, 10.0])
+def test_every_cycle_with_the_shaft_off_the_trocar_says_so(robot, rcm_mode, offset_mm) -> None:
+    """Coming back from 2-10 mm off the trocar, the cycles after the first few relaxed
+    ones were status OK with no message while the shaft was still up to 6.9 mm off (the
+    band never left OK)."""
+    q = _off_trocar(robot, offset_mm * 1e-3)
+    trocar = robot.description.trocar_in_base
+    controller = make_controller("qp", robot, FixtureSet([]), trocar, rcm_mode=rcm_mode)
+    controller.reset(q)
+    for k in range(600):
+        error = lateral_rcm_error_m(robot, q)
+        out = controller.step(q, np.zeros(3), DT)
+        if error > controller.params.rcm_fallback_max_m:
+            assert out.status.is_fallback, (k, error, out.status)
+            assert f"{error * 1e3:.2f} mm off the trocar" in out.diagnostics.message
+        q = q + out.qdot * DT
+    band = controller.params.rcm_band_m * np.sqrt(2) if rcm_mode == "band" else 0.0
+    assert lateral_rcm_error_m(robot, q) < band + 1e-4  # the band: within it on each axis
+
+
+@pytest.mark.parametrize("end", ["base", "tip"])
+def test_a_start_off_the_trocar_and_beyond_an_insertion_limit_comes_back(robot, end) -> None:
+    """At rest 14 mm off the trocar with the trocar 2 mm past an insertion limit, the
+    insertion row's bound was planned from the RCM-corrected rate (0.13 m/s along the
+    shaft) alone, unreachable from rest: every fallback was infeasible, and the filter
+    stayed stopped with a zero command for good."""
+    from scipy.optimize import least_squares
+
+    controller = make_controller("qp", robot, FixtureSet([]), robot.description.trocar_in_base)
+    lo, hi = controller.insertion.limits_m
+    target = lo - 2e-3 if end == "base" else hi + 2e-3
+
+    def residual(q):  # (lateral error - 14 mm, along-shaft coordinate - target)
+        robot.update(q)
+        r = robot.rcm(robot.description.trocar_in_base)[0]
+        return [np.hypot(*r[:2]) - 14e-3, r[2] - target, *(1e-2 * (q - robot.home_q))]
+
+    q = least_squares(residual, robot.home_q, xtol=1e-14, ftol=1e-14).x
+    assert abs(residual(q)[0]) < 1e-3 and abs(residual(q)[1]) < 1e-3  # the case, near enough
+    controller.reset(q)
+    _, outs = run(robot, controller, q, lambda k: (np.zeros(3), 0.0), 1500)
+    assert outs[-1][1] < 1e-5
+    assert controller.insertion.inside_m > 0.0
+    assert not any(o.status.is_safe_fallback for o, _ in outs[-100:])
+
+
+def test_requests_beyond_any_arm_are_governed_not_blamed_on_the_solver(robot) -> None:
+    """From about 1e10 m/s the QP's cost lost its rows' precision: an RCM relaxed, then a
+    stop reported as the solver's; from 1.3e154 m/s the request's norm overflowed."""
+    trocar = robot.description.trocar_in_base
+    for v, roll in [(1e10, 0.0), (1e16, 0.0), (1.7e308, 0.0), (0.0, 1e155)]:
+        controller = make_controller("qp", robot, FixtureSet([]), trocar)
+        out = controller.step(robot.home_q, np.array([v, -v, v]), DT, roll)
+        assert out.status is ControlStatus.CONSTRAINED, (v, roll, out.diagnostics.message)
+        assert np.max(np.abs(out.qdot)) <= controller.rate_limit_rad_s2 * DT * (1 + 1e-9)
 
 
 def test_the_governor_limits_the_request_as_its_formula_says(robot) -> None:

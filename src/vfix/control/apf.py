@@ -5,7 +5,13 @@ Each cycle (Tang, Cao, Pan 2013, "Spatial motion constrained method design"):
 
 1. the instrument inside the body, the segment :math:`QP` from the shaft point nearest
    the trocar to the tip (:meth:`RobotModel.shaft_inside_segment`), is queried against
-   every fixture (a capsule of the shaft's radius, so distances are to its surface);
+   every fixture as a capsule of the shaft's radius :math:`r`, so every distance is to
+   the shaft's surface. **A deviation from the paper**, which treats the instrument "as
+   a line segment": the force law's :math:`d` is the paper's :math:`|P_1 S|` minus
+   :math:`r` (4 mm on the shipped arm), :math:`d_{th}` acts from :math:`d_{th} + r` off
+   the axis (1 cm -> 14 mm), and at equal axis distance the force is larger (8 mm off
+   the axis, :math:`\lambda` = 6.25e-8 N·m³, :math:`d_{th}` = 1 cm: 0.586 N, against
+   0.024 N for the paper's distance);
 2. for the closest fixture (the paper), or every fixture within :math:`d_{th}`
    (``aggregation="sum"``), the repulsive force and, in mode ``"repulsive+guiding"``,
    the assistive guiding force act on :math:`P_1`
@@ -59,7 +65,8 @@ class APFParams:
     Attributes:
         mode: ``"repulsive"`` or ``"repulsive+guiding"``.
         threshold_m: :math:`d_{th}`, distance below which forces act [m] (paper: 0.1 in
-            the first experiment, 0.01 in the second).
+            the first experiment, 0.01 in the second), measured from the shaft's surface
+            (the paper: from the instrument's segment, i.e. its axis).
         repulsive_gain: :math:`\lambda` [N·m³]; the default gives 3 N on :math:`P_1` at
             :math:`d = d_{th}/4`.
         guiding_gain: :math:`\gamma` [N·m·s] (used in mode ``"repulsive+guiding"``).

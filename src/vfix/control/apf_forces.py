@@ -13,7 +13,18 @@ fixture, :math:`S` the closest point on the fixture, :math:`D = \vec{P_1 S}`,
         = -\lambda \left(\frac1d - \frac1{d_{th}}\right) \frac{1}{d^2}\, \hat n
 
 for :math:`d \le d_{th}` (both zero beyond): :math:`F_r` pushes :math:`P_1` away from
-the fixture (:math:`\nabla_{P_1} d = -\hat n`).
+the fixture (:math:`\nabla_{P_1} d = -\hat n`). **Sign reading:** the paper prints
+:math:`F_r = \nabla E_P = -\lambda (1/d - 1/d_{th})\, \nabla D / d^2`. Read literally,
+with :math:`\nabla D` the gradient of :math:`d` at :math:`P_1`, i.e. :math:`-\hat n`, that
+force points toward the fixture. We implement :math:`F_r = -\nabla_{P_1} E_P`, which
+repels: the printed formula with :math:`\nabla D` read as the unit vector
+:math:`\hat n = D/d`.
+
+Which :math:`d`: these functions take any distance. :class:`~vfix.control.apf.APFController`
+passes the distance to the shaft's surface (the shaft queried as a capsule of its radius
+:math:`r`, 4 mm on the shipped arm), not the paper's distance from the instrument "as a
+line segment": its :math:`d` is :math:`|P_1 S| - r`, so :math:`d_{th}` acts from
+:math:`d_{th} + r` off the axis.
 
 Guiding force. With :math:`\omega = V_{P_1} \times D`,
 :math:`\omega \times (-D) = d^2 V_{P_1\perp}` where

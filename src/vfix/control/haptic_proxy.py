@@ -38,6 +38,14 @@ class HapticProxy:
         """Release the spring."""
         self.offset_m[:] = 0.0
 
+    def release(self) -> np.ndarray:
+        """The force of a stop [N]: none, and the spring released (kept through a stop,
+        the offset pushed 2.25 N on the first cycle after it, where the leak alone would
+        have let go of it long before).
+        """
+        self.reset()
+        return np.zeros(3)
+
     def force(self, v_tip_mps: np.ndarray, v_des_mps: np.ndarray, dt: float) -> np.ndarray:
         """Advance the offset by one cycle of ``dt`` [s] and return the force [N], (3,)."""
         e = self.offset_m

@@ -30,11 +30,10 @@ Feasible by construction, and what remains: each row family alone can be met wit
 rate limit; their intersection with the RCM equality can still be empty. Then the
 fallbacks of :mod:`vfix.control.qp_fallbacks` run, in order, each with its status.
 
-Within a fixture's safety distance (a fixture added or moved onto the arm, or one that
-came nearer than the arm could stop within the rate limit): the dampers ask the capsule
-to move out, at most at the rate limit, and the cycle's status is ``RECOVERING`` with a
-message naming the pair (below :math:`d_s` by more than ``BREACH_TOLERANCE_M``; a
-fallback of the world, not of the solver, and reported like one).
+Beyond a limit (a capsule below a fixture's :math:`d_s` by ``BREACH_TOLERANCE_M``: a
+fixture added or moved onto the arm; the trocar past an insertion limit; the shaft off
+the trocar by ``rcm_fallback_max_m``): the rows move back within the rate limit, and the
+cycle is ``RECOVERING``, its message naming what and how far (a fallback of the world).
 
 :meth:`QPFilter.build` returns the problem without solving and without changing the
 filter's state; :meth:`~vfix.control.Controller.step` builds, solves, and only then lets
@@ -133,9 +132,8 @@ class QPFilter(Controller):
         )  # fmt: skip
         haptic = p.haptic_stiffness_n_per_m, p.haptic_leak_time_s, p.haptic_max_offset_m
         self.haptic = HapticProxy(*haptic) if p.haptic else None
-        self._home = kernel_array(
-            robot.home_q if robot.home_q is not None else (robot.q_lower + robot.q_upper) / 2
-        )
+        home = robot.home_q if robot.home_q is not None else (robot.q_lower + robot.q_upper) / 2
+        self._home = kernel_array(home)
         self._rcm = np.zeros(3), np.zeros((3, n))  # r and J_r; the cycle holds their rows 0:2
         self.insertion = constraints.InsertionLimits(
             self._rcm, robot.tip_along_shaft_m, p.insertion_margin_m, p.joint_limit_gain_per_s,
@@ -212,10 +210,7 @@ class QPFilter(Controller):
             self.haptic.reset()
 
     def _warm_up(self, distance_backend: str) -> None:
-        """Compile the damper kernel for the exact array types the engine returns, on a
-        probe fixture, so no compilation happens in a control cycle (not even the first
-        one after a fixture is added mid-run).
-        """
+        """Compile the damper kernel for the engine's array types, on a probe fixture."""
         tetrahedron = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float) * 0.01
         probe = Fixture.from_points(tetrahedron, merge_radius=1e-6, inflation=1.0, name="probe")
         probe = FixtureSet([probe])
@@ -226,8 +221,9 @@ class QPFilter(Controller):
             self._assemble(self._home, np.zeros(3), 1e-3, 0.0)
         finally:
             damper.fixtures, damper.engine = live
-        # The live engine's first query allocates its buffers, and the first step loads
-        # every kernel of the step's path: here, not in cycle one.
+        # No compilation in a control cycle (not even the first after a fixture is added):
+        # the live engine's first query allocates its buffers, the first step loads every
+        # kernel of the step's path, here.
         self.step(self._home, np.zeros(3), 1e-3)
         self.reset(self._home)
 
@@ -244,10 +240,11 @@ class QPFilter(Controller):
             v_des, dt, roll_rate = caller_array(v_des), float(dt), float(roll_rate)
         except (TypeError, ValueError):
             v_des = None
-        if v_des is None or v_des.shape != (3,) or not np.all(np.isfinite(v_des)) or not dt > 0:
+        finite = v_des is not None and v_des.shape == (3,) and np.all(np.isfinite(v_des))
+        if not (finite and math.isfinite(roll_rate) and 0 < dt < math.inf):
             raise InvalidInputError(
-                "v_des must be 3 finite numbers [m/s], dt a number > 0 [s] and roll_rate a "
-                "number [rad/s]"
+                "v_des must be 3 finite numbers [m/s], dt a finite number > 0 [s] and "
+                "roll_rate a finite number [rad/s]"
             )
         return self._assemble(q, v_des, dt, roll_rate).to_problem()
 
@@ -319,38 +316,39 @@ class QPFilter(Controller):
             status = ControlStatus.RECOVERING if not status.is_fallback else status
             message = "; ".join(filter(None, (message, breach)))
         self._advance()  # the command is final either way: the families take their state
+        force, stop = np.zeros(3), status.is_safe_fallback
         if x is None:  # the blind stop
             x = Controller._hold(self, status, message, t0).qdot
-            return self._output(x, np.zeros(3), status, n_rows, conflicting, message, t0)
-        force = np.zeros(3)
-        if self.haptic is not None and not status.is_safe_fallback:  # a stop pulls nothing
+        if self.haptic is not None:  # a stop pulls nothing
             # What the constraints removed, not what the tip filter smoothed: the spring
             # pulls toward the filter's own unconstrained answer.
             J, tau = self.robot.tip_linear_jacobian, self.params.tip_filter_time_s
             v_ref = (dt * v_des + tau * (J @ self.qdot_prev)) / (dt + tau)
-            force = self.haptic.force(J @ x, v_ref, dt)
+            force = self.haptic.release() if stop else self.haptic.force(J @ x, v_ref, dt)
         return self._output(x, force, status, n_rows, conflicting, message, t0)
 
     def _output(self, x, force, status, n_rows, conflicting, message, t0) -> ControlOutput:
         r2 = self._cycle.r2
-        diagnostics = ControlDiagnostics(  # positional: keywords cost 0.6 µs more
-            n_rows,  # active_constraints
-            self.damper.min_distance_m,
-            math.hypot(r2[0], r2[1]),  # rcm_error_m
-            (time.perf_counter_ns() - t0) / 1e3,  # step_time_us
-            conflicting,
-            message,
-        )
+        diagnostics = ControlDiagnostics(  # positional (keywords cost 0.6 µs more): rows,
+            n_rows, self.damper.min_distance_m, math.hypot(r2[0], r2[1]),  # d, rcm error,
+            (time.perf_counter_ns() - t0) / 1e3, conflicting, message,  # step time [µs]
+        )  # fmt: skip
         return ControlOutput(x, force, status, diagnostics)
 
     def _breach_message(self) -> str:
-        """What is beyond its limit (the trocar's insertion, a capsule inside a fixture's
-        safety distance) and what the rows do about it; "" if nothing.
+        """What is beyond its limit (the shaft off the trocar by more than
+        ``rcm_fallback_max_m``, the trocar's insertion, a capsule inside a fixture's safety
+        distance) and what the rows do about it; "" if nothing.
         """
-        insertion = self.insertion.breach_message()
-        if self.damper.min_distance_m >= self._breach_below_m:
+        insertion, r2 = self.insertion.breach_message(), self._cycle.r2
+        off, limit = math.hypot(r2[0], r2[1]), self.params.rcm_fallback_max_m
+        if off <= limit and self.damper.min_distance_m >= self._breach_below_m:
             return insertion
-        return "; ".join(filter(None, (insertion, self.damper.breach_message(self.trocar_in_base))))
+        # Off the trocar (a start there), the RCM rows bring it back: it was status OK.
+        rcm = f"the shaft is {off * 1e3:.2f} mm off the trocar: moving it back" * (off > limit)
+        near = self.damper.min_distance_m < self._breach_below_m
+        pair = self.damper.breach_message(self.trocar_in_base) if near else ""
+        return "; ".join(filter(None, (rcm, insertion, pair)))
 
     def _advance(self) -> None:
         for family in self._inequalities:
@@ -366,6 +364,8 @@ class QPFilter(Controller):
             np.copyto(self._q_est, q_now)
         else:
             self._q_est += self.qdot_prev * self._dt
+        if self.haptic is not None:  # a stop pulls nothing, nor keeps a pull for later
+            self.haptic.release()
         moving = self.qdot_prev.any()
         try:
             qp = self._assemble(self._q_est, np.zeros(3), self._dt, 0.0)

@@ -37,16 +37,31 @@ from numba import njit
 
 from vfix._bound_kernel import bind_kernel
 
+#: Requests beyond these [m/s, rad/s] are first scaled down to them: no arm follows
+#: them, and from about 1e10 m/s the QP's cost lost the precision its rows need (an RCM
+#: relaxed, then a stop blamed on the solver).
+MAX_REQUEST_MPS, MAX_ROLL_RAD_S = 1e6, 1e6
+
 
 @njit(cache=True)
 def governed_scale(bound, v_des, roll_rate):  # pragma: no cover  (compiled)
     """The factor (<= 1) the governor applies to ``v_des`` and ``roll_rate``."""
     qdot_prev, v_max, J_tip, roll_row, beta = bound.args
+    norm = math.sqrt(v_des[0] * v_des[0] + v_des[1] * v_des[1] + v_des[2] * v_des[2])
+    scale = 1.0
+    if norm > MAX_REQUEST_MPS:  # the squares overflow from 1.3e154 m/s: scaled first
+        big = max(abs(v_des[0]), abs(v_des[1]), abs(v_des[2]))
+        norm = big * math.sqrt(
+            (v_des[0] / big) ** 2 + (v_des[1] / big) ** 2 + (v_des[2] / big) ** 2
+        )
+        scale = MAX_REQUEST_MPS / norm
+    if abs(roll_rate) > MAX_ROLL_RAD_S:
+        scale = min(scale, MAX_ROLL_RAD_S / abs(roll_rate))
     speed = 0.0
     for j in range(qdot_prev.size):
         speed = max(speed, abs(qdot_prev[j]) / v_max[j])
     if speed <= beta:
-        return 1.0
+        return scale
     tip2 = 0.0
     for i in range(3):
         v = 0.0
@@ -57,11 +72,9 @@ def governed_scale(bound, v_des, roll_rate):  # pragma: no cover  (compiled)
     for j in range(qdot_prev.size):
         roll += roll_row[j] * qdot_prev[j]
     share = max(1.0 - speed, 0.0) / (speed - beta)
-    scale = 1.0
     cap = math.sqrt(tip2) * share
-    norm = math.sqrt(v_des[0] * v_des[0] + v_des[1] * v_des[1] + v_des[2] * v_des[2])
     if norm > cap:
-        scale = cap / norm
+        scale = min(scale, cap / norm)
     cap = abs(roll) * share
     if abs(roll_rate) > cap:
         scale = min(scale, cap / abs(roll_rate))

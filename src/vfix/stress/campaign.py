@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -310,16 +311,23 @@ def replay(
         InvalidInputError: Bad arguments, or ``out_dir`` cannot be written.
         UnknownBackendError: An unknown controller name (nothing is written).
     """
-    from vfix.sim.outputs import run_and_write
+    from vfix.sim.outputs import output_set, run_and_write
 
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InvalidInputError(f"seed must be an int >= 0, got {seed!r}")
     _check_episode_options((controller,), duration_s, overrides, moving_fraction)
     _, _, text = stress_scenario(seed, duration_s, overrides, moving_fraction)
-    path = Path(out_dir) / "scenario.toml"
+    # Run from a file outside out_dir, which then gets its files as one set (an
+    # interrupted replay wrote scenario.toml beside the last run's results), and then the
+    # campaign's own text for the scene (the set's is the same scene, written again).
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise InvalidInputError(f"cannot write {path}: {e}") from e
-    return run_and_write(path, controller, out_dir)
+        raise InvalidInputError(f"cannot write {out_dir}: {e}") from e
+    with tempfile.TemporaryDirectory() as tmp:
+        source = Path(tmp) / "scenario.toml"
+        source.write_text(text)
+        metrics = run_and_write(source, controller, out_dir)
+    with output_set(out_dir, ()) as stage:
+        (stage / "scenario.toml").write_text(text)
+    return metrics

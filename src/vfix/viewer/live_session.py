@@ -269,7 +269,7 @@ class LiveSession:
         self.call(act)
 
     def set_controller(self, name: str) -> None:
-        """Switch to the controller ``name``, reset to the current state.
+        """Switch to the controller ``name``, reset to the joints and the last command.
 
         Raises:
             UnknownBackendError: Unknown controller name.
@@ -288,7 +288,8 @@ class LiveSession:
                 r.controller_name = old
                 r.controller = self.controller
                 raise
-            c.reset(r.scene.data.qpos.copy(), r.scene.data.qvel.copy())
+            # Not the measured rate: it lags the command, the first one jumped 11x the limit.
+            c.reset(r.scene.data.qpos.copy(), self.controller.qdot_prev.copy())
             self.controller = c
 
         self.call(act)

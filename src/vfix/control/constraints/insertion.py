@@ -18,16 +18,20 @@ likewise, mirrored)
 .. math::
 
     u_k = \max\big(\min(K g_{hi}, \bar v_{\alpha/2}(g_{hi})),\;
-    \min(u_{k-1}, \dot s_{base}) - \alpha\Delta t\big)
+    \min(u_{k-1}, \dot s_{ref}) - \alpha\Delta t\big)
 
 :math:`K = \min(k, 1/\Delta t)`
 (:func:`~vfix.control.constraints.braking.discrete_gain`); :math:`\bar v_{\alpha/2}` the
 viability bound (:mod:`~vfix.control.constraints.braking`) at half the row's
 deceleration :math:`\alpha = \beta a \|J_{r,2}\|_2` (the RCM band's budget), as the
 fixture dampers plan theirs: the row's budget changes with the arm's pose;
-:math:`\dot s_{base} = J_{r,2}\dot q_{base}` the previous command's rate corrected onto
-the RCM rows (:class:`~vfix.control.constraints.Cycle`). The bound is never more than one
-cycle of :math:`\alpha` below that rate, so it is reachable within the rate limit, and
+:math:`\dot s_{ref} = \max(J_{r,2}\dot q_{base}, J_{r,2}\dot q_{prev})`, the larger of
+the previous command's rate corrected onto the RCM rows
+(:class:`~vfix.control.constraints.Cycle`) and its own (the lower bound takes the
+smaller). The bound is never more than one cycle of :math:`\alpha` below that rate, so
+it is reachable within the rate limit from either (from the base alone, at rest with the
+shaft 14 mm off the trocar and the trocar beyond a limit, every fallback was infeasible
+and the filter stayed stopped), and
 it goes on from its own last value :math:`u_{k-1}` (:meth:`InsertionLimits.advance`): a
 row turning with a sliding arm adds rate of its own, and braked from the rate alone, at
 the full budget, a 1.5-1000 m/s pull took the trocar 3.7-22 mm past its limit. Beyond a
@@ -58,20 +62,23 @@ def insertion_row(bound, dt):  # pragma: no cover  (compiled)
 
     ``bound.args`` = (J_r (3, n), r (3,), limits (s_lo, s_hi) [m], (k [1/s], beta a
     [1/s^2]), last (2,) the bounds of the previous command's cycle (-inf, inf: none),
-    bounds (2,) written, row (1, n), lower (1,), upper (1,) written, qdot_base (n,)).
+    bounds (2,) written, row (1, n), lower (1,), upper (1,) written, qdot_base (n,),
+    qdot_prev (n,)).
     """
-    J_r, r, limits, gains, last, bounds, row, lower, upper, qdot_base = bound.args
-    rate, norm = 0.0, 0.0
+    J_r, r, limits, gains, last, bounds, row, lower, upper, qdot_base, qdot_prev = bound.args
+    rate, rate_prev, norm = 0.0, 0.0, 0.0
     for j in range(qdot_base.size):
         row[0, j] = J_r[2, j]
         rate += J_r[2, j] * qdot_base[j]
+        rate_prev += J_r[2, j] * qdot_prev[j]
         norm += J_r[2, j] * J_r[2, j]
     K, decel = discrete_gain(gains[0], dt), gains[1] * math.sqrt(norm)
     g_lo, g_hi = r[2] - limits[0], limits[1] - r[2]
     lo = min(K * g_lo, braking_speed(g_lo, 0.5 * decel, dt))
     hi = min(K * g_hi, braking_speed(g_hi, 0.5 * decel, dt))
-    bounds[0] = lower[0] = -braked_upper(lo, -last[0], -rate, decel, decel, dt)
-    bounds[1] = upper[0] = braked_upper(hi, last[1], rate, decel, decel, dt)
+    low, high = min(rate, rate_prev), max(rate, rate_prev)
+    bounds[0] = lower[0] = -braked_upper(lo, -last[0], -low, decel, decel, dt)
+    bounds[1] = upper[0] = braked_upper(hi, last[1], high, decel, decel, dt)
     return min(g_lo, g_hi)
 
 
@@ -122,7 +129,7 @@ class InsertionLimits(ConstraintFamily):
             self._rows, self._kernel_qdot_base = rows, cycle.qdot_base
             bound = self._J_r, self._r, self.limits_m, self._gains, self._last, self._bounds
             self._kernel = bind_kernel(
-                insertion_row, (*bound, rows, lower, upper, cycle.qdot_base), 1e-3
+                insertion_row, (*bound, rows, lower, upper, cycle.qdot_base, cycle.qdot_prev), 1e-3
             )
         self.inside_m = inside = self._kernel(cycle.dt)
         self.active = inside < self._zone
@@ -158,4 +165,5 @@ def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     J, two = np.zeros((3, 2)), np.array([-1.0, 1.0])
     args = J, np.zeros(3), two, two + 2.0, two * np.inf, np.zeros(2), np.zeros((1, 2))
-    bind_kernel(insertion_row, (*args, np.zeros(1), np.zeros(1), np.zeros(2)), 1e-3)(1e-3)
+    rows = np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2)  # lower, upper, two rates
+    bind_kernel(insertion_row, (*args, *rows), 1e-3)(1e-3)
