@@ -250,26 +250,36 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _wait_for(condition, proc: subprocess.Popen, seconds: float, what: str) -> None:
-    deadline = time.monotonic() + seconds
-    while not condition():
-        if proc.poll() is not None or time.monotonic() > deadline:
+def _ctrl_c_lines(args: list[str], ready, what: str) -> list[str]:
+    """Start ``vfix args`` with SIGINT ignored (a backgrounded job), wait for ``ready(err)``
+    (stderr so far), send Ctrl-C: the command must end within 60 s with code 130 and no
+    traceback; returns its last stderr lines (:func:`_last_lines`)."""
+    with tempfile.TemporaryFile(mode="w+") as err:
+        proc = _vfix(args, stdout=subprocess.DEVNULL, stderr=err, text=True,
+                     preexec_fn=_ignore_sigint)  # fmt: skip
+
+        def seen() -> bool:
+            err.seek(0)
+            return ready(err.read())
+
+        deadline = time.monotonic() + 300
+        while not seen():
+            if proc.poll() is not None or time.monotonic() > deadline:
+                proc.kill()
+                pytest.fail(f"never saw {what} (exit code {proc.poll()})")
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(60)
+        except subprocess.TimeoutExpired:
             proc.kill()
-            pytest.fail(f"never saw {what} (exit code {proc.poll()})")
-        time.sleep(0.2)
-
-
-def _stopped_by_ctrl_c(proc: subprocess.Popen, err) -> str:
-    """Send SIGINT; the command must end within 60 s; returns its stderr."""
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(60)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        pytest.fail("still running 60 s after Ctrl-C: SIGINT stayed ignored")
-    err.seek(0)
-    return err.read()
+            proc.wait()
+            pytest.fail("still running 60 s after Ctrl-C: SIGINT stayed ignored")
+        err.seek(0)
+        text = err.read()
+    assert proc.returncode == 130, text[-3000:]
+    assert "Traceback" not in text
+    return _last_lines(text)
 
 
 def _last_lines(text: str) -> list[str]:
@@ -283,18 +293,12 @@ def _last_lines(text: str) -> list[str]:
 def test_vfix_stress_stops_on_ctrl_c_started_with_sigint_ignored(tmp_path) -> None:
     summary = tmp_path / "s.json"
     jsonl = tmp_path / "s.json.jsonl"
-    with tempfile.TemporaryFile(mode="w+") as err:
-        proc = _vfix(
-            ["stress", "--episodes", "500", "--workers", "1", "--duration", "0.2",
-             "--controllers", "apf", "--json", str(summary)],
-            stdout=subprocess.DEVNULL, stderr=err, text=True, preexec_fn=_ignore_sigint,
-        )  # fmt: skip
-        _wait_for(lambda: jsonl.is_file() and jsonl.read_text().count("\n") >= 1, proc, 300,
-                  "a finished episode")  # fmt: skip
-        text = _stopped_by_ctrl_c(proc, err)
-    assert proc.returncode == 130, text[-3000:]
-    assert "Traceback" not in text
-    assert _last_lines(text) == [
+    args = ["stress", "--episodes", "500", "--workers", "1", "--duration", "0.2",
+            "--controllers", "apf", "--json", str(summary)]  # fmt: skip
+    lines = _ctrl_c_lines(
+        args, lambda _: jsonl.is_file() and jsonl.read_text().count("\n") >= 1, "an episode"
+    )
+    assert lines == [
         f"vfix stress: interrupted; the finished episodes are kept in {jsonl}: run the same "
         "command again to resume"
     ]
@@ -305,21 +309,9 @@ def test_vfix_run_stops_on_ctrl_c_started_with_sigint_ignored(tmp_path, previous
 
     scenario = write_scenario(_short(PANDA_SCENE, 120.0), tmp_path / "long.toml")
     before = _snapshot(previous_run)
-    with tempfile.TemporaryFile(mode="w+") as err:
-        proc = _vfix(
-            ["run", str(scenario), "--out", str(previous_run)],
-            stdout=subprocess.DEVNULL, stderr=err, text=True, preexec_fn=_ignore_sigint,
-        )  # fmt: skip
-
-        def running() -> bool:
-            err.seek(0)
-            return "cycle/s" in err.read()
-
-        _wait_for(running, proc, 300, "the episode's progress bar")
-        text = _stopped_by_ctrl_c(proc, err)
-    assert proc.returncode == 130, text[-3000:]
-    assert "Traceback" not in text
-    assert _last_lines(text) == [
+    args = ["run", str(scenario), "--out", str(previous_run)]
+    lines = _ctrl_c_lines(args, lambda err: "cycle/s" in err, "the episode's progress bar")
+    assert lines == [
         f"vfix run: interrupted; {previous_run} keeps its previous files (they are replaced "
         "only once all are written)"
     ]
