@@ -26,7 +26,7 @@ from hypothesis.extra import numpy as hnp
 from vfix.cli import main
 from vfix.control import CONTROLLER_NAMES, ControlStatus, make_controller
 from vfix.distance import DistanceEngine
-from vfix.errors import ScenarioError, VfixError
+from vfix.errors import InvalidInputError, ScenarioError, VfixError
 from vfix.fixtures import Fixture, FixtureSet
 from vfix.robot import RobotModel, panda_lap_description
 from vfix.scenarios import loads_scenario
@@ -249,6 +249,17 @@ def test_a_reset_from_beyond_the_velocity_limits_commands_within_them(name) -> N
         out = c.step(q, np.zeros(3), 1e-3)
         assert np.all(np.abs(out.qdot) <= ROBOT.v_max), out.status
         q = q + out.qdot * 1e-3
+
+
+@pytest.mark.parametrize(
+    "qdot", [np.full(7, 0.1 + 0.1j), np.ones(7, dtype=bool), ["fast"] * 7], ids=str
+)
+def test_a_reset_refuses_a_velocity_that_is_no_real_number(qdot) -> None:
+    """Complex rates lost their imaginary part (a warning only), True became 1 rad/s."""
+    c = make_controller("qp", ROBOT, FixtureSet(), TROCAR)
+    with pytest.raises(InvalidInputError, match="finite joint velocities"):
+        c.reset(ROBOT.home_q, qdot)
+    assert not c.qdot_prev.any()  # nothing half-changed
 
 
 @pytest.mark.parametrize("half_range_rad", [0.03, 0.0])

@@ -311,7 +311,8 @@ class Controller(ABC):
         if qdot is None:
             self.qdot_prev[:] = 0.0
         else:
-            v = np.asarray(qdot, dtype=float)
+            raw = np.asarray(qdot)  # complex lost its imaginary part, True became 1 rad/s
+            v = raw.astype(float) if raw.dtype.kind in "fiu" else np.full(1, np.nan)
             if v.shape != (self.robot.nq,) or not np.all(np.isfinite(v)):
                 raise InvalidInputError(
                     f"qdot must be {self.robot.nq} finite joint velocities [rad/s], got {qdot!r}"
