@@ -44,7 +44,8 @@ format: install
 	$(BIN)/ruff check --fix .
 
 # Two workers (the CI machine's cores), one test file each at a time: a file's
-# module-scoped fixtures are built once. 13 min in one process, 7.5 in two.
+# module-scoped fixtures are built once. With the numba cache warm, 7.5 min against 13 in
+# one process; from a fresh clone both compile the kernels first: 12.7 min, as one.
 PYTEST_WORKERS ?= 2
 test: lint
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile
