@@ -206,18 +206,23 @@ def test_a_roll_of_1000_rad_s_keeps_the_shaft_in_the_trocar(robot) -> None:
     assert not any(o.status.is_fallback for o, _ in outs)
 
 
+def _off_trocar(robot: RobotModel, offset_m: float) -> np.ndarray:
+    """The home pose with joint 1 turned until the shaft is ``offset_m`` off (bisection)."""
+    q, lo, hi = robot.home_q.copy(), 0.0, 0.2
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        q[0] = robot.home_q[0] + mid
+        lo, hi = (mid, hi) if lateral_rcm_error_m(robot, q) < offset_m else (lo, mid)
+    q[0] = robot.home_q[0] + hi
+    return q
+
+
 @pytest.mark.parametrize("offset_mm", [1.5, 3.0])
 def test_a_start_off_the_trocar_comes_back_to_it(robot, offset_mm) -> None:
     """At rest 1.5-3 mm off the trocar (beyond what the RCM equality reaches in a cycle):
     every cycle was a stop, forever (the soft RCM refused anything predicted beyond 1 mm).
     A soft-RCM answer that brings the shaft closer is taken, and reported."""
-    q = robot.home_q.copy()
-    lo, hi = 0.0, 0.05  # joint 1's offset that puts the shaft offset_mm off (bisection)
-    for _ in range(60):
-        mid = (lo + hi) / 2
-        q[0] = robot.home_q[0] + mid
-        lo, hi = (mid, hi) if lateral_rcm_error_m(robot, q) < offset_mm * 1e-3 else (lo, mid)
-    q[0] = robot.home_q[0] + hi
+    q = _off_trocar(robot, offset_mm * 1e-3)
     controller = make_controller("qp", robot, FixtureSet([]), robot.description.trocar_in_base)
     controller.reset(q)
     _, outs = run(robot, controller, q, lambda k: (np.zeros(3), 0.0), 1000)
@@ -226,18 +231,6 @@ def test_a_start_off_the_trocar_comes_back_to_it(robot, offset_mm) -> None:
     assert not any(o.status.is_safe_fallback for o, _ in outs)
     assert outs[-1][1] < 1e-6
     assert outs[-1][0].status is ControlStatus.OK
-
-
-def _off_trocar(robot: RobotModel, offset_m: float, joint: int = 0) -> np.ndarray:
-    """The home pose with joint ``joint`` turned until the shaft is ``offset_m`` off."""
-    q, lo, hi = robot.home_q.copy(), 0.0, 0.2
-    for _ in range(60):
-        q[joint] = robot.home_q[joint] + (lo + hi) / 2
-        lo, hi = (
-            ((lo + hi) / 2, hi) if lateral_rcm_error_m(robot, q) < offset_m else (lo, (lo + hi) / 2)
-        )
-    q[joint] = robot.home_q[joint] + hi
-    return q
 
 
 @pytest.mark.parametrize("rcm_mode", ["equality", "band"])
