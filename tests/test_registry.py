@@ -118,3 +118,22 @@ def test_reset_rejects_a_bad_q(robot, fixtures):
         with pytest.raises(InvalidInputError, match="joint angles"):
             ctrl.reset(q)
     ctrl.reset(robot.home_q)
+
+
+@pytest.mark.parametrize("name", ["qp", "apf", "placo"])
+def test_reset_refuses_joints_beyond_their_limits_and_changes_nothing(robot, fixtures, name):
+    # Every step from such a start is an INVALID_INPUT stop: the run cannot be valid, so
+    # the reset says so at once. Within the tolerance (encoder noise) it is accepted.
+    ctrl = _make(name, robot, fixtures)
+    ctrl.reset(robot.home_q, np.full(robot.nq, 0.01))
+    tolerance = ctrl.joint_limit_tolerance_rad
+    for j in (0, robot.nq - 1):
+        beyond = robot.home_q.copy()
+        beyond[j] = robot.q_upper[j] + 2 * tolerance
+        with pytest.raises(InvalidInputError, match=f"joint {j + 1} at .* outside its limits"):
+            ctrl.reset(beyond, np.zeros(robot.nq))
+        assert np.all(ctrl.qdot_prev == 0.01)
+        within = robot.home_q.copy()
+        within[j] = robot.q_lower[j] - 0.5 * tolerance
+        ctrl.reset(within)
+        ctrl.reset(robot.home_q, np.full(robot.nq, 0.01))

@@ -304,10 +304,13 @@ class Controller(ABC):
         come back, and no command may leave them.
 
         Raises:
-            InvalidInputError: ``q`` is not nq finite joint angles, or ``qdot`` not nq
-                finite joint velocities.
+            InvalidInputError: ``q`` is not nq finite joint angles within the limits
+                and :attr:`joint_limit_tolerance_rad` (every step would refuse it), or
+                ``qdot`` not nq finite joint velocities. Nothing is changed.
         """
         q = self.robot.check_q(q)
+        if not np.all((self._q_low <= q) & (q <= self._q_high)):
+            raise InvalidInputError(self._limit_message(q))
         if qdot is None:
             self.qdot_prev[:] = 0.0
         else:

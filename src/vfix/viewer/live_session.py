@@ -284,12 +284,12 @@ class LiveSession:
             r.controller_name = name
             try:
                 c = r.make_controller()
+                # Not the measured rate: it lags the command, the first one jumped 11x the limit.
+                c.reset(r.scene.data.qpos.copy(), self.controller.qdot_prev.copy())
             except Exception:
                 r.controller_name = old
                 r.controller = self.controller
                 raise
-            # Not the measured rate: it lags the command, the first one jumped 11x the limit.
-            c.reset(r.scene.data.qpos.copy(), self.controller.qdot_prev.copy())
             self.controller = c
 
         self.call(act)
