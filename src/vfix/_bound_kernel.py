@@ -66,16 +66,18 @@ def kernel_array(x: object) -> np.ndarray:
 
 
 def caller_array(x: object) -> np.ndarray:
-    """:func:`kernel_array` of an array a caller passed in: a complex array is refused,
-    where numpy would drop its imaginary part with a mere warning (the library's own
-    arrays are real: they skip this check).
+    """:func:`kernel_array` of an array a caller passed in: only int and float arrays (or
+    sequences) pass, where numpy would drop a complex number's imaginary part with a
+    mere warning, read ``True`` as 1 and the text "0.3" as 0.3 (the library's own arrays
+    are real: they skip this check).
 
     Raises:
         TypeError, ValueError: ``x`` is not real numbers.
     """
-    if isinstance(x, np.ndarray) and x.dtype.kind == "c":
-        raise TypeError(f"complex array {x!r}: real numbers expected")
-    return kernel_array(x)
+    a = x if isinstance(x, np.ndarray) else np.asarray(x)
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"{a.dtype} values {x!r}: real numbers expected")
+    return kernel_array(a)
 
 
 def kernel_vector(x: object, size: int, what: str) -> np.ndarray:
@@ -86,7 +88,7 @@ def kernel_vector(x: object, size: int, what: str) -> np.ndarray:
         InvalidInputError: ``x`` is not ``size`` numbers.
     """
     try:
-        a = kernel_array(x)
+        a = caller_array(x)
     except (TypeError, ValueError) as e:
         raise InvalidInputError(f"{what} must be {size} numbers, got {x!r}") from e
     if a.shape != (size,):

@@ -18,6 +18,16 @@ def is_real(value: object) -> bool:
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
 
 
+def is_count(value: object) -> bool:
+    """A Python or NumPy int, not a ``bool``."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def is_finite_real(value: object) -> bool:
+    """:func:`is_real` and finite."""
+    return is_real(value) and math.isfinite(value)
+
+
 def check_numbers(
     obj: object,
     owner: str,
@@ -45,7 +55,8 @@ def finite_vector(
     numbers [``unit``].
     """
     try:
-        v = np.array(value, dtype=float)
+        v = np.array(value)  # not dtype=float: that reads True as 1 and "0.3" as 0.3
+        v = v.astype(float) if v.dtype.kind in "fiu" else np.empty(0)
     except (TypeError, ValueError):
         v = np.empty(0)
     # math.isfinite on the three floats: np.all(np.isfinite(v)) costs ~4 µs, this ~0.3.

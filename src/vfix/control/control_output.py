@@ -24,7 +24,7 @@ class ControlStatus(enum.Enum):
     HOLD_INFEASIBLE = "hold_infeasible"  # controlled stop: the QP had no solution
     HOLD_SOLVER = "hold_solver"  # controlled stop: the QP solver did not converge
     COMFORT_RELAXED = "comfort_relaxed"  # QP infeasible with its comfort rows, solved without
-    RECOVERING = "recovering"  # a capsule within a fixture's safety distance: moved out
+    RECOVERING = "recovering"  # inside a safety distance / off the trocar: moved back
 
     @property
     def is_safe_fallback(self) -> bool:

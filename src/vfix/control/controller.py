@@ -28,7 +28,9 @@ QP infeasible                   ``COMFORT_RELAXED``  the QP filter's own fallbac
 QP solver did not converge      ``HOLD_SOLVER``      stop (iterations are bounded)
 a capsule inside a fixture's     ``RECOVERING``       the QP filter's command, which moves it
 safety distance (a fixture                           out within the rate limit; the message
-added onto the arm)                                  names the pair
+added onto the arm), the shaft                       names the pair, or the distance to the
+off the trocar by more than                          trocar
+``rcm_fallback_max_m``
 step slower than ``budget_s``   unchanged            the (late but valid) command is used and
                                                      ``diagnostics.overrun`` set; after
                                                      ``max_consecutive_overruns`` in a row:
@@ -46,18 +48,17 @@ it last sent, or from the measured velocity passed to :meth:`Controller.reset`.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from abc import ABC, abstractmethod
 
 import numpy as np
-from numba import njit
 
 from vfix._bound_kernel import bind_kernel, caller_array
 from vfix._log import logger
-from vfix._numbers import finite_vector
+from vfix._numbers import finite_vector, is_count, is_finite_real
 from vfix.control.constraints.braking import stop_command
 from vfix.control.control_output import ControlDiagnostics, ControlOutput, ControlStatus
+from vfix.control.step_input import NOT_FINITE, OUT_OF_RANGE, all_finite, input_check
 from vfix.errors import InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
@@ -72,40 +73,7 @@ STOP_DECEL_RAD_S2 = 15.0
 _DEFAULT_DT_S = 1e-3
 
 
-_VALID, _NOT_FINITE, _OUT_OF_RANGE = 0, 1, 2
 _REAL = (int, float, np.integer, np.floating)  # a str or None period is no number
-
-
-@njit(cache=True)
-def _input_check(bound, q, v_des, dt, roll_rate):  # pragma: no cover  (compiled)
-    """``_NOT_FINITE`` for NaN/inf anywhere or ``dt <= 0``, ``_OUT_OF_RANGE`` for a joint
-    outside ``[lower, upper]`` (``bound.args``), else ``_VALID``: one call instead of ~6
-    numpy calls.
-    """
-    lower, upper = bound.args
-    if not (np.isfinite(dt) and dt > 0.0 and np.isfinite(roll_rate)):
-        return _NOT_FINITE
-    for a in range(v_des.size):
-        if not np.isfinite(v_des[a]):
-            return _NOT_FINITE
-    for j in range(q.size):
-        if not np.isfinite(q[j]):
-            return _NOT_FINITE
-    for j in range(q.size):
-        if not (lower[j] <= q[j] <= upper[j]):
-            return _OUT_OF_RANGE
-    return _VALID
-
-
-@njit(cache=True)
-def _all_finite(a, b):  # pragma: no cover  (compiled)
-    for x in a:
-        if not np.isfinite(x):
-            return False
-    for x in b:  # noqa: SIM110  (numba compiles loops, not generators)
-        if not np.isfinite(x):
-            return False
-    return True
 
 
 def checked_params(params: object | None, params_type: type, controller: str) -> object:
@@ -136,7 +104,8 @@ class Controller(ABC):
         params: The controller's parameters, a :attr:`params_type` (None: its defaults).
 
     Attributes:
-        params: The parameters it runs with.
+        params: The parameters it runs with (fixed: its rows and kernels are built from
+            them; a new set needs a new controller).
         joint_limit_tolerance_rad: Measured joints farther than this outside their limits
             [rad] are rejected (``INVALID_INPUT``); see :meth:`set_joint_limit_tolerance`.
         budget_s: Time budget of one step [s], or None (no check); see :meth:`set_budget`.
@@ -145,7 +114,9 @@ class Controller(ABC):
         stop_decel_rad_s2: Deceleration of a controlled stop [rad/s^2].
         rate_limit_rad_s2: The controller's own bound on
             :math:`|\dot q_k - \dot q_{k-1}| / dt` [rad/s^2], or None if it has none.
-        qdot_prev: The last command :meth:`step` returned [rad/s], (nq,).
+        qdot_prev: The last command :meth:`step` returned [rad/s], (nq,): the
+            controller's own buffer, which its compiled kernels read; assigning to it
+            copies in, checked as :meth:`reset`'s ``qdot``.
     """
 
     rate_limit_rad_s2: float | None = None
@@ -161,7 +132,7 @@ class Controller(ABC):
         trocar_in_base: np.ndarray,
         params: object | None = None,
     ) -> None:
-        self.params = checked_params(params, self.params_type, self.name)
+        self._params = checked_params(params, self.params_type, self.name)
         if not isinstance(robot, RobotModel):
             raise InvalidInputError(f"robot must be a RobotModel, got {type(robot).__name__}")
         trocar = finite_vector(trocar_in_base, "trocar_in_base")
@@ -181,12 +152,46 @@ class Controller(ABC):
         self.max_consecutive_overruns = 3
         self.overruns = 0
         self._late = 0  # overruns in a row
-        self.stop_decel_rad_s2 = STOP_DECEL_RAD_S2
-        self.qdot_prev = np.zeros(robot.nq)
+        self._stop_decel_rad_s2 = STOP_DECEL_RAD_S2
+        self._qdot_prev = np.zeros(robot.nq)
         self._dt = _DEFAULT_DT_S
         self.set_joint_limit_tolerance(JOINT_LIMIT_TOLERANCE_RAD)
         # Load the output check's compiled code now, not in the first cycle.
-        _all_finite(self.qdot_prev, self._zero_f)
+        all_finite(self._qdot_prev, self._zero_f)
+
+    @property
+    def params(self):
+        """The parameters it runs with; assigning raises :class:`InvalidInputError`."""
+        return self._params
+
+    @params.setter
+    def params(self, _: object) -> None:
+        raise InvalidInputError(
+            f"{self.name}: params are fixed when the controller is built (its rows and "
+            "compiled kernels come from them): build a new one, make_controller(..., params=...)"
+        )
+
+    @property
+    def qdot_prev(self) -> np.ndarray:
+        """The last command [rad/s], (nq,); assigning copies in, checked as in :meth:`reset`."""
+        return self._qdot_prev
+
+    @qdot_prev.setter
+    def qdot_prev(self, qdot: object) -> None:
+        self._set_rate(qdot)
+
+    @property
+    def stop_decel_rad_s2(self) -> float:
+        """Deceleration of a controlled stop [rad/s^2]; a finite number > 0."""
+        return self._stop_decel_rad_s2
+
+    @stop_decel_rad_s2.setter
+    def stop_decel_rad_s2(self, decel: object) -> None:
+        if not (is_finite_real(decel) and decel > 0):
+            raise InvalidInputError(
+                f"stop_decel_rad_s2 must be a finite number > 0 [rad/s^2], got {decel!r}"
+            )
+        self._stop_decel_rad_s2 = float(decel)
 
     def set_joint_limit_tolerance(self, tolerance_rad: float) -> None:
         """Accept measured joints up to ``tolerance_rad`` [rad] (>= 0) beyond their limits.
@@ -194,7 +199,7 @@ class Controller(ABC):
         Raises:
             InvalidInputError: Not a finite number >= 0.
         """
-        if not (_is_number(tolerance_rad) and tolerance_rad >= 0):
+        if not (is_finite_real(tolerance_rad) and tolerance_rad >= 0):
             raise InvalidInputError(
                 f"joint_limit_tolerance_rad must be >= 0 [rad], got {tolerance_rad!r}"
             )
@@ -202,7 +207,7 @@ class Controller(ABC):
         self._q_low = self.robot.q_lower - tolerance_rad
         self._q_high = self.robot.q_upper + tolerance_rad
         self._input_check = bind_kernel(
-            _input_check, (self._q_low, self._q_high), self.qdot_prev, self._zero_f, 1e-3, 0.0
+            input_check, (self._q_low, self._q_high), self._qdot_prev, self._zero_f, 1e-3, 0.0
         )
 
     def set_budget(self, budget_s: float | None, max_consecutive_overruns: int = 3) -> None:
@@ -215,13 +220,13 @@ class Controller(ABC):
         Raises:
             InvalidInputError: A budget that is not a finite number > 0, or a count < 1.
         """
-        if budget_s is not None and (not _is_number(budget_s) or not budget_s > 0):
+        if budget_s is not None and (not is_finite_real(budget_s) or not budget_s > 0):
             raise InvalidInputError(f"budget_s must be a finite number > 0 [s], got {budget_s!r}")
         count = max_consecutive_overruns
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        if not is_count(count) or count < 1:
             raise InvalidInputError(f"max_consecutive_overruns must be an int >= 1, got {count!r}")
         self.budget_s = None if budget_s is None else float(budget_s)
-        self.max_consecutive_overruns = count
+        self.max_consecutive_overruns = int(count)
         self._late = 0
 
     def step(
@@ -239,7 +244,7 @@ class Controller(ABC):
             The command; on bad input or internal failure a controlled stop.
         """
         out = self._checked_step(q, v_des, dt, roll_rate)
-        np.copyto(self.qdot_prev, out.qdot)
+        np.copyto(self._qdot_prev, out.qdot)
         return out
 
     def _checked_step(self, q, v_des, dt, roll_rate) -> ControlOutput:
@@ -251,23 +256,24 @@ class Controller(ABC):
                 and v_des.shape == (3,)
                 and isinstance(dt, _REAL)
                 and isinstance(roll_rate, _REAL)
-                and not isinstance(dt, bool)  # True is no period of 1 s
+                and not isinstance(dt, bool)  # True is no period of 1 s, nor a rate of 1 rad/s
+                and not isinstance(roll_rate, bool)
             )
             dt, roll_rate = float(dt), float(roll_rate)
         except (TypeError, ValueError):  # strings, None, ragged lists
             shaped = False
-        check = self._input_check(q, v_des, dt, roll_rate) if shaped else _NOT_FINITE
-        if check == _NOT_FINITE:
+        check = self._input_check(q, v_des, dt, roll_rate) if shaped else NOT_FINITE
+        if check == NOT_FINITE:
             return self._hold(ControlStatus.INVALID_INPUT, "non-finite or mis-shaped input", t0)
         self._dt = dt
-        if check == _OUT_OF_RANGE:
+        if check == OUT_OF_RANGE:
             return self._hold(ControlStatus.INVALID_INPUT, self._limit_message(q), t0)
         try:
             out = self._step(q, v_des, dt, roll_rate, t0)
         except Exception as e:  # the control loop must never see an exception
             logger.exception("%s: step failed, holding", self.name)
             return self._hold_and_reset(q, f"internal error: {e}", t0)
-        if not _all_finite(out.qdot, out.force):
+        if not all_finite(out.qdot, out.force):
             return self._hold_and_reset(q, "non-finite command computed", t0)
         if self.budget_s is not None:
             return self._check_budget(q, out, t0)
@@ -311,17 +317,18 @@ class Controller(ABC):
         q = self.robot.check_q(q)
         if not np.all((self._q_low <= q) & (q <= self._q_high)):
             raise InvalidInputError(self._limit_message(q))
-        if qdot is None:
-            self.qdot_prev[:] = 0.0
-        else:
-            raw = np.asarray(qdot)  # complex lost its imaginary part, True became 1 rad/s
-            v = raw.astype(float) if raw.dtype.kind in "fiu" else np.full(1, np.nan)
-            if v.shape != (self.robot.nq,) or not np.all(np.isfinite(v)):
-                raise InvalidInputError(
-                    f"qdot must be {self.robot.nq} finite joint velocities [rad/s], got {qdot!r}"
-                )
-            np.clip(v, -self.robot.v_max, self.robot.v_max, out=self.qdot_prev)
+        self._set_rate(np.zeros(self.robot.nq) if qdot is None else qdot)
         self._reset_state(q)
+
+    def _set_rate(self, qdot: object) -> None:
+        """Copy ``qdot`` [rad/s] into :attr:`qdot_prev`, held to the velocity limits."""
+        raw = np.asarray(qdot)  # complex lost its imaginary part, True became 1 rad/s
+        v = raw.astype(float) if raw.dtype.kind in "fiu" else np.full(1, np.nan)
+        if v.shape != (self.robot.nq,) or not np.all(np.isfinite(v)):
+            raise InvalidInputError(
+                f"qdot must be {self.robot.nq} finite joint velocities [rad/s], got {qdot!r}"
+            )
+        np.clip(v, -self.robot.v_max, self.robot.v_max, out=self._qdot_prev)
 
     def _reset_state(self, q: np.ndarray) -> None:  # noqa: B027  (optional hook)
         """Subclasses forget their own per-episode state here."""
@@ -332,10 +339,10 @@ class Controller(ABC):
         :class:`~vfix.control.watchdog.CommandWatchdog`; the command is remembered as
         :attr:`qdot_prev`.
         """
-        if dt is not None and _is_number(dt) and dt > 0:
+        if dt is not None and is_finite_real(dt) and dt > 0:
             self._dt = float(dt)
         out = self._hold(ControlStatus.HOLD, message, time.perf_counter_ns())
-        np.copyto(self.qdot_prev, out.qdot)
+        np.copyto(self._qdot_prev, out.qdot)
         return out
 
     @abstractmethod
@@ -369,7 +376,7 @@ class Controller(ABC):
         say 0 and inf.
         """
         qdot = stop_command(
-            self.qdot_prev, self.stop_decel_rad_s2 * self._dt, np.empty(self.robot.nq)
+            self._qdot_prev, self._stop_decel_rad_s2 * self._dt, np.empty(self.robot.nq)
         )
         if not np.all(np.isfinite(qdot)):  # a corrupt previous command: nothing to follow
             qdot[:] = 0.0
@@ -383,11 +390,3 @@ class Controller(ABC):
 
 def _flag_overrun(out: ControlOutput) -> ControlOutput:
     return dataclasses.replace(out, diagnostics=dataclasses.replace(out.diagnostics, overrun=True))
-
-
-def _is_number(value: object) -> bool:
-    return (
-        isinstance(value, int | float | np.floating)
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-    )

@@ -17,8 +17,7 @@ stacked in one layout (:class:`~vfix.control.qp_backends.StackedQP`):
 * :class:`~vfix.control.constraints.JointBox`: velocity limits, brake-aware position
   limits and the rate limit :math:`|\dot q - \dot q_{prev}| \le a\,dt`, as bounds that
   always contain a command within the rate limit;
-* :class:`~vfix.control.constraints.RCMEquality` (or ``RCMBand``): the shaft through the
-  trocar;
+* :class:`~vfix.control.constraints.RCMEquality` (or ``RCMBand``): shaft through trocar;
 * :class:`~vfix.control.constraints.FixtureDamper`: brake-aware dampers of every
   capsule-fixture pair, with bounds reachable from the previous command.
 
@@ -344,8 +343,9 @@ class QPFilter(Controller):
         off, limit = math.hypot(r2[0], r2[1]), self.params.rcm_fallback_max_m
         if off <= limit and self.damper.min_distance_m >= self._breach_below_m:
             return insertion
-        # Off the trocar (a start there), the RCM rows bring it back: it was status OK.
-        rcm = f"the shaft is {off * 1e3:.2f} mm off the trocar: moving it back" * (off > limit)
+        # Off the trocar, the RCM rows bring it back (was status OK); µm limits: not "0.00".
+        mm = f"{off * 1e3:.{2 if off >= 1e-5 else 6}f}"
+        rcm = f"the shaft is {mm} mm off the trocar: moving it back" * (off > limit)
         near = self.damper.min_distance_m < self._breach_below_m
         pair = self.damper.breach_message(self.trocar_in_base) if near else ""
         return "; ".join(filter(None, (rcm, insertion, pair)))

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vfix._numbers import check_numbers, is_real
+from vfix._numbers import check_numbers, is_count, is_real
 from vfix.control._validate import check_capsules, check_flag
 from vfix.errors import InvalidInputError
 
@@ -169,7 +169,7 @@ class QPFilterParams:
                 f"QPFilterParams.rcm_mode must be one of {RCM_MODES}, got {self.rcm_mode!r}"
             )
         rows = self.max_distance_rows
-        if isinstance(rows, bool) or not (isinstance(rows, int) and rows >= 1):
+        if not (is_count(rows) and rows >= 1):
             raise InvalidInputError(
                 "QPFilterParams.max_distance_rows must be an int >= 1, "
                 f"got {self.max_distance_rows!r}"

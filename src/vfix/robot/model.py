@@ -123,11 +123,13 @@ class RobotModel(BoundKernels):
         warm_up()
         self._bind()  # compiles (or loads) the chain kernel now
         self.update(np.zeros(self.nq))
-        # A copy no one can write: `q = robot.home_q; q += dq` would move the home of the
-        # description, and of every controller's posture term, with it.
+        # Arrays no one can write: `q = robot.home_q; q += dq` would move the home of every
+        # controller's posture term with it, `robot.v_max *= 0.2` the limits of some
+        # controllers and not of others (those that copied them when built).
         self.home_q = None if home is None else self.check_q(home).copy()
-        if self.home_q is not None:
-            self.home_q.setflags(write=False)
+        for fixed in (self.home_q, self.q_lower, self.q_upper, self.v_max, self.capsule_radii):
+            if fixed is not None:
+                fixed.setflags(write=False)
 
     _bound_names = ("_update",)
 
@@ -332,16 +334,12 @@ class RobotModel(BoundKernels):
         """(S, nq) 0/1: which joints move each capsule."""
         return self._capsule_support
 
-    def rcm(
-        self, trocar_in_base: np.ndarray, out: tuple[np.ndarray, np.ndarray] | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """RCM error r (3,) [m] and its Jacobian (3, nq) for the trocar point; see
-        :mod:`vfix.robot.rcm`. Fresh arrays, or written into ``out`` (float64,
-        C-contiguous).
+    def rcm(self, trocar_in_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """RCM error r (3,) [m] and its Jacobian (3, nq) for the trocar point, fresh
+        arrays; see :mod:`vfix.robot.rcm`.
         """
-        t = _point(trocar_in_base, "trocar_in_base")
-        r, J_r = (np.empty(3), np.empty((3, self.nq))) if out is None else out
-        rcm_kernel(*self._shaft, t, r, J_r)
+        r, J_r = np.empty(3), np.empty((3, self.nq))
+        rcm_kernel(*self._shaft, _point(trocar_in_base, "trocar_in_base"), r, J_r)
         return r, J_r
 
     def shaft_inside_segment(self, trocar_in_base: np.ndarray) -> np.ndarray:
