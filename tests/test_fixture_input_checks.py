@@ -209,3 +209,42 @@ def test_no_marks_at_all_says_to_mark_points_not_to_lower_the_radius():
     with pytest.raises(DegenerateHullError, match="no marked points") as error:
         Fixture.from_points(np.zeros((0, 3)), merge_radius=1e-3, name="organ")
     assert "merge_radius" not in str(error.value)
+
+
+# --- numbers and key points: the message names the argument ----------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, named",
+    [
+        ({"inflation": 0.9}, "inflation"),
+        ({"inflation": np.inf}, "inflation"),
+        ({"margin": -1e-3}, "margin"),
+        ({"margin": 20.0}, "margin"),
+    ],
+)
+def test_from_points_names_a_bad_inflation_or_margin(kwargs, named):
+    with pytest.raises(InvalidInputError, match=rf"^{named} must") as error:
+        Fixture.from_points(MARKS, merge_radius=1e-3, name="organ", **kwargs)
+    other = ({"inflation", "margin"} - {named}).pop()
+    assert other not in str(error.value)  # only the argument that is wrong
+
+
+def test_from_points_takes_0d_arrays_and_numpy_scalars_as_the_number():
+    want = Fixture.from_points(MARKS, merge_radius=1e-3, inflation=1.1, margin=1e-3, name="o")
+    for spell in (np.array, np.float64):
+        got = Fixture.from_points(
+            MARKS, merge_radius=spell(1e-3), inflation=spell(1.1), margin=spell(1e-3), name="o"
+        )
+        assert np.array_equal(got.vertices, want.vertices)
+        assert (got.inflation, got.margin) == (want.inflation, want.margin)
+        assert type(got.inflation) is float and type(got.margin) is float
+    for kwargs in ({"inflation": np.array([1.1])}, {"margin": np.array([1e-3])}):  # not one
+        with pytest.raises(InvalidInputError, match=rf"^{next(iter(kwargs))} must be a"):
+            Fixture.from_points(MARKS, merge_radius=1e-3, name="o", **kwargs)
+
+
+def test_a_fixture_without_key_points_is_refused():
+    fixture = Fixture.from_points(MARKS, merge_radius=1e-3, name="organ")
+    with pytest.raises(InvalidInputError, match="'organ' has no key points"):
+        Fixture("organ", fixture.hull, np.empty((0, 3)))

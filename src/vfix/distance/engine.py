@@ -43,6 +43,13 @@ def _snapshot(fixtures: Any) -> tuple[int, tuple[Any, ...]]:
 class DistanceEngine:
     """Signed distances between capsules and every fixture of a set.
 
+    An engine pickles and copies (:mod:`pickle`, :func:`copy.deepcopy`, :func:`copy.copy`)
+    by being built again from its construction arguments: the copy has buffers (and coal
+    objects) of its own and gives bit-equal answers to a freshly built engine's, but it
+    starts without the tracking history (every pair is searched in full at its first
+    query) and with ``fallback_count`` 0. A deep copy or pickle watches a copy of the
+    fixture set; a shallow copy watches the same set.
+
     Args:
         fixtures: A :class:`~vfix.fixtures.FixtureSet` (anything with ``version`` and
             iteration over fixtures with ``name`` and ``hull``); watched, not copied.
@@ -97,6 +104,7 @@ class DistanceEngine:
                 f"fixtures must be a FixtureSet (with a version), got {type(fixtures).__name__}."
             )
         self.backend = backend
+        self._n_segments = n_segments
         self.fallback_count = 0
         self.last_fallback_count = 0
         self._fixtures = fixtures
@@ -104,6 +112,13 @@ class DistanceEngine:
         self._warm_up()
         if n_segments is not None:
             self._allocate(int(n_segments))
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # The bound kernels, result buffers and coal's objects cannot be pickled, and a
+        # shallow copy sharing them would have each engine overwrite the other's results
+        # and tracked features: rebuild instead (kernels load from numba's cache).
+        args = (self._fixtures, self.backend, self._n_segments, self.cull_distance_m)
+        return type(self), args
 
     @property
     def fixture_names(self) -> tuple[str, ...]:

@@ -64,12 +64,19 @@ def _check_points(points: ArrayLike, what: str, err: type = DegenerateHullError)
 
 
 def real_number(value: object, what: str) -> float:
-    """``value`` as a float; bools, strings, complex numbers and arrays raise.
+    """``value`` as a float; a NumPy scalar or 0-d array is one number, but bools,
+    strings, complex numbers and arrays with an axis (even of one element) raise.
 
     Raises:
         InvalidInputError: ``value`` is not one real number (says which argument).
     """
-    if isinstance(value, bool | str | bytes) or np.iscomplexobj(value):
+    # float() would take np.array([1.1]) too: an argument of the wrong shape is a bug in
+    # the caller, and Fixture, which stores the value, refuses it.
+    if (
+        isinstance(value, bool | str | bytes | np.bool_)
+        or np.iscomplexobj(value)
+        or np.ndim(value) != 0
+    ):
         raise InvalidInputError(f"{what} must be a real number, got {value!r}.")
     try:
         return float(value)  # type: ignore[arg-type]
@@ -194,8 +201,15 @@ class ConvexHull:
             raise DegenerateHullError(f"triangles must be an (F, 3) int array, got {t.shape}.")
         t = t.astype(np.int64)
         nv, nf = len(v), len(t)
-        if nf < 4 or t.min() < 0 or t.max() >= nv:
-            raise DegenerateHullError(f"need >= 4 triangles indexing 0..{nv - 1}, got {nf}.")
+        if nf < 4:
+            raise DegenerateHullError(f"a closed 3-D mesh needs >= 4 triangles, got {nf}.")
+        bad = np.flatnonzero(((t < 0) | (t >= nv)).any(axis=1))
+        if bad.size:
+            raise DegenerateHullError(
+                f"triangles index vertices 0..{nv - 1}, but triangle {bad[0]} is "
+                f"{t[bad[0]].tolist()} ({bad.size} of {nf} out of range); pass the vertices "
+                "the triangles were built on."
+            )
         if np.any(np.bincount(t.ravel(), minlength=nv) == 0):
             raise DegenerateHullError("some vertices are used by no triangle.")
         directed = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
@@ -275,14 +289,18 @@ class ConvexHull:
         moves out by more than ``m``).
 
         Raises:
-            InvalidInputError: ``factor < 1``, ``margin < 0``, either is not finite or not
-                a real number.
+            InvalidInputError: ``factor < 1``, ``margin`` outside ``[0, MAX_MARGIN_M]``,
+                either is not finite or not one real number (says which).
         """
-        s, m = real_number(factor, "inflation factor"), real_number(margin, "margin")
-        if not (np.isfinite(s) and s >= 1.0 and 0.0 <= m <= MAX_MARGIN_M):
+        s, m = real_number(factor, "inflation"), real_number(margin, "margin")
+        if not (np.isfinite(s) and s >= 1.0):
             raise InvalidInputError(
-                f"need factor >= 1 (paper: 1.1-1.2) and margin in [0, {MAX_MARGIN_M}] m, got "
-                f"{s} and {m}."
+                f"inflation must be a finite factor >= 1 (paper: 1.1-1.2), got {factor!r}."
+            )
+        if not 0.0 <= m <= MAX_MARGIN_M:
+            raise InvalidInputError(
+                f"margin must be in [0, {MAX_MARGIN_M}] m, got {margin!r}; it is a clearance "
+                "in metres, not a fraction."
             )
         if s == 1.0 and m == 0.0:
             return self

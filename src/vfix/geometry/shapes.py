@@ -28,6 +28,10 @@ ORTHONORMAL_TOL = 1e-9
 #: Most surface samples one call draws; far beyond any use, it stops absurd requests
 #: with a clear error instead of a MemoryError (or numpy's overflow) deep inside.
 MAX_SURFACE_SAMPLES = 10_000_000
+#: Largest entry of :math:`|R^T R - I|` :func:`quaternion_from_rotation` accepts: looser
+#: than ``ORTHONORMAL_TOL`` as the quaternion is normalised (a matrix stored in float32 or
+#: printed with 7 digits is still the rotation it was).
+QUATERNION_ROTATION_TOL = 1e-6
 
 
 def sample_triangles(triangles: FloatArray, n: int, rng: np.random.Generator) -> FloatArray:
@@ -70,7 +74,11 @@ def rotation_from_quaternion(q_wxyz: ArrayLike) -> FloatArray:
         InvalidInputError: Not 4 finite numbers, or zero norm.
     """
     q = _vector(q_wxyz, (4,), "quaternion (w, x, y, z)")
-    norm = float(np.linalg.norm(q))
+    with np.errstate(over="ignore"):
+        norm = float(np.linalg.norm(q))
+    if norm == np.inf:  # |q|^2 overflowed (q / inf = 0 gave the identity): scale first
+        q = q / np.abs(q).max()
+        norm = float(np.linalg.norm(q))
     if norm < 1e-12:
         raise InvalidInputError("quaternion has zero norm; pass (1, 0, 0, 0) for identity.")
     w, x, y, z = q / norm
@@ -86,8 +94,22 @@ def rotation_from_quaternion(q_wxyz: ArrayLike) -> FloatArray:
 def quaternion_from_rotation(R: ArrayLike) -> FloatArray:
     """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3) (Shepperd's
     method: the largest of the four diagonal combinations keeps it well conditioned).
+
+    Raises:
+        InvalidInputError: ``R`` is not finite real (3, 3), not orthonormal within
+            ``QUATERNION_ROTATION_TOL``, or a reflection (determinant -1).
     """
-    m = np.asarray(R, dtype=float)
+    m = _vector(R, (3, 3), "R")
+    # A reflection or a scaled matrix has no quaternion: Shepperd's formulas would still
+    # return one (the identity for diag(1, 1, -1)), i.e. a silently wrong orientation.
+    err = float(np.abs(m.T @ m - np.eye(3)).max())
+    det = float(np.linalg.det(m))
+    if err > QUATERNION_ROTATION_TOL or det < 0.0:
+        raise InvalidInputError(
+            f"R must be a rotation matrix (|R^T R - I| = {err:.2e}, tolerance "
+            f"{QUATERNION_ROTATION_TOL:g}; det = {det:.3f}, must be +1); re-orthonormalise "
+            "it, or fix a flipped axis of a left-handed frame."
+        )
     trace = np.trace(m)
     candidates = (trace, m[0, 0], m[1, 1], m[2, 2])
     k = int(np.argmax(candidates))
