@@ -276,3 +276,41 @@ def test_bench_quick_smoke(tmp_path) -> None:
                 "single_500_brute_p99_us"):  # fmt: skip
         assert key in data and np.isfinite(data[key]) and data[key] == out[key]
     assert data["agreement_max_abs_m"] <= SEP_TOL_M
+
+
+def _history_case():
+    """300 capsules around a 60-point hull: the tracker's witnesses of some depend, by
+    1 ulp, on the query before (two equally close features).
+    """
+    rng, c = np.random.default_rng(3), np.array([0.5, 0.0, 0.05])
+    points = np.random.default_rng(1).normal(size=(60, 3)) * 0.02 + c
+    fixtures = FixtureSet([Fixture.from_points(points, name="f", merge_radius=0.001)])
+    queries = []
+    for _ in range(300):
+        a = c + rng.normal(size=3) * 0.03
+        queries.append((np.array([[a, a + rng.normal(size=3) * 0.05]]), [rng.uniform(1e-3, 1e-2)]))
+    return fixtures, queries
+
+
+def _answer(pairs: ClosestPairs) -> np.ndarray:
+    fields = (pairs.distance, pairs.point_on_segment, pairs.point_on_fixture, pairs.normal)
+    return np.concatenate([f.ravel() for f in fields])
+
+
+@pytest.mark.parametrize("backend", sorted(BACKENDS))
+def test_forget_tracking_makes_an_answer_independent_of_the_queries_before(backend):
+    # A controller's reset forgets the tracked features this way (FixtureDamper.reset):
+    # its next cycles are a new controller's, to the bit.
+    fixtures, queries = _history_case()
+    engine, fresh = DistanceEngine(fixtures, backend), DistanceEngine(fixtures, backend)
+    differ = 0
+    for (segment, radius), (before, before_radius) in zip(queries, queries[::-1], strict=True):
+        engine.query(before, before_radius)
+        tracked = _answer(engine.query(segment, radius))
+        engine.query(before, before_radius)
+        engine.forget_tracking()
+        fresh.forget_tracking()
+        forgot = _answer(engine.query(segment, radius))
+        assert np.array_equal(forgot, _answer(fresh.query(segment, radius)))
+        differ += not np.array_equal(tracked, forgot)
+    assert (differ > 0) == (backend == "tracker")  # the history mattered (1 of 300 here)

@@ -311,7 +311,7 @@ class QPFilter(Controller):
             x = self._solve_braking(qp, soft)
             message = f"{message}: controlled stop" + ("" if x is None else ", RCM kept")
         qp.n_in, qp.n_soft = full, soft
-        if breach := self._breach_message():  # the blind stop's too: its rows were written
+        if breach := self._breach_message(x):  # the blind stop's too: its rows were written
             status = ControlStatus.RECOVERING if not status.is_fallback else status
             message = "; ".join(filter(None, (message, breach)))
         self._advance()  # the command is final either way: the families take their state
@@ -334,21 +334,21 @@ class QPFilter(Controller):
         )  # fmt: skip
         return ControlOutput(x, force, status, diagnostics)
 
-    def _breach_message(self) -> str:
+    def _breach_message(self, x: np.ndarray | None = None) -> str:
         """What is beyond its limit (the shaft off the trocar by more than
-        ``rcm_fallback_max_m``, the trocar's insertion, a capsule inside a fixture's safety
-        distance) and what the rows do about it; "" if nothing.
+        ``rcm_fallback_max_m``, a joint that command ``x`` takes past its limit, the
+        trocar's insertion, a capsule inside a fixture's safety distance) and what the rows
+        do about it; "" if nothing.
         """
-        insertion, r2 = self.insertion.breach_message(), self._cycle.r2
-        off, limit = math.hypot(r2[0], r2[1]), self.params.rcm_fallback_max_m
-        if off <= limit and self.damper.min_distance_m >= self._breach_below_m:
-            return insertion
-        # Off the trocar, the RCM rows bring it back (was status OK); µm limits: not "0.00".
-        mm = f"{off * 1e3:.{2 if off >= 1e-5 else 6}f}"
-        rcm = f"the shaft is {mm} mm off the trocar: moving it back" * (off > limit)
+        r2, rcm = self._cycle.r2, ""
+        off = math.hypot(r2[0], r2[1])
+        if off > self.params.rcm_fallback_max_m:  # the RCM rows bring it back (was OK)
+            mm = f"{off * 1e3:.{2 if off >= 1e-5 else 6}f}"  # a limit in µm: not "0.00"
+            rcm = f"the shaft is {mm} mm off the trocar: moving it back"
+        joint = "" if x is None else self.box.breach_message(self._q_est, x, self._cycle.dt)
         near = self.damper.min_distance_m < self._breach_below_m
         pair = self.damper.breach_message(self.trocar_in_base) if near else ""
-        return "; ".join(filter(None, (rcm, insertion, pair)))
+        return "; ".join(filter(None, (rcm, joint, self.insertion.breach_message(), pair)))
 
     def _advance(self) -> None:
         for family in self._inequalities:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,6 +164,12 @@ class QPFilterParams:
         if self.brake_share > 1.0:
             raise InvalidInputError(
                 f"QPFilterParams.brake_share must be in (0, 1], got {self.brake_share!r}"
+            )
+        if math.sqrt(2.0) * self.rcm_band_m >= self.rcm_fallback_max_m:
+            raise InvalidInputError(
+                "QPFilterParams.rcm_band_m * sqrt(2) (the band's corner) must be < "
+                f"rcm_fallback_max_m = {self.rcm_fallback_max_m!r} m, got rcm_band_m = "
+                f"{self.rcm_band_m!r} m: beyond that the shaft is reported off the trocar"
             )
         if self.rcm_mode not in RCM_MODES:
             raise InvalidInputError(

@@ -163,9 +163,20 @@ class DistanceEngine:
             place(rotations, translations)
         self._motion_version = version
 
+    def forget_tracking(self) -> None:
+        """Forget the closest features tracked so far, as a new engine would not know them:
+        the next query searches every pair in full. Two equally close features (a face
+        and its edge) give witnesses 1 ulp apart, so without this a controller's answers
+        after its reset would depend on the queries before it.
+        """
+        if self._n_seg >= 0:  # in place: the kernels and results are bound to the buffers
+            fresh = empty_outputs(*self._buffers[1].shape)
+            for buffer, value in zip(self._buffers, fresh, strict=True):
+                np.copyto(buffer, value)
+
     def _allocate(self, n_seg: int) -> None:
         """Fresh buffers (and tracker state) for ``n_seg`` capsules."""
-        fout, ftype, iout = empty_outputs(n_seg, self._packed.n_fixtures)
+        fout, ftype, iout = self._buffers = empty_outputs(n_seg, self._packed.n_fixtures)
         self._result = ClosestPairs.from_buffers(fout, ftype, iout, self._packed.names)
         if self.cull_distance_m is None:
             self._run = self._impl.bind(fout, ftype, iout)

@@ -329,5 +329,8 @@ class FixtureDamper(ConstraintFamily):
         self._memory.advance()
 
     def reset(self) -> None:
-        """Forget the pairs' memory and the bound engine result."""
+        """Forget the pairs' memory, the bound engine result and the features the engine
+        tracked: the next cycles are those of a new damper.
+        """
         self._memory, self._bound = PairMemory(), None
+        self.engine.forget_tracking()

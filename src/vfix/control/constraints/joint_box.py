@@ -69,6 +69,20 @@ def joint_box_bounds(q, limits, qdot_prev, gains, dt, lb, ub):  # pragma: no cov
         ub[j] = min(max(hi, lo_rate), hi_rate)
 
 
+@njit(cache=True)
+def _farthest_beyond(q, x, dt, limits):  # pragma: no cover  (compiled)
+    """The joint whose next position ``q + x dt`` is farthest beyond its limits, and by
+    how much [rad] (-1, 0.0 if none is).
+    """
+    worst, excess = -1, 0.0
+    for j in range(q.size):
+        q_next = q[j] + x[j] * dt
+        beyond = max(limits[0, j] - q_next, q_next - limits[1, j])
+        if beyond > excess:
+            worst, excess = j, beyond
+    return worst, excess
+
+
 class JointBox:
     r"""The joint box of the QP filter (see the module docstring). Writes ``lb``/``ub``.
 
@@ -96,6 +110,20 @@ class JointBox:
         """The ``box`` of :func:`~vfix.control.qp_cycle.fixed_part`, writing ``lb``, ``ub``."""
         return self._limits, self._gains, lb, ub
 
+    def breach_message(self, q: np.ndarray, x: np.ndarray, dt: float) -> str:
+        """Empty unless the command ``x`` [rad/s] takes a joint from ``q`` [rad] beyond its
+        limits in ``dt`` [s]: moving faster toward it than the rate limit can stop in
+        time (a start there), or a start beyond it within the input tolerance.
+        """
+        j, excess = _farthest_beyond(q, x, dt, self._limits)
+        if j < 0:
+            return ""
+        return (
+            f"joint {j + 1} is {excess:.4f} rad beyond its limits [{self._limits[0, j]:.4f}, "
+            f"{self._limits[1, j]:.4f}] rad after this command: braking at the rate limit, "
+            "never driven deeper"
+        )
+
     @staticmethod
     def labels(nq: int) -> tuple[str, ...]:
         """Names of the box rows, joint order."""
@@ -106,3 +134,4 @@ def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     e = np.zeros(2)
     joint_box_bounds(e, np.ones((4, 2)), e, np.ones(2), 1e-3, e.copy(), e.copy())
+    _farthest_beyond(e, e, 1e-3, np.ones((4, 2)))
