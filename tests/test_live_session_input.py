@@ -115,3 +115,29 @@ def test_a_controller_switch_goes_on_from_the_last_command() -> None:
         assert np.any(old.qdot_prev)  # moving when switched
     finally:
         s.stop()
+
+
+def test_a_reset_repeats_the_run_with_the_same_pose_tracker_noise(tmp_path) -> None:
+    # The tracker's noise stream went on after a reset: the organ's seen pose, so the
+    # fixture distance and the joints, differed from the first cycle on (0.8 mm, 2.8 mrad).
+    src = (Path(__file__).parents[1] / "scenarios" / "breathing_liver.toml").read_text()
+    noisy = src.replace(
+        "pivot_m = [0.46, 0.065, 0.06]", "pivot_m = [0.46, 0.065, 0.06]\nnoise_m = 3e-4"
+    )
+    path = tmp_path / "noisy_liver.toml"
+    path.write_text(noisy.replace("margin_m = 0.002", "margin_m = 0.004"))
+    assert "noise_m = 3e-4" in path.read_text()
+
+    def drive(s: LiveSession, n: int = 300) -> np.ndarray:
+        r, rows = s.runner, []
+        s.set_goal(r.scene.tip_position() + np.array([0.01, 0.03, -0.05]))
+        for _ in range(n):  # the simulation thread's cycle, without the wall clock
+            r.cycle(0, s._t, s.hand, s.controller, s._log)
+            s._t += s.scenario.dt_s
+            rows.append(np.concatenate([s._log["q"][0], s._log["fixture_distance"]]))
+        return np.array(rows)
+
+    session = LiveSession(path, "qp")
+    first = drive(session)
+    session.reset()
+    assert np.array_equal(drive(session), first)

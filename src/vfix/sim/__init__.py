@@ -5,6 +5,18 @@ controller; :func:`write_metrics`, :func:`plot_episode` and :func:`save_png` tur
 result into ``metrics.json``, plots and renders.
 """
 
+import os
+
+from vfix.errors import SimulationError
+
+try:  # MuJoCo loads the OpenGL backend MUJOCO_GL names when it is first imported
+    import mujoco  # noqa: F401
+except Exception as e:  # PyOpenGL's AttributeError for osmesa without its library, ...
+    raise SimulationError(
+        f"importing MuJoCo failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {e!r}; "
+        "set MUJOCO_GL=egl (what vfix picks when it is unset) or another installed backend"
+    ) from e
+
 from vfix.sim.episode import run_episode
 from vfix.sim.episode_scene import build_scene
 from vfix.sim.fixture_build import build_fixture

@@ -86,6 +86,7 @@ class EpisodeRunner:
             moving=[owner[n] in self.attached for n in names], **band,
         )  # fmt: skip
         self._tracking = np.random.default_rng([seed, 0x7E57])  # the pose tracker's noise
+        self._tracking_at_start: dict | None = None  # its state when the first task began
         self.fixture_judge.active[:] = False
         self.fixture_set = FixtureSet()
         self.controller_name = controller_name
@@ -193,6 +194,11 @@ class EpisodeRunner:
         for reset in (self.odometer.reset, self.organ_judge.reset, self.fixture_judge.reset):
             reset()
         controller.reset(scene.data.qpos.copy(), scene.data.qvel.copy())
+        # Each task from the same noise: a live session's reset repeats the run it reset.
+        if self._tracking_at_start is None:
+            self._tracking_at_start = self._tracking.bit_generator.state
+        else:
+            self._tracking.bit_generator.state = self._tracking_at_start
         self.pending = list(self.scenario.scheduled_fixtures)
         self.events: list[tuple[float, str]] = []
         return controller

@@ -258,8 +258,8 @@ class LiveSession:
         self.call(lambda: setattr(self, "paused", bool(paused)))
 
     def reset(self) -> None:
-        """The arm back to ``home_q``, judges and controller reset, handle on the tip (the
-        fixtures stay); also clears a cycle error and resumes.
+        """The arm back to ``home_q``, judges, controller and organ pose noise reset (the
+        run repeats), handle on the tip (fixtures stay); clears a cycle error and resumes.
         """
 
         def act() -> None:
