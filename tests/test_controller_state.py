@@ -4,13 +4,15 @@ inputs are real numbers: each case below once ran on silently (a fuzzer's findin
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
 
 from vfix.control import CONTROLLER_NAMES, ControlStatus, QPFilterParams, make_controller
-from vfix.errors import InvalidInputError
+from vfix.errors import ControllerError, InvalidInputError
 from vfix.fixtures import Fixture, FixtureMotion, FixtureSet
 
 V_SLIDE = np.array([0.0, 0.2, -0.2])  # m/s, toward the fixture below the tip
@@ -138,3 +140,13 @@ def test_an_rcm_limit_in_micrometres_gets_a_message_with_the_distance(robot, fix
     assert out.status is ControlStatus.RECOVERING
     assert 1e-4 < off_mm < 1e-2
     assert f"the shaft is {off_mm:.6f} mm off the trocar" in out.diagnostics.message
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLER_NAMES))
+def test_a_controller_refuses_to_be_copied_or_pickled(robot, fixtures, name):
+    # copy.copy shared qdot_prev and the engine's buffers: stepping the copy changed the
+    # original's next command by 0.014 rad/s; pickling failed with numba's TypeError.
+    ctrl = _make(name, robot, fixtures)
+    for copier in (copy.copy, copy.deepcopy, pickle.dumps):
+        with pytest.raises(ControllerError, match="cannot be copied or pickled"):
+            copier(ctrl)

@@ -61,3 +61,4 @@ def test_an_rcm_band_wider_than_the_fallbacks_bound_is_refused():
     with pytest.raises(InvalidInputError, match="rcm_band_m"):
         QPFilterParams(rcm_mode="band", rcm_band_m=0.8e-3)  # corner 1.13 mm > 1 mm
     QPFilterParams(rcm_mode="band", rcm_band_m=0.8e-3, rcm_fallback_max_m=2e-3)
+    QPFilterParams(rcm_band_m=0.05)  # no band in the equality mode

@@ -59,7 +59,7 @@ from vfix._numbers import finite_vector, is_count, is_finite_real
 from vfix.control.constraints.braking import stop_command
 from vfix.control.control_output import ControlDiagnostics, ControlOutput, ControlStatus
 from vfix.control.step_input import NOT_FINITE, OUT_OF_RANGE, all_finite, input_check
-from vfix.errors import InvalidInputError
+from vfix.errors import ControllerError, InvalidInputError
 from vfix.fixtures import FixtureSet
 from vfix.robot import RobotModel
 
@@ -158,6 +158,14 @@ class Controller(ABC):
         self.set_joint_limit_tolerance(JOINT_LIMIT_TOLERANCE_RAD)
         # Load the output check's compiled code now, not in the first cycle.
         all_finite(self._qdot_prev, self._zero_f)
+
+    def __reduce_ex__(self, protocol: object) -> object:
+        # pickle, copy.copy and copy.deepcopy all come here: a copy would share (or lose)
+        # the buffers the compiled kernels are bound to, and step the original's memory.
+        raise ControllerError(
+            f"a {self.name!r} controller cannot be copied or pickled (its compiled kernels "
+            "are bound to its own buffers): build one in each process with make_controller"
+        )
 
     @property
     def params(self):

@@ -165,7 +165,8 @@ class QPFilterParams:
             raise InvalidInputError(
                 f"QPFilterParams.brake_share must be in (0, 1], got {self.brake_share!r}"
             )
-        if math.sqrt(2.0) * self.rcm_band_m >= self.rcm_fallback_max_m:
+        corner_m = math.sqrt(2.0) * self.rcm_band_m
+        if self.rcm_mode == "band" and corner_m >= self.rcm_fallback_max_m:
             raise InvalidInputError(
                 "QPFilterParams.rcm_band_m * sqrt(2) (the band's corner) must be < "
                 f"rcm_fallback_max_m = {self.rcm_fallback_max_m!r} m, got rcm_band_m = "
