@@ -26,6 +26,10 @@ TOML_KEYS = (
     "capsules",
 )  # fmt: skip
 CAPSULE_KEYS = ("name", "frame", "from_m", "to_m", "radius_m")
+#: Largest capsule radius [m] and distance of a capsule's end from its frame [m]: an arm's
+#: link is centimetres thick and a metre long; beyond these a value is mistyped (mm for m,
+#: a lost exponent) and would reach the start check as a 300-digit number.
+MAX_CAPSULE_RADIUS_M, MAX_CAPSULE_END_M = 1.0, 10.0
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,7 @@ class RobotDescription:
                 raise RobotModelError(
                     f"robot description: {label} must be a non-empty string ({kind}), got {value!r}"
                 )
+            _refuse_control_characters(value, label)
         where = f"robot description {self.name!r}"
         if not isinstance(self.urdf_path, str | os.PathLike):
             raise RobotModelError(
@@ -71,6 +76,8 @@ class RobotDescription:
                 f"{where}: capsules must be a tuple of CapsuleSpec, one named "
                 f"{SHAFT_CAPSULE_NAME!r} (a single capsule too: (capsule,)), got {caps!r}"
             )
+        for i, c in enumerate(caps):
+            _check_capsule(c, f"capsules[{i}]")
         names = [c.name for c in caps]
         if len(set(names)) != len(names):
             raise RobotModelError(f"capsule names must be unique, got {names}")
@@ -118,6 +125,16 @@ class RobotDescription:
             )
         for i, c in enumerate(tables):
             _refuse_unknown_keys(c, CAPSULE_KEYS, f"{path}: capsules[{i}] ({c.get('name')!r}):")
+        # str() would take any TOML value, `name = 3` included, as a name.
+        texts = [(raw, k, k) for k in ("name", "urdf", "tip_frame", "shaft_base_frame")]
+        texts += [
+            (c, k, f"capsules[{i}].{k}") for i, c in enumerate(tables) for k in ("name", "frame")
+        ]
+        for table, key, label in texts:
+            if key in table and not isinstance(table[key], str):
+                raise RobotModelError(
+                    f"{path}: {label} must be a string, got {table[key]!r}; quote it"
+                )
         home, trocar = raw.get("home_q_rad"), raw.get("trocar_in_base_m")
         if home is not None:
             home = joint_positions(home, f"{path}: home_q_rad")
@@ -149,6 +166,37 @@ class RobotDescription:
             raise RobotModelError(f"{path}: {e}") from e
         except (TypeError, ValueError) as e:
             raise RobotModelError(f"{path}: bad value: {e}") from e
+
+
+def _refuse_control_characters(text: str, what: str) -> None:
+    """RobotModelError naming ``what`` when ``text`` has a control character: MuJoCo's names
+    end at a NUL, and the scene then failed to find the capsule with a bare KeyError.
+    """
+    if any(ch < " " or ch == "\x7f" for ch in text):
+        raise RobotModelError(f"{what} {text!r} has a control character; use printable characters")
+
+
+def _check_capsule(capsule: CapsuleSpec, where: str) -> None:
+    """Refuse a capsule ``where`` (``capsules[i]``) with a control character in its name or
+    frame, a radius beyond :data:`MAX_CAPSULE_RADIUS_M` or an end farther than
+    :data:`MAX_CAPSULE_END_M` from its frame.
+    """
+    _refuse_control_characters(capsule.name, f"{where}.name")
+    _refuse_control_characters(capsule.frame, f"{where}.frame")
+    what = f"{where} ({capsule.name!r})"
+    if capsule.radius > MAX_CAPSULE_RADIUS_M:
+        raise RobotModelError(
+            f"{what}: radius_m = {capsule.radius:.6g} is beyond {MAX_CAPSULE_RADIUS_M:g} m; "
+            "robot.toml lengths are metres"
+        )
+    for key, end in (("from_m", capsule.p_from_in_frame), ("to_m", capsule.p_to_in_frame)):
+        scale = float(np.abs(end).max())  # scaled: the norm of 1e300 overflows
+        far = scale * float(np.linalg.norm(end / scale)) if scale > 0.0 else 0.0
+        if far > MAX_CAPSULE_END_M:
+            raise RobotModelError(
+                f"{what}: {key} is {far:.6g} m from its frame, beyond {MAX_CAPSULE_END_M:g} "
+                "m; robot.toml lengths are metres"
+            )
 
 
 def _refuse_unknown_keys(table: dict, allowed: tuple[str, ...], where: str) -> None:

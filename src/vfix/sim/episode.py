@@ -35,7 +35,7 @@ from vfix.sim.judge import CapsuleOdometer, PairJudge
 from vfix.sim.marking_phase import run_marking_phase
 from vfix.sim.operator import Hand, Operator
 from vfix.sim.results import EpisodeLog, EpisodeResult, MarkingSummary
-from vfix.sim.start_check import check_start, refuse_fixtures_around_the_trocar
+from vfix.sim.start_check import check_home_q, check_start, refuse_fixtures_around_the_trocar
 
 if TYPE_CHECKING:
     from vfix.scenarios.schema import FixtureDef, Scenario
@@ -57,6 +57,7 @@ class EpisodeRunner:
             )
         self.scenario, self.seed = scenario, seed
         self.robot = RobotModel(scenario.robot)
+        check_home_q(scenario, self.robot)  # a scenario built in code: before MuJoCo sees it
         self.scene, built = build_scene(scenario, self.robot, seed)
         self.fixtures = {name: b.fixture for name, b in built.items()}
         refuse_fixtures_around_the_trocar(scenario, self.fixtures)

@@ -141,6 +141,8 @@ def _build_fixture(
         raise ScenarioError(f"scenario {scenario.name!r}: {e}") from e
     if marked is not None:
         _check_coverage(scenario, fdef, fixture, marked, seed)
+    elif fdef.source == "points" and fdef.organ is not None:
+        _refuse_far_from_organ(scenario, fdef, fixture, seed)
     return BuiltFixture(fixture, qs, "" if marked is None else marked.skipped_summary())
 
 
@@ -149,6 +151,30 @@ _MARKING_HINT = (
     "n_key_positions), lower merge_radius_m, or use source = 'surface' for a structure "
     "the instrument cannot reach."
 )
+
+
+#: A points fixture farther than this [m] (and than its organ's size) from the organ it
+#: names protects none of it from anywhere the instrument reaches (the arm's reach is
+#: under 1 m): its points were typed in other units (mm for m) or for another organ.
+FAR_FROM_ORGAN_M = 1.0
+
+
+def _refuse_far_from_organ(scenario, fdef, fixture, seed: int) -> None:
+    """Raise ScenarioError when a points fixture is nowhere near the organ it names
+    (:data:`FAR_FROM_ORGAN_M`). Marked fixtures have ``min_coverage`` instead; a points
+    fixture beside its organ, moving with it, covering none of it, passes.
+    """
+    organ = scenario.organ(fdef.organ).shape
+    pieces = fixture.pieces if isinstance(fixture, FixtureGroup) else (fixture,)
+    surface = organ.sample_surface(1000, np.random.default_rng(seed))
+    gap = min(float(p.signed_distance(surface).min()) for p in pieces)
+    if gap > max(FAR_FROM_ORGAN_M, organ.bounding_radius):
+        raise ScenarioError(
+            f"scenario {scenario.name!r}: points fixture {fdef.name!r} is {gap:.3g} m from "
+            f"its organ {fdef.organ!r} (more than {FAR_FROM_ORGAN_M:g} m) and protects none "
+            "of it; points_m are in metres in the robot base frame: move them onto the "
+            "organ, or drop `organ` if the fixture does not belong to it"
+        )
 
 
 def _check_coverage(scenario, fdef, fixture, marked, seed: int) -> None:

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -112,15 +114,47 @@ def regression_failures(metrics: dict, golden: dict) -> list[str]:
     return rows
 
 
+def _finite(value: object) -> bool:
+    """Whether ``value`` is an int or float that is finite as a float (the comparison's)."""
+    try:
+        return isinstance(value, int | float) and math.isfinite(float(value))
+    except OverflowError:  # an int beyond float range
+        return False
+
+
+def check_golden_path(path: Path, update: bool) -> None:
+    """Refuse a golden path that ``vfix check`` could not read (``update`` False: by
+    :func:`read_golden`) or write (``update``: a folder, or in a folder that cannot be
+    created or written), before any episode runs.
+
+    Raises:
+        ScenarioError: Naming the path and what to give instead.
+    """
+    if not update:
+        return
+    if path.is_dir():
+        raise ScenarioError(f"golden file {path} is a folder; give the path of a JSON file")
+    # exists() is False for a path under a file (ENOTDIR): find the part that exists.
+    folder = next(p for p in path.absolute().parents if p.exists())
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise ScenarioError(
+            f"cannot write the golden file {path}: {folder} is not a folder vfix may write "
+            "in; give a path in a writable folder"
+        )
+
+
 def read_golden(path: Path, controller: str) -> dict[str, dict]:
     """The golden metrics of ``controller`` in the file ``path``: scenario -> metric ->
-    value, each value a number, true/false or null.
+    value, each value a finite number, true/false or null.
 
     Raises:
         ScenarioError: The file is missing, unreadable, not JSON, for another controller,
-            or not shaped as ``vfix check --update`` writes it (checked before any episode
-            runs: a hand-edited file used to fail with a traceback after the first one).
+            or not shaped as ``vfix check --update`` writes it, a NaN or infinite value
+            included (checked before any episode runs: a hand-edited file used to fail
+            with a traceback after the first one).
     """
+    if path.is_dir():
+        raise ScenarioError(f"golden file {path} is a folder; give the path of a JSON file")
     if not path.is_file():
         raise ScenarioError(f"golden file {path} not found; create it with --update")
     try:
@@ -137,12 +171,35 @@ def read_golden(path: Path, controller: str) -> dict[str, dict]:
             raise ScenarioError(f"{path}: scenarios.{name} must map metric names to values")
         for key in TOLERANCES:
             value = values.get(key)
-            if not (value is None or isinstance(value, bool | int | float)):
+            # NaN compares False with everything, so a NaN or infinite golden value
+            # (Python's json reads them) passed any run.
+            if not (value is None or isinstance(value, bool) or _finite(value)):
                 raise ScenarioError(
                     f"{path}: scenarios.{name}.{key} must be a number, true/false or null, "
-                    f"got {value!r}; rewrite the file with --update"
+                    f"got {value!r} (numbers must be finite); rewrite the file with --update"
                 )
     return recorded
+
+
+def _load_unique(paths: list[Path]) -> list:
+    """The scenarios of ``paths``, loaded before any runs.
+
+    Raises:
+        ScenarioError: A scenario does not load, or two share a name (the golden file
+            keys them by name: one would overwrite the other's values).
+    """
+    loaded, where = [], {}
+    for path in paths:
+        scenario = load_scenario(path)
+        if scenario.name in where:
+            raise ScenarioError(
+                f"scenarios {where[scenario.name]} and {path} are both named "
+                f"{scenario.name!r}; the golden file keys scenarios by name: give one of "
+                "them another name (its `name` key, or its file name) or check them apart"
+            )
+        where[scenario.name] = path
+        loaded.append(scenario)
+    return loaded
 
 
 def check_scenarios(
@@ -157,12 +214,18 @@ def check_scenarios(
     every failure. Returns 0 when all pass, 1 otherwise (``update`` rewrites the golden
     file and still enforces the safety checks). ``overrides`` (keyword -> value) change
     the controller's parameters, e.g. to show that a broken constraint is caught.
+
+    Raises:
+        ScenarioError: Before any episode runs: a golden path that cannot be read
+            (:func:`read_golden`) or written (:func:`check_golden_path`), a scenario that
+            does not load, or two scenarios of one name.
     """
     golden_path = Path(golden_path)
+    check_golden_path(golden_path, update)
     recorded = {} if update else read_golden(golden_path, controller)
+    loaded = _load_unique(scenarios)
     new, failed = {}, []
-    for path in tqdm(scenarios, desc=f"check {controller}", unit="scenario"):
-        scenario = load_scenario(path)
+    for scenario in tqdm(loaded, desc=f"check {controller}", unit="scenario"):
         if overrides:
             merged = {**scenario.controller_overrides.get(controller, {}), **overrides}
             all_overrides = {**scenario.controller_overrides, controller: merged}

@@ -20,6 +20,7 @@ from vfix.sim.episode_scene import fixture_pieces
 if TYPE_CHECKING:
     from vfix.fixtures import Fixture
     from vfix.fixtures.fixture_group import FixtureGroup
+    from vfix.robot import RobotModel
     from vfix.scenarios.schema import Scenario
     from vfix.sim.episode import EpisodeRunner
 
@@ -67,6 +68,10 @@ def check_start(runner: EpisodeRunner) -> None:
         InvalidStartError: Saying what is wrong and what to change.
     """
     s, scene, fixture_judge = runner.scenario, runner.scene, runner.fixture_judge
+    # Before any MuJoCo call here: a non-finite or huge qpos makes mj_step1 print a
+    # warning (and write MUJOCO_LOG.TXT) and reset the state to zeros, which the joint
+    # check then blamed on another joint.
+    check_home_q(s, runner.robot)
     due = {f.name for f in s.scheduled_fixtures if f.t_s <= 0.0}
     index = {name: i for i, name in enumerate(fixture_judge.target_names)}
     due_pieces = [index[p.name] for n in due for p in fixture_pieces(runner.fixtures[n])]
@@ -78,7 +83,7 @@ def check_start(runner: EpisodeRunner) -> None:
         if scene.has_moving_organs:
             scene.move_organs(0.0)  # mocap poses only: no tracking noise drawn
         scene.begin_cycle()
-        _check_joints(runner)
+        _check_joints(s.name, scene.data.qpos, runner.robot, "at the task's start joint {j} is")
         runner.odometer.reset()
         _check_overlaps(runner, due)
     finally:
@@ -94,15 +99,28 @@ def check_start(runner: EpisodeRunner) -> None:
         )
 
 
-def _check_joints(runner: EpisodeRunner) -> None:
-    """Refuse a joint outside its limits [rad] (the scene's kinematics are current)."""
-    q, robot = runner.scene.data.qpos, runner.robot
-    bad = np.flatnonzero((q < robot.q_lower) | (q > robot.q_upper))
+def check_home_q(scenario: Scenario, robot: RobotModel) -> None:
+    """Refuse a ``home_q`` with a joint outside its limits [rad], or not finite, before
+    it reaches MuJoCo.
+
+    Raises:
+        InvalidStartError: Naming the first such joint and its given value.
+    """
+    q = np.asarray(scenario.home_q, dtype=float)
+    _check_joints(scenario.name, q, robot, "in home_q joint {j} is", "; put it within its limits")
+
+
+def _check_joints(name: str, q: np.ndarray, robot: RobotModel, what: str, fix: str = "") -> None:
+    """Refuse a joint of ``q`` outside its limits [rad] (NaN included): ``what`` with the
+    joint's number for ``{j}``, its value and limits, then ``fix``.
+    """
+    bad = np.flatnonzero(~((q >= robot.q_lower) & (q <= robot.q_upper)))
     if bad.size:
         j = int(bad[0])
+        value = f"{q[j]:.4f}" if abs(q[j]) < 1e6 else f"{q[j]:.6g}"
         raise InvalidStartError(
-            f"scenario {runner.scenario.name!r}: at the task's start joint {j + 1} is at "
-            f"{q[j]:.4f} rad, outside [{robot.q_lower[j]:.4f}, {robot.q_upper[j]:.4f}] rad"
+            f"scenario {name!r}: {what.format(j=j + 1)} at {value} rad, outside "
+            f"[{robot.q_lower[j]:.4f}, {robot.q_upper[j]:.4f}] rad{fix}"
         )
 
 
