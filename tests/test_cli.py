@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -110,3 +113,14 @@ def test_bench_episode_reports_every_shipped_scenario(tmp_path) -> None:
     factors = [v["realtime_factor"] for v in result["scenarios"].values()]
     assert result["realtime_factor_median"] == pytest.approx(float(np.median(factors)), abs=0.01)
     assert all(f > 0 for f in factors)
+
+
+def test_a_mujoco_gl_backend_that_cannot_load_is_one_line(tmp_path) -> None:
+    # MUJOCO_GL=osmesa without its library ended every command in PyOpenGL's traceback.
+    env = {**os.environ, "MUJOCO_GL": "nonsense"}
+    argv = [sys.executable, "-m", "vfix", "run", "paper_box", "--out", str(tmp_path / "r")]
+    done = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2
+    assert done.stderr.startswith("vfix: error: importing MuJoCo failed with MUJOCO_GL='nonsense'")
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists()

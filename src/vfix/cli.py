@@ -363,6 +363,9 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except KeyboardInterrupt:
         return interrupted(None)
+    except VfixError as e:  # as early: a MuJoCo that cannot load its MUJOCO_GL backend
+        print(f"vfix: error: {e}", file=sys.stderr)
+        return 2
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
