@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from vfix.cli import main as cli_main
-from vfix.errors import InvalidStartError, MarkingError
+from vfix.errors import InvalidStartError, MarkingError, ScenarioError
 from vfix.fixtures import coverage
 from vfix.fixtures.arm_contact import arm_contact
 from vfix.fixtures.marking import MAX_STANDOFF_M
@@ -200,20 +200,27 @@ points_m = {corners}
         run_episode(scenario, "qp")
 
 
-@pytest.mark.parametrize(
-    "joint, offset_rad, message",
-    [(0, 0.05, r"shaft is \d+\.\d mm off the trocar"), (3, None, r"joint 4 is at")],
-)
-def test_a_start_off_the_trocar_or_beyond_a_joint_limit_is_refused(
-    tmp_path, robot, joint, offset_rad, message
-) -> None:
-    home = robot.home_q.copy()  # None: 0.2 rad beyond the joint's upper limit
-    home[joint] = robot.q_upper[joint] + 0.2 if offset_rad is None else home[joint] + offset_rad
-    body = f"""
+def _home_body(home: np.ndarray) -> str:
+    return f"""
 [robot]
 description = "panda_lap"
 home_q_rad = {home.tolist()}
 """
-    scenario = _scenario(tmp_path, "bad_home", body)
-    with pytest.raises(InvalidStartError, match=message):
+
+
+def test_a_start_off_the_trocar_is_refused(tmp_path, robot) -> None:
+    home = robot.home_q.copy()
+    home[0] += 0.05
+    scenario = _scenario(tmp_path, "bad_home", _home_body(home))
+    with pytest.raises(InvalidStartError, match=r"shaft is \d+\.\d mm off the trocar"):
         run_episode(scenario, "qp")
+
+
+def test_a_start_beyond_a_joint_limit_is_refused(tmp_path, robot) -> None:
+    home = robot.home_q.copy()
+    home[3] = robot.q_upper[3] + 0.2
+    with pytest.raises(ScenarioError, match=r"joint 4 \('panda_joint4'\) is at 0\.1302"):
+        _scenario(tmp_path, "bad_home", _home_body(home))  # when the file loads
+    built_in_code = dataclasses.replace(_scenario(tmp_path, "home", ""), home_q=home)
+    with pytest.raises(InvalidStartError, match=r"in home_q joint 4 is at 0\.1302 rad"):
+        run_episode(built_in_code, "qp")

@@ -35,6 +35,10 @@ MAX_PIECES = 1000
 #: takes ~300 bytes per cycle, 3 GB at this bound.
 MIN_DT_S, MAX_DT_S = 1e-5, 0.01
 MAX_CYCLES = 10_000_000
+#: Latest time of a goal [s]: the longest task there can be (MAX_CYCLES of MAX_DT_S,
+#: ~28 h). A goal after the scenario's own ``duration_s`` is kept: a shortened run (a
+#: bench, a quick comparison) is the first part of the full task.
+MAX_GOAL_TIME_S = MAX_CYCLES * MAX_DT_S
 #: Longest time between two marks of a key position [s]; slowest marking tip speed [m/s]
 #: (at 1 mm/s a 0.1 m transit already takes 100 s of simulated time).
 MAX_MARKING_TRANSIT_S = 60.0
@@ -42,6 +46,47 @@ MIN_MARKING_SPEED_M_S = 1e-3
 #: Largest breathing phase magnitude [rad] (one period of sin^2n is pi; larger phases
 #: only lose the time's precision).
 MAX_PHASE_RAD = 2 * math.pi
+#: Largest delay of a tracked organ pose (``latency_s``) [s]: tracking systems lag by
+#: tens of milliseconds; a pose a second old no longer describes a breathing organ.
+MAX_LATENCY_S = 1.0
+#: Most of its own smallest width an organ may move in one control cycle. The judge
+#: looks at cycle instants only: an organ moving more than its width per cycle can pass
+#: through the shaft unseen between two of them. At a quarter, anything it passes
+#: through (the shaft, the tip) is inside it at >= 3 consecutive instants, with room
+#: left for the instrument's own motion in the same cycle.
+MAX_CYCLE_MOTION_FRACTION = 0.25
+#: Largest peak speed of any point of a moving organ [m/s]. Tissue moves far slower
+#: (a breathing liver ~0.02 m/s, the fastest shipped organ 0.10 m/s, a beating heart's
+#: wall ~0.1-0.2 m/s); this keeps the largest documented breath (1 m at 0.5 Hz,
+#: ~2 m/s) valid and refuses what no instrument could follow.
+MAX_ORGAN_SPEED_M_S = 3.0
+#: Largest tremor amplitude on the operator's tip reference [m] (physiological tremor is
+#: 0.05-0.5 mm, a pathological one a few mm).
+MAX_TREMOR_M = 0.01
+#: Largest standard deviation of the force noise on the operator's hand [N] (a hand on a
+#: master handle pushes with a few newtons).
+MAX_HAND_NOISE_N = 100.0
+#: Largest position-mode tracking gain [1/s]: a time constant of 1 ms, one default
+#: control cycle; a faster gain only overshoots (the shipped hands use 10-30).
+MAX_TRACKING_GAIN_PER_S = 1000.0
+#: Largest tip displacement per hand displacement (surgical robots scale down, 0.2-1).
+MAX_MOTION_SCALE = 10.0
+#: Largest joint servo stiffness [N m/rad], damping [N m s/rad] and rotor inertia
+#: [kg m^2]: 100x, ~300x and 1000x the defaults (1e4, 300, 0.1); beyond them the
+#: servo models no robot joint.
+MAX_SERVO_KP, MAX_SERVO_KV, MAX_ARMATURE_KGM2 = 1e6, 1e5, 100.0
+#: Largest controller threshold :math:`d_{th}` and judge band [m]: an abdomen is ~0.3 m
+#: across, so at 1 m every fixture is already active (and every pair in the band)
+#: everywhere in the workspace (the paper's thresholds: 0.01-0.10 m).
+MAX_DISTANCE_BAND_M = 1.0
+
+
+def control_character(text: str) -> str | None:
+    """The first control character (U+0000-U+001F, U+007F) of ``text``, or None. Names
+    holding one are refused: MuJoCo cuts a name at NUL (two organs become one name, or
+    none is found), and the others garble logs, file names and terminals.
+    """
+    return next((c for c in text if ord(c) < 0x20 or ord(c) == 0x7F), None)
 
 
 def within(value: object, lo: float, hi: float, *, lo_open: bool = False) -> bool:

@@ -20,9 +20,13 @@ from vfix.errors import InvalidInputError, RobotModelError, ScenarioError, VfixE
 from vfix.geometry import Shape, rotation_from_quaternion
 from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.robot import RobotDescription, RobotModel, panda_lap_description, solve_tip_ik
+from vfix.robot.urdf_checks import coordinate_names
 from vfix.scenarios.bounds import (
     COACD_THRESHOLD,
+    MAX_DISTANCE_BAND_M,
+    MAX_GOAL_TIME_S,
     MAX_INFLATION,
+    MAX_LATENCY_S,
     MAX_OFFSET_M,
     MAX_PIECES,
     MAX_POINTS,
@@ -138,7 +142,7 @@ def _organ(t: TomlTable, folder: Path) -> OrganDef:
             raise t.not_applicable(key, 'the judge decomposes shape = "mesh" organs only')
         judge[key] = read(key)
     organ = OrganDef(
-        name=t.get("name", str, required=True),
+        name=t.name("name"),
         shape=shape,
         protected=t.get("protected", bool, True),
         rgba=None if rgba is False else tuple(float(x) for x in rgba),
@@ -171,6 +175,8 @@ def _motion(t: TomlTable, folder: Path) -> OrganMotionDef:
     for key in ("amplitude_m", "frequency_hz", "phase_rad", "angle_rad", "latency_s", "noise_m"):
         if key in t.data:
             kwargs[key] = t.get(key, NUMBER)
+    if "latency_s" in kwargs:
+        t.bounded("latency_s", kwargs["latency_s"], 0.0, MAX_LATENCY_S, "s")
     for key in ("direction", "axis", "pivot_m"):
         if key in t.data:
             kwargs[key] = t.array(key, (3,))
@@ -194,8 +200,10 @@ def _motion(t: TomlTable, folder: Path) -> OrganMotionDef:
 def _fixture(t: TomlTable, scheduled: bool) -> FixtureDef:
     kwargs: dict[str, Any] = {}
     for key, (kind, default, bounds) in _FIXTURE_KEYS.items():
-        if key not in t.data and default is None:
-            kwargs[key] = t.get(key, kind, required=key == "name")
+        if key in ("name", "organ"):
+            kwargs[key] = t.name(key) if key == "name" or key in t.data else t.get(key, str)
+        elif key not in t.data and default is None:
+            kwargs[key] = t.get(key, kind)
         elif kind is list:
             kwargs[key] = t.array(key, (None, 3), lo=bounds[0], hi=bounds[1])
         elif kind is NUMBER:
@@ -229,7 +237,8 @@ def _operator(t: TomlTable) -> OperatorDef:
     goals = []
     for g in t.tables("goals"):
         position = g.array("position_m", (3,), lo=-MAX_POSITION_M, hi=MAX_POSITION_M)
-        goals.append(Goal(position, g.positive("t_s", zero_ok=True)))
+        t_s = g.bounded("t_s", g.positive("t_s", zero_ok=True), 0.0, MAX_GOAL_TIME_S, "s")
+        goals.append(Goal(position, t_s))
         g.finish()
     if not goals:
         raise t.error("goals", "at least one [[operator.goals]] table")
@@ -267,9 +276,8 @@ def _robot(t: TomlTable, base: Path) -> tuple[RobotDescription, np.ndarray, np.n
         raise t.error("trocar_in_base_m", "the trocar point (the robot file has none)")
     home = t.array("home_q_rad", (None,), default=False)
     t.finish()
-    if home is not False and home.size != (nq := _joint_count(t, desc)):
-        expected = f"{nq} joint angles [rad], one per joint of the robot"
-        raise t.error("home_q_rad", expected, home.tolist())
+    if home is not False:
+        _check_home(t, desc, home)
     if home is False:
         if desc.home_q is None:
             raise t.error("home_q_rad", "a start configuration (the robot file has none)")
@@ -288,18 +296,34 @@ def _robot(t: TomlTable, base: Path) -> tuple[RobotDescription, np.ndarray, np.n
     return desc, np.asarray(home, dtype=float), np.asarray(trocar, dtype=float)
 
 
-def _joint_count(t: TomlTable, desc: RobotDescription) -> int:
-    """The joints of ``desc``'s URDF, as :class:`RobotModel` counts them, without building
-    one (that costs ~1 s the first time in a process; Pinocchio's parse alone ~1 ms).
+def _check_home(t: TomlTable, desc: RobotDescription, home: np.ndarray) -> None:
+    """``home_q_rad``: one position per joint of ``desc``'s URDF, each within the URDF's
+    limits (as :func:`vfix.robot.urdf_checks.check_home` checks a robot file's home),
+    read without building a :class:`RobotModel` (that costs ~1 s the first time in a
+    process; Pinocchio's parse alone ~1 ms). Outside them MuJoCo resets the state and the
+    start check blames another joint.
     """
     try:
-        return int(pin.buildModelFromUrdf(str(desc.urdf_path)).nq)
+        model = pin.buildModelFromUrdf(str(desc.urdf_path))
     except Exception as e:  # pinocchio raises plain RuntimeError / ValueError
         raise ScenarioError(f"{t.file}: robot.description: cannot load its URDF: {e}") from e
+    if home.size != model.nq:
+        expected = f"{model.nq} joint angles [rad], one per joint of the robot"
+        raise t.error("home_q_rad", expected, home.tolist())
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    for i, name in enumerate(coordinate_names(model)):
+        if not lower[i] <= home[i] <= upper[i]:
+            raise t.error(
+                "home_q_rad",
+                f"joint positions within the URDF's limits ({desc.urdf_path}); joint "
+                f"{i + 1} ({name!r}) is at {home[i]:g}, outside [{lower[i]:g}, {upper[i]:g}]",
+            )
 
 
 def _controller(t: TomlTable) -> tuple[float, dict[str, dict[str, Any]]]:
     threshold = t.positive("threshold_m")
+    if threshold > MAX_DISTANCE_BAND_M:
+        raise t.error("threshold_m", f"a number in (0, {MAX_DISTANCE_BAND_M:g}] [m]", threshold)
     overrides = {}
     for key, value in t.data.items():
         if key == "threshold_m":
@@ -352,7 +376,7 @@ def loads_scenario(text: str, *, source: str | Path = "<string>") -> Scenario:
     hysteresis = metrics.positive("oscillation_hysteresis_m", 0.001)
     metrics.finish()
     scenario = Scenario(
-        name=top.get("name", str, path.stem),
+        name=top.name("name", path.stem),
         description=top.get("description", str, ""),
         seed=top.get("seed", int, 0),
         duration_s=top.positive("duration_s"),

@@ -8,10 +8,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vfix._numbers import check_numbers, finite_vector, is_real
+from vfix._numbers import check_numbers, finite_vector
 from vfix.errors import InvalidInputError
+from vfix.scenarios.bounds import (
+    MAX_GOAL_TIME_S,
+    MAX_HAND_NOISE_N,
+    MAX_MOTION_SCALE,
+    MAX_TRACKING_GAIN_PER_S,
+    MAX_TREMOR_M,
+    range_text,
+    within,
+)
 
 MODES = ("position", "velocity")
+#: Upper bounds of :class:`OperatorParams` fields (:mod:`vfix.scenarios.bounds`): field,
+#: largest value, unit. Finite huge values ran and reported numbers (a 1e300 m tremor).
+_LIMITS = (
+    ("motion_scale", MAX_MOTION_SCALE, ""),
+    ("tracking_gain_per_s", MAX_TRACKING_GAIN_PER_S, "1/s"),
+    ("tremor_amplitude_m", MAX_TREMOR_M, "m"),
+    ("noise_force_n", MAX_HAND_NOISE_N, "N"),
+)
 
 
 @dataclass(frozen=True)
@@ -20,7 +37,9 @@ class Goal:
 
     Attributes:
         position_m: Tip goal in the base frame [m], (3,).
-        t_s: Time at which the intent set point arrives there [s] (task clock).
+        t_s: Time at which the intent set point arrives there [s] (task clock), at most
+            1e5 (``bounds.MAX_GOAL_TIME_S``); after the task's end the set point stops
+            short of it (a shortened run is the first part of the task).
     """
 
     position_m: np.ndarray
@@ -28,8 +47,9 @@ class Goal:
 
     def __post_init__(self) -> None:
         p = finite_vector(self.position_m, "goal position_m")
-        if not (is_real(self.t_s) and np.isfinite(self.t_s) and self.t_s >= 0):
-            raise InvalidInputError(f"goal t_s must be >= 0 [s], got {self.t_s!r}")
+        if not within(self.t_s, 0.0, MAX_GOAL_TIME_S):  # NaN, inf and bool too
+            expected = range_text(0.0, MAX_GOAL_TIME_S, unit="s")
+            raise InvalidInputError(f"goal t_s must be {expected}, got {self.t_s!r}")
         p.setflags(write=False)
         object.__setattr__(self, "position_m", p)
         object.__setattr__(self, "t_s", float(self.t_s))
@@ -43,13 +63,13 @@ class OperatorParams:
         mass_kg: Hand (plus master handle) mass [kg].
         damping_ns_per_m: Hand damping [N s/m].
         stiffness_n_per_m: Intent spring toward the set point [N/m].
-        motion_scale: Tip displacement per hand displacement (sigma).
-        tracking_gain_per_s: Position-mode gain k_t [1/s].
+        motion_scale: Tip displacement per hand displacement (sigma), at most 10.
+        tracking_gain_per_s: Position-mode gain k_t [1/s], at most 1000.
         max_speed_m_s: Clamp of the commanded tip speed [m/s].
         force_gain: Haptic force on the hand per newton the controller renders.
-        tremor_amplitude_m: Tremor amplitude on the tip reference [m] (0: none).
+        tremor_amplitude_m: Tremor amplitude on the tip reference [m] (0: none), <= 0.01.
         tremor_frequency_hz: Tremor frequency [Hz].
-        noise_force_n: Standard deviation of white force noise on the hand [N].
+        noise_force_n: Standard deviation of white force noise on the hand [N], <= 100.
         mode: ``"position"`` or ``"velocity"`` (see the module docstring).
     """
 
@@ -66,13 +86,20 @@ class OperatorParams:
     mode: str = "position"
 
     def __post_init__(self) -> None:
-        positive = ("mass_kg", "stiffness_n_per_m", "motion_scale", "tracking_gain_per_s")
+        positive_fields = ("mass_kg", "stiffness_n_per_m", "motion_scale", "tracking_gain_per_s")
         check_numbers(
             self,
             "operator",
-            positive=(*positive, "max_speed_m_s", "tremor_frequency_hz"),
+            positive=(*positive_fields, "max_speed_m_s", "tremor_frequency_hz"),
             non_negative=("damping_ns_per_m", "force_gain", "tremor_amplitude_m", "noise_force_n"),
         )
+        for name, hi, unit in _LIMITS:
+            positive = name in positive_fields
+            if not within(getattr(self, name), 0.0, hi, lo_open=positive):
+                expected = range_text(0.0, hi, lo_open=positive, unit=unit)
+                raise InvalidInputError(
+                    f"operator.{name} must be {expected}, got {getattr(self, name)!r}"
+                )
         if self.mode not in MODES:
             raise InvalidInputError(f"operator mode must be one of {MODES}, got {self.mode!r}")
 

@@ -20,15 +20,21 @@ from vfix.errors import ScenarioError
 from vfix.geometry.shapes import Box, Shape
 from vfix.robot import RobotDescription
 from vfix.scenarios.bounds import (
+    MAX_ARMATURE_KGM2,
     MAX_CYCLES,
+    MAX_DISTANCE_BAND_M,
     MAX_DT_S,
     MAX_MARKING_TRANSIT_S,
+    MAX_SERVO_KP,
+    MAX_SERVO_KV,
     MIN_DT_S,
     MIN_MARKING_SPEED_M_S,
     check_range,
+    control_character,
     range_text,
     within,
 )
+from vfix.scenarios.motion_speed import check_organ_motion
 from vfix.scenarios.operator_spec import Goal, OperatorParams, hand_step_margin
 from vfix.scenarios.organ_motion import OrganMotionDef
 
@@ -146,7 +152,8 @@ class SimDef:
 
     Attributes:
         actuation: ``"servo"`` or ``"kinematic"`` (see :mod:`vfix.sim.scene`).
-        kp_nm_per_rad, kv_nms_per_rad, armature_kgm2: Servo gains and rotor inertia.
+        kp_nm_per_rad, kv_nms_per_rad, armature_kgm2: Servo gains [N m/rad, N m s/rad]
+            and rotor inertia [kg m^2], at most 1e6, 1e5 and 100 (``bounds``).
         body_wall: Draw the abdominal wall.
         marking_phase: Drive the arm through the marked configurations in the loop before
             the task (otherwise marked fixtures exist from the start).
@@ -154,7 +161,8 @@ class SimDef:
             ``marking_speed_m_s`` mean tip speed between key positions (lift-off, transit,
             descent) [m/s], >= 0.001 (the marking phase's length grows with both).
         marking_lift_m: Retraction toward the trocar between key positions [m].
-        judge_band_m: Distance below which the judge measures a pair every cycle [m].
+        judge_band_m: Distance below which the judge measures a pair every cycle [m],
+            in (0, 1].
         judge_full_every: The judge measures every pair at least this often [cycles].
     """
 
@@ -183,6 +191,12 @@ class SimDef:
                     MAX_MARKING_TRANSIT_S, lo_open=True, unit="s")  # fmt: skip
         check_range(self.marking_speed_m_s, "sim.marking_speed_m_s", MIN_MARKING_SPEED_M_S,
                     math.inf, unit="m/s")  # fmt: skip
+        for key, hi, unit in (("kp_nm_per_rad", MAX_SERVO_KP, "N m/rad"),
+                              ("kv_nms_per_rad", MAX_SERVO_KV, "N m s/rad"),
+                              ("armature_kgm2", MAX_ARMATURE_KGM2, "kg m^2"),
+                              ("judge_band_m", MAX_DISTANCE_BAND_M, "m")):  # fmt: skip
+            positive = key in ("kp_nm_per_rad", "judge_band_m")
+            check_range(getattr(self, key), f"sim.{key}", 0.0, hi, lo_open=positive, unit=unit)
         every = self.judge_full_every
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ScenarioError(f"sim.judge_full_every must be an int >= 1, got {every!r}")
@@ -207,11 +221,14 @@ class Scenario:
         source_path: The file it was loaded from, or None.
 
     Raises:
-        ScenarioError: Names or organ references that do not match, ``dt_s`` outside
-            [1e-5, 0.01] s, ``duration_s`` outside [``dt_s``, 1e7 ``dt_s``] (no task cycle,
-            or more than :data:`~vfix.scenarios.bounds.MAX_CYCLES`), a marked fixture with
-            fewer marks than key positions, or a hand its integrator cannot step stably
-            at ``dt_s``: :math:`k\,dt^2 + 2b\,dt \ge 4m`
+        ScenarioError: Names or organ references that do not match, a name holding a
+            control character, ``dt_s`` outside [1e-5, 0.01] s, ``duration_s`` outside
+            [``dt_s``, 1e7 ``dt_s``] (no task cycle, or more than
+            :data:`~vfix.scenarios.bounds.MAX_CYCLES`), ``threshold_m`` outside (0, 1] m,
+            an organ moving faster than
+            :func:`~vfix.scenarios.motion_speed.check_organ_motion` allows, a marked
+            fixture with fewer marks than key positions, or a hand its integrator cannot
+            step stably at ``dt_s``: :math:`k\,dt^2 + 2b\,dt \ge 4m`
             (:func:`~vfix.scenarios.operator_spec.hand_step_margin`).
     """
 
@@ -233,6 +250,7 @@ class Scenario:
     source_path: Path | None = None
 
     def __post_init__(self) -> None:
+        self._check_names()
         organ_names = [o.name for o in self.organs]
         names = organ_names + [f.name for f in self.fixtures]
         duplicates = sorted({n for n in names if names.count(n) > 1})
@@ -257,8 +275,14 @@ class Scenario:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ScenarioError(f"{self._where}: seed must be an int >= 0, got {self.seed!r}")
         self._check_timing()
-        if not self.threshold_m > 0:
-            raise ScenarioError(f"{self._where}: need threshold_m > 0, got {self.threshold_m}")
+        if not within(self.threshold_m, 0.0, MAX_DISTANCE_BAND_M, lo_open=True):
+            expected = range_text(0.0, MAX_DISTANCE_BAND_M, lo_open=True, unit="m")
+            raise ScenarioError(
+                f"{self._where}: threshold_m must be {expected}, got {self.threshold_m!r}"
+            )
+        for o in self.organs:
+            if o.motion is not None:
+                check_organ_motion(o.name, o.motion, o.shape, self.dt_s, self._where)
         margin = hand_step_margin(self.operator.params, self.dt_s)
         if not margin > 0:
             p = self.operator.params
@@ -273,6 +297,21 @@ class Scenario:
         self._check_marks()
         if self.sim.actuation not in ACTUATIONS:
             raise ScenarioError(f"{self._where}: sim.actuation must be one of {ACTUATIONS}")
+
+    def _check_names(self) -> None:
+        """Names are strings without control characters (:func:`control_character`)."""
+        named = [("name", self.name)] + [(f"organ name {o.name!r}", o.name) for o in self.organs]
+        for f in self.fixtures:
+            named += [(f"fixture name {f.name!r}", f.name), (f"fixture {f.name!r} organ", f.organ)]
+        for what, value in named:
+            if value is None and what.endswith(" organ"):
+                continue
+            bad = control_character(value) if isinstance(value, str) else ""
+            if bad is not None:
+                raise ScenarioError(
+                    f"{self._where}: {what} must be a string without control characters "
+                    f"(U+0000-U+001F, U+007F), got {value!r}"
+                )
 
     def _check_timing(self) -> None:
         """``dt_s`` in [MIN_DT_S, MAX_DT_S], at least one task cycle and at most

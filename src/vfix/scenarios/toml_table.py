@@ -9,12 +9,24 @@ from typing import Any, TypeVar
 import numpy as np
 
 from vfix.errors import InvalidInputError, ScenarioError
-from vfix.scenarios.bounds import range_text, within
+from vfix.scenarios.bounds import control_character, range_text, within
 
 T = TypeVar("T")
 
 NUMBER = (int, float)
 _TYPE_NAMES = {str: "a string", int: "an integer", bool: "true/false", list: "an array"}
+
+
+def _holds_bool(value: Any) -> bool:
+    """``value`` (nested lists) holds a ``bool`` anywhere (a loop: no recursion limit)."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, bool):
+            return True
+        if isinstance(v, list):
+            stack.extend(v)
+    return False
 
 
 class TomlTable:
@@ -62,6 +74,21 @@ class TomlTable:
             expected = "a number" if kind is NUMBER else _TYPE_NAMES.get(names[0], str(kind))
             raise self.error(key, expected, value)
         return float(value) if kind is NUMBER else value
+
+    def name(self, key: str, default: str | None = None) -> str:
+        """A string without control characters (:func:`~vfix.scenarios.bounds.control_character`);
+        required if ``default`` is None.
+
+        Raises:
+            ScenarioError: Missing, not a string, or holding a control character (named).
+        """
+        value = self.get(key, str, default, required=default is None)
+        bad = control_character(value)
+        if bad is not None:
+            raise self.error(
+                key, f"a name without control characters, got {value!r} (holding {bad!r})"
+            )
+        return value
 
     def positive(self, key: str, default: float | None = None, *, zero_ok: bool = False) -> float:
         """A finite number > 0 (>= 0 with ``zero_ok``) as a float; required if ``default``
@@ -125,6 +152,8 @@ class TomlTable:
         value = self.get(key, list, default, required=default is None)
         if value is default:
             return default
+        if _holds_bool(value):  # np.asarray(dtype=float) reads true as 1.0
+            raise self.error(key, "an array of numbers, not true/false", value)
         try:
             a = np.asarray(value, dtype=float)
         except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond 1e308
