@@ -13,19 +13,14 @@ import pytest
 
 from vfix.control import CONTROLLER_NAMES, ControlStatus, QPFilterParams, make_controller
 from vfix.errors import ControllerError, InvalidInputError
-from vfix.fixtures import Fixture, FixtureMotion, FixtureSet
+from vfix.fixtures import FixtureMotion, FixtureSet
 
 V_SLIDE = np.array([0.0, 0.2, -0.2])  # m/s, toward the fixture below the tip
 
 
 @pytest.fixture(scope="module")
-def fixtures(robot) -> FixtureSet:
-    robot.update(robot.home_q)
-    rng = np.random.default_rng(3)
-    u = rng.normal(size=(40, 3))
-    u /= np.linalg.norm(u, axis=1)[:, None]
-    points = robot.tip_position() + [0.0, 0.03, -0.02] + 0.012 * u
-    return FixtureSet([Fixture.from_points(points, merge_radius=1e-5, inflation=1.1, name="f")])
+def fixtures(ball_near_tip) -> FixtureSet:
+    return ball_near_tip([0.0, 0.03, -0.02], 0.012, n=40, seed=3, inflation=1.1, name="f")
 
 
 def _make(name, robot, fixtures, **kw):

@@ -19,17 +19,12 @@ from vfix.control import (
     make_controller,
 )
 from vfix.errors import InvalidInputError, UnknownBackendError
-from vfix.fixtures import Fixture, FixtureSet
+from vfix.fixtures import FixtureSet
 
 
 @pytest.fixture(scope="module")
-def fixtures(robot) -> FixtureSet:
-    robot.update(robot.home_q)
-    rng = np.random.default_rng(0)
-    u = rng.normal(size=(30, 3))
-    u /= np.linalg.norm(u, axis=1)[:, None]
-    points = robot.tip_position() + [0.03, 0.0, 0.0] + 0.015 * u
-    return FixtureSet([Fixture.from_points(points, merge_radius=1e-5, inflation=1.0, name="a")])
+def fixtures(ball_near_tip) -> FixtureSet:
+    return ball_near_tip([0.03, 0.0, 0.0], 0.015, n=30, seed=0, inflation=1.0, name="a")
 
 
 def _make(name, robot, fixtures, **kw):
