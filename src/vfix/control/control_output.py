@@ -60,7 +60,8 @@ class ControlDiagnostics:
         min_distance_m: Smallest capsule-fixture distance this cycle [m] (inf if none).
         rcm_error_m: Lateral distance of the shaft from the trocar [m].
         step_time_us: Wall time of the step [µs].
-        conflicting_rows: Labels of rows that made the problem infeasible.
+        conflicting_rows: Labels of rows that made the problem infeasible (on a cycle
+            short of the roll asked: the joint bounds it is short on).
         message: Human-readable reason for a fallback, else "".
         overrun: The step took longer than the controller's ``budget_s``.
     """

@@ -124,7 +124,8 @@ class DaqpBackend(QPBackend):
     name = "daqp"
 
     def __init__(self, n: int, n_eq: int, max_rows: int) -> None:
-        self._sense = np.zeros(n + n_eq + max_rows, dtype=c_int)
+        # +3: the roll stage's tip rows (vfix.control.roll_stage) on a full problem.
+        self._sense = np.zeros(n + n_eq + max_rows + 3, dtype=c_int)
         self._problem: StackedQP | None = None  # the views below are of its buffers
         self._rows = (-1, -1)  # its (n_in, n_soft) the sense flags were written for
         self._views: tuple[np.ndarray, ...] = ()

@@ -57,6 +57,7 @@ from vfix.control.qp_backends import NO_BOUND, SolveOutcome, StackedQP, make_bac
 from vfix.control.qp_cycle import fixed_part
 from vfix.control.qp_kernels import COST_WEIGHTS, check_and_clip
 from vfix.control.qp_params import QPFilterParams
+from vfix.control.roll_stage import RollStage
 from vfix.control.speed_governor import SpeedGovernor
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError
@@ -112,12 +113,8 @@ class QPFilter(Controller):
             robot.q_lower, robot.q_upper, robot.v_max, margin_rad=p.joint_limit_margin_rad,
             gain_per_s=p.joint_limit_gain_per_s, max_accel_rad_s2=a,
         )  # fmt: skip
-        equality = p.rcm_mode == "equality"
-        self.rcm = (
-            RCMEquality(p.rcm_gain_per_s)
-            if equality
-            else RCMBand(p.rcm_gain_per_s, p.rcm_band_m, decel_per_m)
-        )
+        equality, gain = p.rcm_mode == "equality", p.rcm_gain_per_s
+        self.rcm = RCMEquality(gain) if equality else RCMBand(gain, p.rcm_band_m, decel_per_m)
         self.damper = FixtureDamper(
             fixtures,
             DistanceEngine(fixtures, backend=distance_backend, cull_distance_m=p.broad_phase_m),
@@ -126,8 +123,7 @@ class QPFilter(Controller):
             safety_distance_m=p.safety_distance_m, damper_speed_mps=p.damper_speed_mps,
             max_decel_mps2=p.max_approach_decel_mps2, decel_per_m=decel_per_m,
             max_accel_rad_s2=a, max_rows=p.max_distance_rows,
-            onset_time_s=p.damper_onset_time_s,
-            fixture_velocity=p.fixture_velocity,
+            onset_time_s=p.damper_onset_time_s, fixture_velocity=p.fixture_velocity,
         )  # fmt: skip
         haptic = p.haptic_stiffness_n_per_m, p.haptic_leak_time_s, p.haptic_max_offset_m
         self.haptic = HapticProxy(*haptic) if p.haptic else None
@@ -153,6 +149,7 @@ class QPFilter(Controller):
             self.qdot_prev, robot.v_max, robot.tip_linear_jacobian, robot.tip_roll_row,
             p.speed_headroom,
         )  # fmt: skip
+        self.roll = RollStage(robot, self.governor.tip_jacobian, self.qdot_prev, self._home, p)
         self._allocate()
         constraints.warm_up()
         qp_kernels.warm_up()
@@ -202,6 +199,7 @@ class QPFilter(Controller):
         np.copyto(self._q_est, q)
         self.robot.update(q)  # the governor's first cycle reads the tip's rows at q
         self.governor.remember()
+        self.roll.reset()
         for family in (*self._equalities, *self._inequalities):
             family.reset()
         self.backend.reset()
@@ -260,9 +258,9 @@ class QPFilter(Controller):
                 self._allocate()
         qp, cycle = self._qp, self._cycle
         cycle.q, cycle.dt = q, dt
-        v_des, roll_rate = self.governor.target(v_des, roll_rate)
+        v_des, self.roll.rate = self.governor.target(v_des, roll_rate)
         # Kinematics, RCM, cost, the RCM rows and the box: one compiled call.
-        self._fixed_part(q, v_des, roll_rate, dt)
+        self._fixed_part(q, v_des, self.roll.rate, dt)
         for i, family, rows, lower, upper in self._written:
             self._counts[i] = family.write(cycle, rows, lower, upper)
         qp.n_in = sum(self._counts)
@@ -276,11 +274,8 @@ class QPFilter(Controller):
             return None, outcome, f"QP {outcome.value} ({self.backend.name})"
         violation = check_and_clip(x, qp.M, qp.lo, qp.hi, qp.n_hard, _FEASIBILITY_TOL)
         if violation > _FEASIBILITY_TOL:
-            return (
-                None,
-                SolveOutcome.NOT_CONVERGED,
-                (f"QP answer of {self.backend.name} breaks a constraint by {violation:.2e}"),
-            )
+            why = f"QP answer of {self.backend.name} breaks a constraint by {violation:.2e}"
+            return None, SolveOutcome.NOT_CONVERGED, why
         return x, outcome, ""
 
     def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
@@ -289,7 +284,9 @@ class QPFilter(Controller):
         n_rows = self._counts[-1]
         active = n_rows or self.governor.active or self.insertion.active
         status = ControlStatus.CONSTRAINED if active else ControlStatus.OK
+        staged = self.roll.before(qp, q, dt)  # only while a roll is asked (or dies out)
         x, outcome, message = self._solve(qp)
+        x = self.roll.after(qp, x, self._solve) if staged else x
         conflicting: tuple[str, ...] = ()
         full, soft = qp.n_in, qp.n_soft
         comfort = full - soft
@@ -311,6 +308,8 @@ class QPFilter(Controller):
             x = self._solve_braking(qp, soft)
             message = f"{message}: controlled stop" + ("" if x is None else ", RCM kept")
         qp.n_in, qp.n_soft = full, soft
+        if staged and not status.is_fallback and (binding := self.roll.shortfall(qp, x)):
+            status, conflicting = ControlStatus.CONSTRAINED, binding  # no message: normal
         if breach := self._breach_message(x):  # the blind stop's too: its rows were written
             status = ControlStatus.RECOVERING if not status.is_fallback else status
             message = "; ".join(filter(None, (message, breach)))

@@ -125,6 +125,11 @@ class SpeedGovernor:
         #: The last call limited the request.
         self.active = False
 
+    @property
+    def tip_jacobian(self) -> np.ndarray:
+        """(3, nq) the tip's linear Jacobian of the last :meth:`remember` (read-only)."""
+        return self._copies[0]
+
     def remember(self) -> None:
         """Copy the robot's tip Jacobian and roll row of its last update."""
         self._remember()
