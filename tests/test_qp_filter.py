@@ -592,3 +592,29 @@ def test_a_shaft_too_short_for_its_insertion_margins_is_refused(tip_s_m, refused
             InsertionLimits(rcm, tip_s_m, 0.01, 10.0, 7.5)
     else:
         assert np.ptp(InsertionLimits(rcm, tip_s_m, 0.01, 10.0, 7.5).limits_m) > 0.01
+
+
+def test_a_fixture_added_just_ahead_of_a_fast_tip_is_met_braking_at_the_rate_limit(robot):
+    # From 0.3 m/s with 10 mm to go, braking at the comfort 1.5 m/s^2 needs 30 mm: the
+    # breach is certain, so the filter brakes as hard as the rate limit allows (the RCM
+    # kept) and stops at d_s; it entered the fixture by 17 mm when it braked at alpha.
+    fixtures = FixtureSet()
+    qp = QPFilter(robot, fixtures, robot.description.trocar_in_base)
+    q, v = robot.home_q.copy(), np.array([0.0, 0.0, -0.3])
+    qp.reset(q)
+    for _ in range(300):
+        out = qp.step(q, v, DT)
+        q = q + out.qdot * DT
+    robot.update(q)
+    tip, radius = robot.tip_position().copy(), 0.004
+    top = tip[2] - radius - 0.010
+    fixtures.add(box_fixture("ahead", tip - [0.03, 0.03, 0.05], [*(tip[:2] + 0.03), top]))
+    d_s, prev, worst = qp.params.safety_distance_m, out.qdot.copy(), np.inf
+    for _ in range(600):
+        out = qp.step(q, v, DT)
+        assert out.status is ControlStatus.CONSTRAINED
+        assert np.abs(out.qdot - prev).max() <= qp.rate_limit_rad_s2 * DT * (1 + 1e-6)
+        assert out.diagnostics.rcm_error_m < 1e-5
+        worst = min(worst, out.diagnostics.min_distance_m)
+        prev, q = out.qdot.copy(), q + out.qdot * DT
+    assert worst > d_s - BREACH_TOLERANCE_M

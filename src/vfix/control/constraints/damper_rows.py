@@ -8,7 +8,11 @@ import numpy as np
 from numba import njit
 
 from vfix.control.constraints.braking import braked_upper, braking_speed
-from vfix.control.constraints.reach import null_space_reach, rcm_null_projector
+from vfix.control.constraints.reach import (
+    null_space_reach,
+    rate_limit_drop,
+    rcm_null_projector,
+)
 from vfix.robot.point_rows import normal_velocity_rows, point_velocity
 
 KIND_CLOSEST = 0  # the pair's closest points this cycle
@@ -60,7 +64,7 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
             the rate limit a [rad/s^2], the onset time tau_o [s]).
         kinematics: (J_world (6,n), capsule support (L,n), owner link of each capsule (S,),
             the lateral RCM rows J_r2 (2,n), the buffer of their null-space projector (n,n),
-            written).
+            written, the previous command (n,), the centre of the rate limit).
         twists: (M, 9) each fixture's (v [m/s], omega [rad/s], t [m]) in the base frame
             (:class:`~vfix.fixtures.FixtureMotion`; zeros: at rest).
         qdot_prev: (n,) previous command, corrected for this cycle's RCM rows
@@ -89,7 +93,7 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
     memory_cycles = int(np.ceil(settings[3] / dt))
     max_rows, accel = int(settings[6]), settings[7]
     onset_pole = settings[8] / (settings[8] + dt)
-    J_world, support, owner_of, J_r2, rcm_null = kinematics
+    J_world, support, owner_of, J_r2, rcm_null, qdot_last = kinematics
     rcm_null_projector(J_r2, rcm_null)
     rows, lower, upper, row_pairs = out
     out_s, out_m, out_kind = row_pairs[0], row_pairs[1], row_pairs[2]
@@ -242,9 +246,14 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
             upper[i] = max(u + decel * cand_age[c], rate)
         else:
             profile = braked_upper(u, last_u[s, m, kind], rate, decel, reach, dt)
-            n_last_u[s, m, kind] = profile
             # Hard: half the reach at most; the rest of the profile as a comfort row.
             upper[i] = max(u, rate - HARD_SHARE * reach * dt, profile)
+            if rate > braking_speed(gap, decel, dt):
+                # A breach is certain at alpha: the comfort row asks for what the whole
+                # rate limit can do from qdot_base (the hard row: half the reach at most).
+                drop = rate_limit_drop(rows[i], rcm_null, accel * dt, qdot_prev, qdot_last)
+                profile = min(profile, max(u, rate - drop))
+            n_last_u[s, m, kind] = profile
             if profile < upper[i] and extra < cap:
                 rows[extra] = rows[i]
                 upper[extra], lower[extra] = profile + cand_w[c], -NO_BOUND

@@ -32,6 +32,17 @@ approach rate :math:`c = n^T J_p \dot q`:
   keeps the command smooth when rows enter. The hard row asks for at most half the reach
   per cycle, :math:`\max(u_{nominal}, c_{prev} - \tfrac12\rho\Delta t, u_{profile})`;
   where the profile asks for more, it is a second, comfort row (kind ``braking``).
+* a certain breach: where the rate is past what braking at :math:`\alpha` stops in
+  time, :math:`c_{prev} > \bar v_\alpha(d - d_s)` (a fixture added or moved just ahead
+  of a fast instrument), the comfort profile asks for what the whole rate limit can do
+  from :math:`\dot q_{base}` along :math:`-N r^T`
+  (:func:`~vfix.control.constraints.reach.rate_limit_drop`) instead of :math:`\alpha`:
+  the hard row keeps its formula, half the reach per cycle at most (it follows the lower
+  profile down to that, not further: feasibility rests on it as before), and daqp meets
+  the soft row as far as the box, the RCM and the other hard rows allow (from 0.3 m/s with
+  10 mm to go, braking at 1.5 m/s^2 took the shaft 17 mm into the fixture; at the rate
+  limit, ~8 m/s^2, it stops at :math:`d_s`). Comfort braking at :math:`\alpha` resumes
+  once it stops in time again; runs that never meet a certain breach are unchanged.
 
 The budget :math:`\alpha = \min(\alpha_{max}, \tfrac12 \rho)` [m/s^2] with the reach
 :math:`\rho = \beta a \|rN\|_2^2 / \|rN\|_\infty`, the row :math:`r = n^T J_p`
@@ -247,7 +258,8 @@ class FixtureDamper(ConstraintFamily):
                 (res.distance, res.point_on_segment, res.normal, res.point_on_fixture),
                 (res.feature_type, res.feature_index), self._radii, self._memory.buffers,
                 self._settings,
-                (robot.J_world, robot.capsule_support, self._caps, cycle.J_r2, self._rcm_null),
+                (robot.J_world, robot.capsule_support, self._caps, cycle.J_r2, self._rcm_null,
+                 cycle.qdot_prev),
                 self._twists, cycle.qdot_base, (rows, lower, upper, self._row_pairs),
                 damper_scratch(*res.distance.shape, robot.nq),
             ),

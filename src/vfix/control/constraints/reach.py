@@ -58,6 +58,31 @@ def null_space_reach(row, N, beta_a):  # pragma: no cover  (compiled)
 
 
 @njit(cache=True)
+def rate_limit_drop(row, N, max_step, qdot_base, qdot_prev):  # pragma: no cover  (compiled)
+    r"""How much [m/s] one cycle can lower the rate ``row @ qdot`` from ``qdot_base`` along
+    :math:`-N r^T` (the RCM rows' rate unchanged) with every joint within ``max_step``
+    :math:`= a\Delta t` of ``qdot_prev`` (the whole rate limit, less what the RCM
+    correction :math:`\dot q_{base} - \dot q_{prev}` already used): the step
+    :math:`s = \min_j (a\Delta t + \operatorname{sign}(w_j)\,\delta_j) / |w_j|` along
+    :math:`w = N r^T`, :math:`\delta = \dot q_{base} - \dot q_{prev}`, lowers it by
+    :math:`s \|w\|_2^2`.
+    """
+    n = row.size
+    sq, step = 0.0, np.inf
+    for j in range(n):
+        w = 0.0
+        for i in range(n):
+            w += row[i] * N[i, j]
+        sq += w * w
+        if w != 0.0:
+            delta = qdot_base[j] - qdot_prev[j]
+            step = min(step, (max_step + (delta if w > 0.0 else -delta)) / abs(w))
+    if step == np.inf or step <= 0.0:
+        return 0.0
+    return step * sq
+
+
+@njit(cache=True)
 def rcm_corrected(J_r2, target, qdot_prev, out):  # pragma: no cover  (compiled)
     r""":math:`\dot q_{prev} + J^T (J J^T)^{-1} (b - J \dot q_{prev})`: the least change of
     the last command that meets the RCM rows :math:`J\dot q = b` (the command itself
@@ -80,4 +105,5 @@ def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     N = rcm_null_projector(np.eye(2, 3), np.zeros((3, 3)))
     null_space_reach(np.ones(3), N, 1.0)
+    rate_limit_drop(np.ones(3), N, 0.1, np.zeros(3), np.zeros(3))
     rcm_corrected(np.eye(2, 3), np.zeros(2), np.zeros(3), np.zeros(3))
