@@ -48,6 +48,26 @@ def check_numbers(
             raise error(f"{owner}.{name} must be a finite number {sign}, got {value!r}")
 
 
+def real_array(value: object, what: str) -> NDArray[np.float64]:
+    """``value`` as a new float64 array of its own shape.
+
+    Raises:
+        InvalidInputError: ``value`` is ragged, or holds bools, complex numbers or strings
+            (also as items of an object array): a cast would silently turn them into 1.0,
+            drop the imaginary part, or parse the text.
+    """
+    try:
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "fiuO":
+            raise TypeError(f"dtype {raw.dtype} is not a real number type")
+        for item in raw.flat if raw.dtype.kind == "O" else ():
+            if not is_real(item):
+                raise TypeError(f"{item!r} is not a real number")
+        return raw.astype(np.float64)
+    except (TypeError, ValueError, OverflowError) as e:  # ragged rows, ints beyond float
+        raise InvalidInputError(f"{what} must be an array of real numbers: {e}") from e
+
+
 def finite_vector(
     value: object, what: str, unit: str = "m", *, error: type[VfixError] = InvalidInputError
 ) -> NDArray[np.float64]:
@@ -55,9 +75,8 @@ def finite_vector(
     numbers [``unit``].
     """
     try:
-        v = np.array(value)  # not dtype=float: that reads True as 1 and "0.3" as 0.3
-        v = v.astype(float) if v.dtype.kind in "fiu" else np.empty(0)
-    except (TypeError, ValueError):
+        v = real_array(value, what)  # not dtype=float: that reads True as 1, "0.3" as 0.3
+    except InvalidInputError:
         v = np.empty(0)
     # math.isfinite on the three floats: np.all(np.isfinite(v)) costs ~4 µs, this ~0.3.
     if v.shape != (3,) or not all(map(math.isfinite, v.tolist())):
