@@ -23,7 +23,9 @@ import math
 import numpy as np
 import pytest
 
+from vfix.cli import main
 from vfix.errors import InvalidInputError, ScenarioError
+from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.scenarios import SCENARIO_DIR, load_scenario, loads_scenario
 from vfix.scenarios.operator_spec import Goal
 from vfix.scenarios.organ_motion import OrganMotionDef
@@ -181,6 +183,10 @@ SCALARS = {
     "sim.armature_kgm2": (SIM, SIM + "\narmature_kgm2 = {}", 100.0),
     "sim.judge_band_m": (SIM, SIM + "\njudge_band_m = {}", 1.0),
     "controller.threshold_m": ("threshold_m = 0.10", "threshold_m = {}", 1.0),
+    "operator.max_speed_m_s": ("max_speed_m_s = 0.15", "max_speed_m_s = {}", 10.0),
+    "operator.tremor_frequency_hz": ("tremor_frequency_hz = 9.0", "tremor_frequency_hz = {}", 1e2),
+    "operator.goal_tolerance_m": ("goal_tolerance_m = 0.005", "goal_tolerance_m = {}", 0.1),
+    "sim.marking_lift_m": (SIM, SIM + "\nmarking_lift_m = {}", 1.0),
 }
 
 
@@ -299,3 +305,18 @@ def test_a_goal_later_than_any_task_is_refused_and_one_after_this_tasks_end_load
         assert "operator.goals[1].t_s" in message and "[0, 100000] [s]" in message, message
     with pytest.raises(InvalidInputError, match="goal t_s"):
         Goal(np.zeros(3), 1e300)
+
+
+@pytest.mark.parametrize("scale", [-1.0, 0.0, float("nan"), float("inf"), True])
+def test_a_mesh_scale_that_is_not_a_positive_number_is_refused(scale):
+    # -1 mirrored the organ (a left kidney became a right one) and ran.
+    with pytest.raises(InvalidInputError, match=r"mesh scale must be a finite number > 0"):
+        TriangleMesh.from_file(SCENARIO_DIR / "meshes" / "kidney.obj", scale=scale)
+
+
+def test_vfix_mark_refuses_a_negative_mesh_scale(tmp_path, capsys):
+    code = main(["mark", "--mesh", str(SCENARIO_DIR / "meshes" / "kidney.obj"), "--scale", "-1",
+                 "--out", str(tmp_path / "m.png")])  # fmt: skip
+    assert code == 2
+    assert "mesh scale must be a finite number > 0" in capsys.readouterr().err
+    assert not (tmp_path / "m.png").exists()

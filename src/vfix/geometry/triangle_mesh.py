@@ -24,7 +24,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vfix.errors import DegenerateMeshError, MeshFileError, MeshNotWatertightError
+from vfix._numbers import is_finite_real
+from vfix.errors import (
+    DegenerateMeshError,
+    InvalidInputError,
+    MeshFileError,
+    MeshNotWatertightError,
+)
 from vfix.geometry.shapes import Shape, _real_array, sample_triangles
 
 FloatArray = NDArray[np.float64]
@@ -139,9 +145,16 @@ class TriangleMesh(Shape):
             R_base_shape: Rotation shape -> base (identity by default).
 
         Raises:
+            InvalidInputError: ``scale`` is not a finite number > 0.
             MeshFileError: Missing or unreadable file, or an unknown format.
             MeshNotWatertightError, DegenerateMeshError: See the class.
         """
+        # A negative scale would mirror the organ (a left kidney becomes a right one).
+        if not (is_finite_real(scale) and scale > 0):
+            raise InvalidInputError(
+                f"mesh scale must be a finite number > 0 (file units to m, 0.001 for mm), "
+                f"got {scale!r}"
+            )
         p = Path(path)
         if not p.is_file():
             what = "is a directory, not a file" if p.is_dir() else "does not exist"

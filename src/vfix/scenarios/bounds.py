@@ -69,6 +69,15 @@ MAX_HAND_NOISE_N = 100.0
 #: Largest position-mode tracking gain [1/s]: a time constant of 1 ms, one default
 #: control cycle; a faster gain only overshoots (the shipped hands use 10-30).
 MAX_TRACKING_GAIN_PER_S = 1000.0
+#: Largest tip speed clamp of the operator [m/s]: 40x the default (0.15) and far
+#: beyond any surgeon's hand (a quick gesture is ~0.5 m/s).
+MAX_OPERATOR_SPEED_M_S = 10.0
+#: Largest tremor frequency [Hz]: physiological tremor is 8-12 Hz; faster shaking is
+#: force noise (``noise_force_n``), and past 500 Hz a 1 kHz loop only sees its alias.
+MAX_TREMOR_FREQUENCY_HZ = 100.0
+#: Largest goal tolerance [m]: within 0.1 m of a goal is everywhere in an abdomen
+#: (~0.3 m across) and "reached" says nothing (the shipped scenes use 4-5 mm).
+MAX_GOAL_TOLERANCE_M = 0.1
 #: Largest tip displacement per hand displacement (surgical robots scale down, 0.2-1).
 MAX_MOTION_SCALE = 10.0
 #: Largest joint servo stiffness [N m/rad], damping [N m s/rad] and rotor inertia

@@ -14,7 +14,9 @@ from vfix.scenarios.bounds import (
     MAX_GOAL_TIME_S,
     MAX_HAND_NOISE_N,
     MAX_MOTION_SCALE,
+    MAX_OPERATOR_SPEED_M_S,
     MAX_TRACKING_GAIN_PER_S,
+    MAX_TREMOR_FREQUENCY_HZ,
     MAX_TREMOR_M,
     range_text,
     within,
@@ -26,6 +28,8 @@ MODES = ("position", "velocity")
 _LIMITS = (
     ("motion_scale", MAX_MOTION_SCALE, ""),
     ("tracking_gain_per_s", MAX_TRACKING_GAIN_PER_S, "1/s"),
+    ("max_speed_m_s", MAX_OPERATOR_SPEED_M_S, "m/s"),
+    ("tremor_frequency_hz", MAX_TREMOR_FREQUENCY_HZ, "Hz"),
     ("tremor_amplitude_m", MAX_TREMOR_M, "m"),
     ("noise_force_n", MAX_HAND_NOISE_N, "N"),
 )
@@ -65,10 +69,10 @@ class OperatorParams:
         stiffness_n_per_m: Intent spring toward the set point [N/m].
         motion_scale: Tip displacement per hand displacement (sigma), at most 10.
         tracking_gain_per_s: Position-mode gain k_t [1/s], at most 1000.
-        max_speed_m_s: Clamp of the commanded tip speed [m/s].
+        max_speed_m_s: Clamp of the commanded tip speed [m/s], at most 10.
         force_gain: Haptic force on the hand per newton the controller renders.
         tremor_amplitude_m: Tremor amplitude on the tip reference [m] (0: none), <= 0.01.
-        tremor_frequency_hz: Tremor frequency [Hz].
+        tremor_frequency_hz: Tremor frequency [Hz], at most 100.
         noise_force_n: Standard deviation of white force noise on the hand [N], <= 100.
         mode: ``"position"`` or ``"velocity"`` (see the module docstring).
     """
@@ -86,11 +90,12 @@ class OperatorParams:
     mode: str = "position"
 
     def __post_init__(self) -> None:
-        positive_fields = ("mass_kg", "stiffness_n_per_m", "motion_scale", "tracking_gain_per_s")
+        positive_fields = ("mass_kg", "stiffness_n_per_m", "motion_scale", "tracking_gain_per_s",
+                           "max_speed_m_s", "tremor_frequency_hz")  # fmt: skip
         check_numbers(
             self,
             "operator",
-            positive=(*positive_fields, "max_speed_m_s", "tremor_frequency_hz"),
+            positive=positive_fields,
             non_negative=("damping_ns_per_m", "force_gain", "tremor_amplitude_m", "noise_force_n"),
         )
         for name, hi, unit in _LIMITS:

@@ -24,7 +24,9 @@ from vfix.scenarios.bounds import (
     MAX_CYCLES,
     MAX_DISTANCE_BAND_M,
     MAX_DT_S,
+    MAX_GOAL_TOLERANCE_M,
     MAX_MARKING_TRANSIT_S,
+    MAX_OFFSET_M,
     MAX_SERVO_KP,
     MAX_SERVO_KV,
     MIN_DT_S,
@@ -144,6 +146,8 @@ class OperatorDef:
         times = [g.t_s for g in self.goals]
         if not self.goals or any(b < a for a, b in itertools.pairwise(times)):
             raise ScenarioError(f"operator goals must be >= 1 with non-decreasing t_s, got {times}")
+        check_range(self.goal_tolerance_m, "operator.goal_tolerance_m", 0.0,
+                    MAX_GOAL_TOLERANCE_M, lo_open=True, unit="m")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -160,7 +164,7 @@ class SimDef:
         marking_transit_s: Time between two marks of one key position [s], in (0, 60];
             ``marking_speed_m_s`` mean tip speed between key positions (lift-off, transit,
             descent) [m/s], >= 0.001 (the marking phase's length grows with both).
-        marking_lift_m: Retraction toward the trocar between key positions [m].
+        marking_lift_m: Retraction toward the trocar between key positions [m], <= 1.
         judge_band_m: Distance below which the judge measures a pair every cycle [m],
             in (0, 1].
         judge_full_every: The judge measures every pair at least this often [cycles].
@@ -194,6 +198,7 @@ class SimDef:
         for key, hi, unit in (("kp_nm_per_rad", MAX_SERVO_KP, "N m/rad"),
                               ("kv_nms_per_rad", MAX_SERVO_KV, "N m s/rad"),
                               ("armature_kgm2", MAX_ARMATURE_KGM2, "kg m^2"),
+                              ("marking_lift_m", MAX_OFFSET_M, "m"),
                               ("judge_band_m", MAX_DISTANCE_BAND_M, "m")):  # fmt: skip
             positive = key in ("kp_nm_per_rad", "judge_band_m")
             check_range(getattr(self, key), f"sim.{key}", 0.0, hi, lo_open=positive, unit=unit)
