@@ -126,7 +126,7 @@ class QPFilter(Controller):
             onset_time_s=p.damper_onset_time_s, fixture_velocity=p.fixture_velocity,
         )  # fmt: skip
         haptic = p.haptic_stiffness_n_per_m, p.haptic_leak_time_s, p.haptic_max_offset_m
-        self.haptic = HapticProxy(*haptic) if p.haptic else None
+        self.haptic = HapticProxy(*haptic, p.tip_filter_time_s) if p.haptic else None
         home = robot.home_q if robot.home_q is not None else (robot.q_lower + robot.q_upper) / 2
         self._home = kernel_array(home)
         self._rcm = np.zeros(3), np.zeros((3, n))  # r and J_r; the cycle holds their rows 0:2
@@ -318,11 +318,9 @@ class QPFilter(Controller):
         if x is None:  # the blind stop
             x = Controller._hold(self, status, message, t0).qdot
         if self.haptic is not None:  # a stop pulls nothing
-            # What the constraints removed, not what the tip filter smoothed: the spring
-            # pulls toward the filter's own unconstrained answer.
-            J, tau = self.robot.tip_linear_jacobian, self.params.tip_filter_time_s
-            v_ref = (dt * v_des + tau * (J @ self.qdot_prev)) / (dt + tau)
-            force = self.haptic.release() if stop else self.haptic.force(J @ x, v_ref, dt)
+            J = self.robot.tip_linear_jacobian
+            v_prev = J @ self.qdot_prev
+            force = self.haptic.release() if stop else self.haptic.force(J @ x, v_des, v_prev, dt)
         return self._output(x, force, status, n_rows, conflicting, message, t0)
 
     def _output(self, x, force, status, n_rows, conflicting, message, t0) -> ControlOutput:
