@@ -4,7 +4,9 @@ Every backend solves the filter's stacked problem (:class:`StackedQP`) and says 
 ended (:class:`SolveOutcome`): solved, infeasible, or not converged within its bounded
 iterations. Measured here (``vfix bench controller``): daqp is bit-reproducible and the
 fastest (4-7 µs per solve), so it is the default; proxsuite 0.8.0 (persistent,
-warm-started) answers differ in the last bit with the memory placement of its buffers;
+warm-started) answers differ in the last bit with the memory placement of its buffers,
+and a closed loop amplifies that (two fresh controllers on the same push, 800 cycles:
+commands up to 0.09 rad/s apart): use daqp where runs must repeat to the bit;
 any other qpsolvers backend goes through ``qpsolvers.solve_problem`` (slower: it rebuilds
 the problem each call).
 """
@@ -171,7 +173,11 @@ class ProxsuiteBackend(QPBackend):
         self._warm: set[tuple[int, int]] = set()
 
     def reset(self) -> None:
-        """Forget the warm starts: the next solve of each solver object starts with init."""
+        """Start cold: new solver objects (an object keeps its last result as the next
+        initial guess even through ``init``, so an episode after a reset followed the
+        previous episode's answers).
+        """
+        self._qps.clear()
         self._warm.clear()
 
     def _new(self, n_in: int, n_eq: int):
@@ -226,17 +232,26 @@ class ProxsuiteBackend(QPBackend):
         return None, SolveOutcome.INFEASIBLE if infeasible else SolveOutcome.NOT_CONVERGED
 
 
+#: The absolute tolerance's keywords of the qpsolvers backends that take one (their own
+#: defaults, ~1e-5 for proxqp, break rows by more than the filter accepts: 41 % of a push's
+#: cycles fell back). Others (quadprog: an active-set solver) run at their own precision.
+TOLERANCE_KEYWORDS = {"proxqp": ("eps_abs", "eps_rel"), "osqp": ("eps_abs", "eps_rel")}
+
+
 class QpsolversBackend(QPBackend):
-    """Any solver qpsolvers has installed, through ``qpsolvers.solve_problem``. qpsolvers
-    does not say why a solve failed: every failure is NOT_CONVERGED.
+    """Any solver qpsolvers has installed, through ``qpsolvers.solve_problem``, at the
+    absolute tolerance ``eps_abs`` where it takes one (:data:`TOLERANCE_KEYWORDS`).
+    qpsolvers does not say why a solve failed: every failure is NOT_CONVERGED.
     """
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, eps_abs: float) -> None:
         self.name = name
+        absolute, relative = TOLERANCE_KEYWORDS.get(name, (None, None))
+        self._settings = {} if absolute is None else {absolute: eps_abs, relative: 0.0}
 
     def solve(self, qp: StackedQP) -> tuple[np.ndarray | None, SolveOutcome]:
         """Solve a copy of the problem (:meth:`StackedQP.to_problem`) with qpsolvers."""
-        solution = qpsolvers.solve_problem(qp.to_problem(), solver=self.name)
+        solution = qpsolvers.solve_problem(qp.to_problem(), solver=self.name, **self._settings)
         if not solution.found or solution.x is None:
             return None, SolveOutcome.NOT_CONVERGED
         return solution.x, SolveOutcome.SOLVED
@@ -258,7 +273,7 @@ def make_backend(name: str, n: int, n_eq: int, max_rows: int, eps_abs: float) ->
     if name == "proxsuite":
         return ProxsuiteBackend(n, n_eq, max_rows, eps_abs)
     if isinstance(name, str) and name in qpsolvers.available_solvers:
-        return QpsolversBackend(name)
+        return QpsolversBackend(name, eps_abs)
     raise UnknownBackendError(
         f"QP solver {name!r} is not available; use one of {list(solver_names())} "
         "(other qpsolvers backends: pip install them)"

@@ -12,6 +12,8 @@ from vfix.control._validate import check_capsules, check_flag
 from vfix.errors import InvalidInputError
 
 RCM_MODES = ("equality", "band")
+#: Smallest ``rcm_fallback_max_m`` [m]: the report gives the distance to 1 nm.
+MIN_RCM_FALLBACK_M = 1e-7
 
 
 @dataclass(frozen=True)
@@ -31,7 +33,7 @@ class QPFilterParams:
         rcm_band_m: Half-width of the RCM tolerance band on each lateral axis [m] (band
             mode; the lateral distance stays below sqrt(2) times it).
         rcm_fallback_max_m: Largest predicted lateral RCM error the soft-RCM fallback
-            may accept [m]; beyond it the filter holds.
+            may accept [m], >= 1e-7; beyond it the filter holds.
         insertion_margin_m: The trocar stays this far [m] from both ends of the shaft:
             the tip inside the body, the shaft's base outside it
             (:mod:`vfix.control.constraints.insertion`).
@@ -86,7 +88,9 @@ class QPFilterParams:
         haptic_stiffness_n_per_m: Spring between commanded and filtered position [N/m].
         haptic_leak_time_s: The spring's offset decays with this time constant [s].
         haptic_max_offset_m: Clamp of the spring's offset [m].
-        solver_eps_abs: Absolute tolerance of the QP solver.
+        solver_eps_abs: Absolute tolerance of the QP solver: proxsuite's and those
+            qpsolvers backends' that take one (``qp_backends.TOLERANCE_KEYWORDS``);
+            daqp and quadprog solve at their own fixed precision.
     """
 
     activation_distance_m: float = 0.04
@@ -164,6 +168,12 @@ class QPFilterParams:
         if self.brake_share > 1.0:
             raise InvalidInputError(
                 f"QPFilterParams.brake_share must be in (0, 1], got {self.brake_share!r}"
+            )
+        if self.rcm_fallback_max_m < MIN_RCM_FALLBACK_M:
+            # Reported to 1 nm (6 decimals of mm); 1e-12 m read "0.000000 mm off" every cycle.
+            raise InvalidInputError(
+                f"QPFilterParams.rcm_fallback_max_m must be >= {MIN_RCM_FALLBACK_M} m (0.1 µm), "
+                f"got {self.rcm_fallback_max_m!r}"
             )
         corner_m = math.sqrt(2.0) * self.rcm_band_m
         if self.rcm_mode == "band" and corner_m >= self.rcm_fallback_max_m:
