@@ -25,6 +25,7 @@ import numpy as np
 
 from vfix.errors import ScenarioError
 from vfix.geometry.convex_hull import ConvexHull
+from vfix.geometry.mesh_thickness import least_normal_chord
 from vfix.geometry.shapes import Box, Capsule, ConvexMesh, Ellipsoid, Shape, Sphere
 from vfix.geometry.triangle_mesh import TriangleMesh
 from vfix.scenarios.bounds import (
@@ -77,8 +78,17 @@ def _reach(shape: Shape, center: np.ndarray) -> float:
 
 
 def smallest_width(shape: Shape) -> float:
-    """The shape's smallest width [m]: its thickness in its thinnest direction (for a
-    mesh that of its convex hull, the least width over the hull's face normals).
+    """The shape's smallest width [m]: its thickness in its thinnest direction.
+
+    Exact for a box, sphere, capsule and ellipsoid. A convex mesh's is the least width
+    over its hull's face normals, which misses a least width between two edges (a flat
+    tetrahedron's is then up to about twice the true one). A non-convex
+    :class:`TriangleMesh` can be far thinner than its hull (an L-shaped plate of 1 mm
+    walls has a 43 mm hull width), so its width is the least of the hull's and of its
+    thinnest wall, the least inward normal chord
+    (:func:`~vfix.geometry.mesh_thickness.least_normal_chord`, whose docstring shows it
+    does not overestimate a wall); a shape of the caller's own gets the same from its
+    signed distance (:func:`_traced_chord`).
     """
     if isinstance(shape, Box):
         return 2 * float(np.min(shape.half_extents))
@@ -87,13 +97,51 @@ def smallest_width(shape: Shape) -> float:
     if isinstance(shape, Ellipsoid):
         return 2 * float(np.min(shape.radii))
     if isinstance(shape, ConvexMesh):
-        hull = shape.hull
-    elif isinstance(shape, TriangleMesh):
-        hull = ConvexHull.from_points(shape.vertices)
-    else:  # a shape of the caller's own: its surface stands for it
-        hull = ConvexHull.from_points(
-            shape.to_shape(shape.sample_surface(2000, np.random.default_rng(0)))
-        )
+        return _hull_width(shape.hull)
+    if isinstance(shape, TriangleMesh):
+        hull_width = _hull_width(ConvexHull.from_points(shape.vertices))
+        return least_normal_chord(shape.vertices, shape.faces, shape.normals, hull_width)
+    # a shape of the caller's own: its surface stands for it, and may be non-convex too
+    surface = shape.sample_surface(2000, np.random.default_rng(0))
+    hull_width = _hull_width(ConvexHull.from_points(shape.to_shape(surface)))
+    return min(hull_width, _traced_chord(shape, surface, hull_width))
+
+
+def _traced_chord(shape: Shape, surface: np.ndarray, upper_m: float) -> float:
+    """The least inward normal chord from the ``surface`` points [m] of a shape known by
+    its signed distance only, at most ``upper_m``.
+
+    The normal is the distance's gradient (central differences); the march inward steps
+    by the distance to the surface, which with a distance that is exact (or an
+    underestimate) never steps past the exit, so each chord found is at most the true
+    one. A point whose first step is not inside (an edge's ill-defined normal) is left
+    out, as is one still inside after the steps.
+    """
+    h = 1e-6 * max(upper_m, 1e-6)
+    grad = np.stack(
+        [shape.signed_distance(surface + e) - shape.signed_distance(surface - e)
+         for e in np.eye(3) * h],
+        axis=1,
+    )  # fmt: skip
+    norm = np.linalg.norm(grad, axis=1)
+    keep = np.isfinite(norm) & (norm > 0)
+    p, d = surface[keep], -grad[keep] / norm[keep, None]
+    t = np.full(len(p), 2 * h)
+    inside = shape.signed_distance(p + t[:, None] * d) < 0
+    p, d, t = p[inside], d[inside], t[inside]
+    done = np.zeros(len(p), bool)
+    for _ in range(400):
+        sd = shape.signed_distance(p + t[:, None] * d)
+        done |= (sd >= -h) | (t >= upper_m)
+        if done.all():
+            break
+        t = np.where(done, t, t + np.maximum(-sd, h))
+    chords = t[done]
+    return float(min(upper_m, chords.min())) if len(chords) else upper_m
+
+
+def _hull_width(hull: ConvexHull) -> float:
+    """The least width of ``hull`` over its face normals [m] (:func:`smallest_width`)."""
     return float(np.min(hull.offsets - np.min(hull.normals @ hull.vertices.T, axis=1)))
 
 

@@ -42,6 +42,11 @@ from vfix.fixtures import AT_REST, FixtureMotion
 from vfix.scenarios.bounds import MAX_OFFSET_M, MAX_PHASE_RAD, MAX_POSITION_M, check_range
 
 MOTION_KINDS = ("breathing", "pulse", "trajectory")
+#: A trajectory step's rotation angle [rad] from which its axis is read off the relative
+#: quaternion: :math:`R - R^T` is :math:`2 \sin\theta` times it, so its direction error
+#: is about 1e-16 / (pi - angle) rad; below this the older reading (kept, so that the
+#: motions of existing trajectories keep their bits) is exact to 1e-13 rad.
+_NEAR_HALF_TURN_RAD = math.pi - 1e-3
 
 
 def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -214,8 +219,11 @@ class OrganMotionDef:
         u = (t - a[0]) / span
         qa, qb = a[4:], b[4:] if a[4:] @ b[4:] >= 0 else -b[4:]
         angle = 2 * math.acos(min(1.0, abs(float(qa @ qb))))
-        rel = _quat_matrix(qb) @ _quat_matrix(qa).T  # a to b, in the base frame
-        axis = _rotation_axis(rel)
+        if angle < _NEAR_HALF_TURN_RAD:
+            rel = _quat_matrix(qb) @ _quat_matrix(qa).T  # a to b, in the base frame
+            axis = _rotation_axis(rel)
+        else:  # R - R^T (sin angle) vanishes at a half turn: the quaternion's does not
+            axis = _relative_quat_axis(qa, qb)
         R = axis_angle(axis, u * angle) @ _quat_matrix(qa)
         p = a[1:4] + u * (b[1:4] - a[1:4])
         omega = axis * angle / span
@@ -241,6 +249,17 @@ def _quat_matrix(q: np.ndarray) -> np.ndarray:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def _relative_quat_axis(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    r"""Unit axis of the rotation from ``qa`` to ``qb`` (w, x, y, z; :math:`q_a \cdot q_b
+    \ge 0`) in the base frame: the vector part of :math:`q_b q_a^*`, of norm
+    :math:`\sin(\theta/2)`, about 1 near a half turn (so exact to rounding there).
+    """
+    wa, va = qa[0], -qa[1:]
+    wb, vb = qb[0], qb[1:]
+    v = wb * va + wa * vb + np.cross(vb, va)
+    return v / np.linalg.norm(v)
 
 
 def _rotation_axis(R: np.ndarray) -> np.ndarray:
