@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import re
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -41,6 +42,14 @@ if TYPE_CHECKING:
     from vfix.scenarios.schema import FixtureDef, Scenario
 
 _STATUS_CODE = {s: i for i, s in enumerate(ControlStatus)}
+_NUMBER = re.compile(r"[-+]?\d+(\.\d*)?(e[-+]?\d+)?")
+
+
+def message_pattern(message: str) -> str:
+    """``message`` with its numbers blanked (``#``): a fallback's message carries the
+    distance or factor of its cycle, so messages equal but for those count together.
+    """
+    return _NUMBER.sub("#", message)
 
 
 class EpisodeRunner:
@@ -92,11 +101,13 @@ class EpisodeRunner:
         self.fixture_set = FixtureSet()
         self.controller_name = controller_name
         self.controller: Controller | None = None
+        self._prepared: Controller | None = None  # built by prepare, for the first task
         self.messages: dict[str, int] = {}
+        self._message_keys: dict[str, str] = {}  # message_pattern -> its key in messages
 
     def prepare(self) -> tuple[MarkingSummary, float]:
-        """The marking phase in the loop, the fixtures present from the start, and the
-        start check (:meth:`check_start`).
+        """The marking phase in the loop, the fixtures present from the start, the
+        controller (:meth:`make_controller`), and the start check (:meth:`check_start`).
 
         Returns:
             The marking summary (without skipped marks) and its wall time [s].
@@ -110,6 +121,9 @@ class EpisodeRunner:
             if f.name not in self.fixture_set and f.name not in self.fixture_set.group_names:
                 self.add_fixture(f.name)
         marking_wall = time.perf_counter() - start
+        # Built here, once: the start check reads its params (its safety distance), and
+        # the first task takes it (:meth:`start_task`).
+        self._prepared = self.make_controller()
         self.check_start()
         return marking, marking_wall
 
@@ -190,7 +204,9 @@ class EpisodeRunner:
         """Build the controller and reset the judges and the controller to the current
         state: the task's cycles can start.
         """
-        scene, controller = self.scene, self.make_controller()
+        controller = self.make_controller() if self._prepared is None else self._prepared
+        scene = self.scene
+        self._prepared = None  # a later task (a live reset) builds its own
         scene.begin_cycle()
         for reset in (self.odometer.reset, self.organ_judge.reset, self.fixture_judge.reset):
             reset()
@@ -273,11 +289,20 @@ class EpisodeRunner:
         log["rcm_error"][k] = scene.rcm_error()
         log["status"][k] = _STATUS_CODE[out.status]
         if out.diagnostics.message:  # what each fallback did, e.g. "RCM dropped"
-            messages = self.messages
-            messages[out.diagnostics.message] = messages.get(out.diagnostics.message, 0) + 1
+            self.count_message(out.diagnostics.message)
         log["step_time_us"][k] = (t2 - t1) / 1e3
         log["step_cpu_us"][k] = (c2 - c1) / 1e3
         log["cycle_time_us"][k] = (clock() - t0) / 1e3
+
+    def count_message(self, text: str) -> None:
+        """Count ``text`` in :attr:`messages` under the first text of its
+        :func:`message_pattern` (a readable example), not one key per distance.
+        """
+        messages, keys, pattern = self.messages, self._message_keys, message_pattern(text)
+        key = keys.get(pattern)
+        if key not in messages:  # new, or the messages were cleared (a live reset)
+            key = keys[pattern] = text
+        messages[key] = messages.get(key, 0) + 1
 
 
 def episode_seed_of(scenario: Scenario, seed: int | None) -> int:

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 
+from vfix.control.qp_filter import BREACH_TOLERANCE_M
 from vfix.errors import InvalidStartError, ScenarioError
 from vfix.sim.episode_scene import fixture_pieces
 
@@ -55,8 +57,9 @@ def refuse_fixtures_around_the_trocar(
 def check_start(runner: EpisodeRunner) -> None:
     """Raise InvalidStartError unless the task can start from the runner's state: every
     joint within its limits, every arm capsule outside every protected organ and every
-    fixture present at the first cycle (MuJoCo's distances), the shaft within
-    :data:`START_RCM_TOLERANCE_M` [m] of the trocar.
+    fixture present at the first cycle (MuJoCo's distances), every capsule the
+    controller constrains outside its safety distance of those fixtures (for a controller
+    that has one), the shaft within :data:`START_RCM_TOLERANCE_M` [m] of the trocar.
 
     The first cycle moves the organs (and their fixtures) to t = 0 and adds the
     scheduled fixtures due at t_s <= 0 before it measures, so the check does too. Then
@@ -86,6 +89,7 @@ def check_start(runner: EpisodeRunner) -> None:
         _check_joints(s.name, scene.data.qpos, runner.robot, "at the task's start joint {j} is")
         runner.odometer.reset()
         _check_overlaps(runner, due)
+        _check_safety_distance(runner, due)
     finally:
         for i in due_pieces:
             fixture_judge.set_active(i, False)
@@ -157,3 +161,48 @@ def _check_overlaps(runner: EpisodeRunner, due: set[str]) -> None:
             f"inside {what} {target!r}{where}{scheduled}; {fixes} (after marking, the arm "
             "returns to home_q)"
         )
+
+
+def _check_safety_distance(runner: EpisodeRunner, due: set[str]) -> None:
+    """Refuse a capsule the runner's controller constrains starting closer to a watched
+    fixture than the controller's ``safety_distance_m`` (by more than the
+    ``BREACH_TOLERANCE_M`` its first cycle allows): its constraints may then never let
+    it move, as between two fixtures each inside that distance, which held the arm still
+    for the whole run while its message said it was moving out.
+    """
+    params = runner.controller.params if runner.controller is not None else None
+    d_s = getattr(params, "safety_distance_m", None)  # APF has none
+    if d_s is None:
+        return
+    scene, judge = runner.scene, runner.fixture_judge
+    constrained = getattr(params, "capsules", None)  # None: every capsule
+    capsules = [
+        (name, int(g))
+        for name, g in zip(scene.capsule_names, scene.capsule_geom_ids, strict=True)
+        if constrained is None or name in constrained
+    ]
+    below, fromto = d_s - BREACH_TOLERANCE_M, np.zeros(6)
+    nearest = (below, "", "")
+    for k in np.flatnonzero(judge.active):
+        for capsule, g in capsules:
+            d = mujoco.mj_geomDistance(scene.model, scene.data, g, judge.target_ids[k], d_s, fromto)
+            if d < nearest[0]:
+                nearest = (d, capsule, judge.target_names[k])
+    distance, capsule, target = nearest
+    if not capsule:
+        return
+    owner = {p.name: n for n, f in runner.fixtures.items() for p in fixture_pieces(f)}
+    name = owner.get(target, target)
+    piece = f"fixture {name!r}" if name == target else f"piece {target!r} of fixture {name!r}"
+    where = " (where its organ's motion puts it at t = 0)" if name in runner.attached else ""
+    scheduled = " (scheduled at t_s = 0)" if name in due else ""
+    c = runner.controller_name
+    raise InvalidStartError(
+        f"scenario {runner.scenario.name!r}: at the task's start {capsule} is "
+        f"{distance * 1e3:.2f} mm from {piece}{where}{scheduled}, inside the {c!r} "
+        f"controller's safety distance of {d_s * 1e3:.2f} mm (safety_distance_m): its "
+        "constraints may never let the arm move (between two such fixtures it holds still "
+        f"all run); start it at least {d_s * 1e3:.2f} mm clear (move home_q, the trocar or "
+        "the organ, or lower the fixture's inflation or margin_m), or lower "
+        f"safety_distance_m under [controller.{c}] (after marking, the arm returns to home_q)"
+    )

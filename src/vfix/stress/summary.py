@@ -12,24 +12,18 @@ apart (``collisions_with_uncovered_organs``): there the fixture failed, not the 
 from __future__ import annotations
 
 import json
-import re
 from collections import Counter
 from typing import Any
 
 import numpy as np
 
 from vfix.scenarios.schema import Scenario
+from vfix.sim.episode import message_pattern
 from vfix.sim.metrics import compute_metrics
 from vfix.sim.regression import MAX_PENETRATION_M, MAX_RCM_ERROR_M
 from vfix.sim.results import STATUS_NAMES, EpisodeResult
 
 STEP_BUDGET_US = 1000.0
-_NUMBER = re.compile(r"[-+]?\d+(\.\d*)?(e[-+]?\d+)?")
-
-
-def _fallback(message: str) -> str:
-    """A message with its numbers blanked, so equal fallbacks count together."""
-    return _NUMBER.sub("#", message)
 
 
 def episode_record(
@@ -39,10 +33,12 @@ def episode_record(
     m = compute_metrics(result, protection=False)  # not part of the record
     log = result.log
     organ = m.min_clearance_pair[1] if m.judge_collisions and m.min_clearance_pair else None
-    fixture = next((f.name for f in scenario.fixtures if f.organ == organ), None)
+    fixture = None  # no collision: no coverage (not a fixture whose organ is None)
+    if organ is not None:
+        fixture = next((f.name for f in scenario.fixtures if f.organ == organ), None)
     messages: Counter[str] = Counter()
     for text, n in result.messages.items():
-        messages[_fallback(text)] += n
+        messages[message_pattern(text)] += n
     return {
         "judge_collisions": m.judge_collisions,
         "collision_organ": organ,
