@@ -259,7 +259,7 @@ def test_step_never_returns_nan(robot):
         out = ctrl.step(q, rng.normal(scale=0.05, size=3), 1e-3, roll_rate=rng.normal())
         # The force law's own answer, not the base class's safety net (which would turn a
         # NaN into a hold): finite inside a fixture too.
-        assert not out.status.is_fallback, out.diagnostics.message
+        assert not out.status.is_safe_fallback, out.diagnostics.message
         assert np.all(np.isfinite(out.qdot)) and np.all(np.isfinite(out.force))
         assert np.all(np.abs(out.qdot) <= robot.v_max + 1e-12)
         assert np.linalg.norm(out.force) <= ctrl.params.max_force_n + 1e-9

@@ -125,7 +125,7 @@ def test_a_slow_loop_keeps_the_shaft_in_the_trocar(robot, name, dt, max_rcm_m) -
         v = np.array([0.15 * np.sign(np.sin(5 * k * dt)), 0.1, -0.05])
         off_m = lateral_rcm_error_m(robot, q)
         out = controller.step(q, v, dt)
-        if name == "qp" and off_m > controller.params.rcm_fallback_max_m:  # said, not hidden
+        if off_m > 1e-3:  # said, not hidden (the qp's rcm_fallback_max_m, apf's report limit)
             assert out.status is ControlStatus.RECOVERING
             assert f"{off_m * 1e3:.2f} mm off the trocar" in out.diagnostics.message
         else:
@@ -313,8 +313,10 @@ def test_the_governor_limits_the_request_as_its_formula_says(robot) -> None:
         assert roll_star == pytest.approx(roll * expected, rel=1e-12, abs=0)
 
 
-def test_placo_reports_its_dropped_band_and_stops_before_the_shaft_leaves(robot) -> None:
-    """placo's RCM_RELAXED had no message, and nothing bounded the RCM error after it."""
+def test_placo_reports_its_dropped_band_and_brings_the_shaft_back(robot) -> None:
+    """placo's RCM_RELAXED had no message, and nothing bounded the RCM error after it;
+    a blind stop (300 NaN cycles) that levers the shaft off the trocar then held it
+    there for good: now every relaxed cycle is within the band or moves it back."""
     controller = make_controller("placo", robot, FixtureSet([]), robot.description.trocar_in_base)
     assert isinstance(controller, PlacoController)
     rng = np.random.default_rng(1)
@@ -327,5 +329,5 @@ def test_placo_reports_its_dropped_band_and_stops_before_the_shaft_leaves(robot)
     _, outs = run(robot, controller, robot.home_q.copy(), command, 1500)
     fallbacks = [o for o, _ in outs if o.status.is_fallback]
     assert all(o.diagnostics.message for o in fallbacks)
-    relaxed = [e for o, e in outs if o.status is ControlStatus.RCM_RELAXED]
-    assert all(e <= 1.1e-3 for e in relaxed)
+    relaxed = [(o, e) for o, e in outs if o.status is ControlStatus.RCM_RELAXED]
+    assert all(e <= 1.1e-3 or e < o.diagnostics.rcm_error_m for o, e in relaxed)

@@ -46,6 +46,8 @@ from vfix.control.apf_forces import (
     APFForces,
     pair_forces_into,
 )
+from vfix.control.breach_text import inside_fixture_text, joint_beyond_text, rcm_off_text
+from vfix.control.constraints.joint_box import _farthest_beyond
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.rcm_tracking import RCMTracker, RCMTrackingParams
 from vfix.distance import DistanceEngine
@@ -56,6 +58,9 @@ from vfix.robot.rcm import shaft_inside_into
 
 APF_MODES = ("repulsive", "repulsive+guiding")
 AGGREGATIONS = ("closest", "sum")
+#: Lateral distance of the shaft from the trocar [m] beyond which a cycle is
+#: ``RECOVERING`` (as the QP filter's default ``rcm_fallback_max_m``).
+APF_RCM_REPORT_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -128,7 +133,20 @@ class APFController(Controller):
             when no fixture is within :math:`d_{th}`).
 
     The status is ``CONSTRAINED`` whenever a fixture is within :math:`d_{th}` (a force is
-    rendered), also with :math:`K_a = 0` where the joint command itself is unchanged.
+    rendered), also with :math:`K_a = 0` where the joint command itself is unchanged, or
+    the joint limits scaled the command down; ``RECOVERING`` while a joint is beyond its
+    limit (within the input tolerance: it moves back on its limit damper) or the shaft is
+    inside a fixture (one added onto it) or farther than :data:`APF_RCM_REPORT_M` off the
+    trocar (the tracker's RCM rows move it back), the message naming which and how far.
+
+    The paper's lever ratio :math:`k = |PQ|/|P_1Q|` is not continuous where the shaft is
+    parallel to a fixture's face: every point of the face-facing stretch is equally
+    close, and :math:`P_1` jumps between its ends on a tilt of a µrad (at the tip,
+    :math:`k = 1`; at the face's edge, :math:`k > 1`), so :math:`|F_{tip}|` jumps with it
+    (1.62 N against 1.26 N, 22 %, on a tilt of ±1 µrad in the fuzzer's scene) while
+    :math:`d` changes by 0.3 µm. At the exactly parallel pose the tie is broken by the
+    distance backend (the tracker and coal pick different ends: 1.62 N against
+    1.36 N). This is the paper's law, kept as published.
     """
 
     name = "apf"
@@ -152,6 +170,8 @@ class APFController(Controller):
             _shaft_segment, (robot.tracking_args[2], self.trocar_in_base, self._segment[0])
         )
         self._tracker = RCMTracker(robot, self.params.tracking)
+        self._q_limits = np.ascontiguousarray(np.vstack([robot.q_lower, robot.q_upper]), float)
+        self._d = np.full(1, math.inf)
         self.last_forces: tuple[APFForces, ...] = ()
         self._bind_field(len(fixtures))
 
@@ -182,6 +202,7 @@ class APFController(Controller):
             return np.zeros(3), (), math.inf
         if d.size > self._k.size:  # fixtures were added
             self._bind_field(d.size)
+        self._d = d
         normal, p1 = kernel_array(res.normal[0]), kernel_array(res.point_on_segment[0])
         v_tip = kernel_vector(v_tip_in_base, 3, "v_tip_in_base")
         n_used, min_d = self._field(d, normal, p1, v_tip)
@@ -198,15 +219,45 @@ class APFController(Controller):
         self.last_forces = used
         v_cmd = v_des + p.admittance_gain * f_tip if p.admittance_gain > 0.0 else v_des
         track = self._tracker.qdot(q, self.trocar_in_base, v_cmd, roll_rate, dt)
-        status = ControlStatus.CONSTRAINED if used else ControlStatus.OK
+        scaled = track.scale < 1.0
+        status = ControlStatus.CONSTRAINED if used or scaled else ControlStatus.OK
+        # + 0.0: a scale of -0.0 (a bound of 0 over a negative command) reads "x0.000"
+        message = f"scaled to joint limits (x{track.scale + 0.0:.3f})" if scaled else ""
+        breach = self._breach_message(q, track.qdot, min_d, track.rcm_error_m)
+        if breach:
+            status = ControlStatus.RECOVERING
+            message = "; ".join(filter(None, (message, breach)))
         diagnostics = ControlDiagnostics(
             active_constraints=len(used),
             min_distance_m=min_d,
             rcm_error_m=track.rcm_error_m,
             step_time_us=(time.perf_counter_ns() - t0) / 1e3,
-            message="" if track.scale >= 1.0 else f"scaled to joint limits (x{track.scale:.3f})",
+            message=message,
         )
         return ControlOutput(track.qdot, f_tip, status, diagnostics)
+
+    def _breach_message(self, q, qdot, min_d: float, rcm_error_m: float) -> str:
+        """What is beyond its limit (the shaft off the trocar by more than
+        :data:`APF_RCM_REPORT_M`, a joint beyond its limit, the shaft inside a fixture) and
+        what happens about it; "" if nothing.
+        """
+        texts = []
+        if rcm_error_m > APF_RCM_REPORT_M:
+            texts.append(f"{rcm_off_text(rcm_error_m)}: moving it back")
+        j, excess = _farthest_beyond(q, qdot, 0.0, self._q_limits)
+        if j >= 0:
+            beyond = joint_beyond_text(j, excess, self._q_limits)
+            texts.append(f"{beyond}: moving it back on its limit damper")
+        if min_d < 0.0:
+            name = self.engine.fixture_names[int(np.argmin(self._d))]
+            trocar = self.trocar_in_base
+            texts.append(inside_fixture_text(self.fixtures, name, -min_d, trocar, "the shaft"))
+        return "; ".join(texts)
+
+    def _reset_state(self, q: np.ndarray) -> None:
+        # The tracker's witnesses of equally close features (a face and its edge) differ
+        # by an ulp: without this a reset controller would not repeat a fresh one.
+        self.engine.forget_tracking()
 
 
 @njit(cache=True)
@@ -248,7 +299,20 @@ def _field(bound, d, normal, p1, v_tip):  # pragma: no cover  (compiled)
         f0, f1, f2 = f0 + forces[i, 2, 0], f1 + forces[i, 2, 1], f2 + forces[i, 2, 2]
     norm = math.sqrt(dot3(f0, f1, f2, f0, f1, f2))
     if norm > max_force:  # the master saturates; keep the direction
+        if norm == math.inf:  # the squares overflowed (|v*| ~ 1e150 m/s): norm of f / max
+            big = max(abs(f0), abs(f1), abs(f2))
+            if big == math.inf:  # the infinite components give the direction
+                f0 = math.copysign(1.0, f0) if abs(f0) == math.inf else 0.0
+                f1 = math.copysign(1.0, f1) if abs(f1) == math.inf else 0.0
+                f2 = math.copysign(1.0, f2) if abs(f2) == math.inf else 0.0
+            else:
+                f0, f1, f2 = f0 / big, f1 / big, f2 / big
+            norm = math.sqrt(dot3(f0, f1, f2, f0, f1, f2))
         scale = max_force / norm
-        f0, f1, f2 = f0 * scale, f1 * scale, f2 * scale
+        g0, g1, g2 = f0 * scale, f1 * scale, f2 * scale
+        while math.sqrt(dot3(g0, g1, g2, g0, g1, g2)) > max_force:  # rounding: an ulp over
+            scale *= 1.0 - 2.0**-52
+            g0, g1, g2 = f0 * scale, f1 * scale, f2 * scale
+        f0, f1, f2 = g0, g1, g2
     f_tip[0], f_tip[1], f_tip[2] = f0, f1, f2
     return used, smallest

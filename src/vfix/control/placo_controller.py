@@ -38,7 +38,17 @@ What placo cannot express (0.10.2), found by reading its API and trying:
   pair at every solve, and a pair at exactly zero distance has no normal.
 * **No feedback.** No master force and no report of which rows conflicted: an
   infeasible problem raises ``RuntimeError("QPError: ...")``; the controller then drops
-  the RCM band (status ``RCM_RELAXED``), then holds (``HOLD_INFEASIBLE``).
+  the RCM band (status ``RCM_RELAXED``), then holds (``HOLD_INFEASIBLE``). With the
+  shaft off the trocar by more than :data:`PLACO_RCM_FALLBACK_MAX_M` (no band step can
+  reach the trocar within the velocity limits) it first widens the band to a step back
+  toward the trocar, then to the error as it is (``RCM_RELAXED``, the message saying how
+  far); the dropped band is accepted while it does not make the error worse.
+* **No small periods.** The step is solved as a position :math:`\Delta q`: a ``dt`` below
+  :data:`PLACO_MIN_DT_S` is refused (``INVALID_INPUT``, a controlled stop).
+
+The command :math:`\Delta q / dt` is held to the velocity limits by one common factor
+(placo keeps them only to its solver's tolerance), which keeps its direction and the RCM
+(the message says so when it acts).
 """
 
 from __future__ import annotations
@@ -54,6 +64,8 @@ import placo
 
 from vfix._numbers import check_numbers
 from vfix.control._validate import capsule_indices, check_capsules, check_flag
+from vfix.control.breach_text import inside_fixture_text, rcm_off_text
+from vfix.control.constraints.braking import discrete_gain
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.qp_fallbacks import lateral_error_after_m
 from vfix.errors import ControllerError, InvalidInputError
@@ -68,6 +80,15 @@ _FBASE_Q, _FBASE_V = 7, 6  # placo always adds a floating base: (xyz, quaternion
 #: Predicted lateral RCM error [m] beyond which placo's dropped band is a stop instead (as
 #: the QP filter's ``rcm_fallback_max_m``).
 PLACO_RCM_FALLBACK_MAX_M = 1e-3
+#: Smallest period placo is asked to solve for [s]. Its answer is a position step
+#: :math:`\Delta q = \dot q\,dt` with a round-off of ~1e-16 rad; divided by dt that error
+#: became the command: from dt = 1e-13 s (2 cm/s asked at the home pose) every joint ran at
+#: its velocity limit in an unrelated direction, the shaft sliding through the trocar at
+#: 3.3 m/s, while 3e-12 s was still exact. 1e-8 s keeps that error below 1e-7 of even a
+#: 1 mrad/s command (the scenario files accept no dt below 1e-5 s).
+PLACO_MIN_DT_S = 1e-8
+#: Rate [1/s] at which a shaft off the trocar is asked back (the APF tracker's default).
+RCM_RECOVERY_GAIN_PER_S = 50.0
 
 
 @dataclass(frozen=True)
@@ -150,6 +171,7 @@ class PlacoController(Controller):
             raise ControllerError(f"placo sees {pr.model.nq - _FBASE_Q} joints, vfix {robot.nq}")
         self._tip_frame, self._shaft_frame = desc.tip_frame, desc.shaft_base_frame
         self._capsule_ids = self._add_capsules([desc.capsules[i] for i in caps])
+        self._capsule_names = [desc.capsules[i].name for i in caps]
         self._fixture_ids: list[int] = []
         self._fixture_version = -1
 
@@ -175,6 +197,7 @@ class PlacoController(Controller):
         self._joint_names = list(pr.joint_names())
         self._limits = np.array([pr.get_joint_limits(n) for n in self._joint_names])
         self._widened = False
+        self._distances: list[float] = []
 
     # --- collision model ----------------------------------------------------------------
     def _add_capsules(self, specs) -> list[int]:
@@ -207,6 +230,7 @@ class PlacoController(Controller):
         for name in [cm.geometryObjects[i].name for i in self._fixture_ids]:
             cm.removeGeometryObject(name)
         self._fixture_ids = []
+        self._fixture_names = [f.name for f in fixtures]
         for fixture in fixtures:
             points = coal.StdVec_Vec3s()
             for v in fixture.vertices:
@@ -221,7 +245,14 @@ class PlacoController(Controller):
 
     # --- step ---------------------------------------------------------------------------
     def _step(self, q, v_des, dt, roll_rate, t0) -> ControlOutput:
-        p, pr, s = self.params, self.placo_robot, self.solver
+        pr, s = self.placo_robot, self.solver
+        if dt < PLACO_MIN_DT_S:
+            message = (
+                f"dt = {dt:.3g} s is below the smallest period placo supports, "
+                f"{PLACO_MIN_DT_S:g} s (its position step's round-off over dt would be the "
+                "command): holding; step with a larger dt"
+            )
+            return self._hold(ControlStatus.INVALID_INPUT, message, t0)
         self._sync_fixtures()
         self._widen_limits(q)
         pr.state.q[_FBASE_Q:] = q
@@ -235,40 +266,96 @@ class PlacoController(Controller):
             self._roll_task.R_world_frame = T_tip[:3, :3] @ Rz
         r2 = self._rcm_rows(q)
         rows = self._rcm_A[:2, _FBASE_Q:].copy()  # J_r2, before the band may be dropped
+        off = float(math.hypot(r2[0], r2[1]))
         status, message = ControlStatus.OK, ""
         dq = self._solve()
+        if dq is None and off > PLACO_RCM_FALLBACK_MAX_M:
+            dq = self._solve_off_trocar(q, r2, dt)
+            status = ControlStatus.RCM_RELAXED
+            message = "placo QP infeasible: RCM band widened around the shaft, fixtures kept"
         if dq is None:
             self._rcm_A[:] = 0.0  # 0 <= 1: the band is dropped, the fixtures kept
             self._rcm_b[:] = 1.0
             self._rcm.A, self._rcm.b = self._rcm_A, self._rcm_b
             status, dq = ControlStatus.RCM_RELAXED, self._solve()
             message = "placo QP infeasible: RCM band dropped, fixtures kept"
-            leaves = dq is not None and (
-                lateral_error_after_m(r2, rows @ dq[_FBASE_V:], 1.0) > PLACO_RCM_FALLBACK_MAX_M
-            )
-            if leaves:
-                dq = None  # the shaft would leave the trocar: stop instead
+            if dq is not None:  # the shaft would leave the trocar: stop instead
+                after = lateral_error_after_m(r2, rows @ dq[_FBASE_V:], 1.0)
+                dq = dq if after <= PLACO_RCM_FALLBACK_MAX_M or after <= off else None
+        min_d, n_active = self._min_distance()
+        breach = self._breach_message(off, min_d)
         if dq is None:
-            return self._hold(ControlStatus.HOLD_INFEASIBLE, "placo QP infeasible: holding", t0)
+            message = "; ".join(filter(None, ("placo QP infeasible: holding", breach)))
+            out = self._hold(ControlStatus.HOLD_INFEASIBLE, message, t0)
+            out.diagnostics.rcm_error_m, out.diagnostics.min_distance_m = off, min_d
+            return out
+        qdot = dq[_FBASE_V:] / dt
         # placo keeps its velocity limits to its solver's tolerance (commands up to 3e-7
-        # beyond them under adversarial commands): the command is held to the limits.
-        qdot = np.clip(dq[_FBASE_V:] / dt, -self.robot.v_max, self.robot.v_max)
-        n_active, min_d = 0, math.inf
-        if p.compute_min_distance and self._fixture_ids:
-            distances = [x.min_distance for x in pr.distances()]
-            min_d = min(distances)
-            n_active = sum(d < p.activation_distance_m for d in distances)
-            if status is ControlStatus.OK and n_active:
-                status = ControlStatus.CONSTRAINED
+        # beyond them under adversarial commands): one common factor holds the command to
+        # them, keeping its direction and the RCM (a clip per joint would change both).
+        over = float(np.max(np.abs(qdot) / self.robot.v_max))
+        if over > 1.0:
+            qdot *= 1.0 / over
+            qdot = np.clip(qdot, -self.robot.v_max, self.robot.v_max)  # an ulp over, if any
+            scaled = f"scaled to the velocity limits (x{1.0 / over:.9f})"
+            message = "; ".join(filter(None, (message, scaled)))
+            status = ControlStatus.CONSTRAINED if status is ControlStatus.OK else status
+        if status is ControlStatus.OK and n_active:
+            status = ControlStatus.CONSTRAINED
+        if breach:
+            message = "; ".join(filter(None, (message, breach)))
+            if not status.is_fallback:
+                status = ControlStatus.RECOVERING
         diagnostics = ControlDiagnostics(
             active_constraints=n_active,
             min_distance_m=min_d,
-            rcm_error_m=float(math.hypot(r2[0], r2[1])),
+            rcm_error_m=off,
             step_time_us=(time.perf_counter_ns() - t0) / 1e3,
             conflicting_rows=("rcm_x", "rcm_y") if status is ControlStatus.RCM_RELAXED else (),
             message=message,
         )
         return ControlOutput(qdot, np.zeros(3), status, diagnostics)
+
+    def _min_distance(self) -> tuple[float, int]:
+        """(smallest capsule-fixture distance [m], pairs within the activation distance)
+        from placo's collision model (inf, 0 without ``compute_min_distance``).
+        """
+        p = self.params
+        if not (p.compute_min_distance and self._fixture_ids):
+            self._distances = []
+            return math.inf, 0
+        self._distances = [x.min_distance for x in self.placo_robot.distances()]
+        n_active = sum(d < p.activation_distance_m for d in self._distances)
+        return min(self._distances), n_active
+
+    def _breach_message(self, off: float, min_d: float) -> str:
+        """The shaft off the trocar by ``off`` [m], more than
+        :data:`PLACO_RCM_FALLBACK_MAX_M`, or a capsule inside a fixture (``min_d`` < 0 [m],
+        one added onto the arm); "" if neither.
+        """
+        texts = []
+        if off > PLACO_RCM_FALLBACK_MAX_M:
+            texts.append(rcm_off_text(off))
+        if min_d < 0.0:
+            # the pairs are (capsule, fixture) in capsule-major order (_sync_fixtures)
+            capsule, m = divmod(int(np.argmin(self._distances)), len(self._fixture_ids))
+            name, part = self._fixture_names[m], f"capsule {self._capsule_names[capsule]!r}"
+            texts.append(
+                inside_fixture_text(self.fixtures, name, -min_d, self.trocar_in_base, part)
+            )
+        return "; ".join(texts)
+
+    def _solve_off_trocar(self, q: np.ndarray, r2: np.ndarray, dt: float) -> np.ndarray | None:
+        """With the shaft off the trocar no band around it is reachable in one step: a band
+        a step back toward it (the tracker's correction rate), else around the error as it
+        is (never worse); None if both are infeasible.
+        """
+        shrink = 1.0 - discrete_gain(RCM_RECOVERY_GAIN_PER_S, dt) * dt
+        for factor in (shrink, 1.0):
+            self._rcm_rows(q, np.maximum(np.abs(r2) * factor, self.params.rcm_band_m))
+            if (dq := self._solve()) is not None:
+                return dq
+        return None
 
     def _widen_limits(self, q: np.ndarray) -> None:
         """Placo's joint limits are hard: a measured joint slightly beyond one (the base
@@ -284,16 +371,18 @@ class PlacoController(Controller):
             self.placo_robot.set_joint_limits(name, min(lo[j], q[j]), max(hi[j], q[j]))
         self._widened = outside
 
-    def _rcm_rows(self, q: np.ndarray) -> np.ndarray:
-        r"""Set the band :math:`-b \le r + J_r \Delta q \le b` as A (q + Δq) <= rhs;
-        return the lateral RCM error :math:`r_{0:2}` [m].
+    def _rcm_rows(self, q: np.ndarray, band: np.ndarray | None = None) -> np.ndarray:
+        r"""Set the band :math:`-b \le r + J_r \Delta q \le b` as A (q + Δq) <= rhs (``band``:
+        b per axis [m], (2,); None: ``rcm_band_m``); return the lateral RCM error
+        :math:`r_{0:2}` [m].
         """
         pr = self.placo_robot
         T = pr.get_T_world_frame(self._shaft_frame)
         J = pr.frame_jacobian(self._shaft_frame, "local_world_aligned")[:, _FBASE_V:]
         r, J_r = rcm_error_and_jacobian(T[:3, :3], T[:3, 3], J, self.trocar_in_base)
         r2, Jr2 = r[:2], J_r[:2]
-        band, Jq = self.params.rcm_band_m, J_r[:2] @ q
+        band = self.params.rcm_band_m if band is None else band
+        Jq = J_r[:2] @ q
         self._rcm_A[:2, _FBASE_Q:] = Jr2
         self._rcm_A[2:, _FBASE_Q:] = -Jr2
         self._rcm_b[:2] = band - r2 + Jq

@@ -50,6 +50,7 @@ from vfix._bound_kernel import bind_kernel, caller_array, kernel_array
 from vfix._log import logger
 from vfix.control import constraints, qp_fallbacks, qp_kernels
 from vfix.control._validate import capsule_indices
+from vfix.control.breach_text import rcm_off_text
 from vfix.control.constraints import Cycle, FixtureDamper, JointBox, RCMBand, RCMEquality
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.haptic_proxy import HapticProxy
@@ -340,8 +341,7 @@ class QPFilter(Controller):
         r2, rcm = self._cycle.r2, ""
         off = math.hypot(r2[0], r2[1])
         if off > self.params.rcm_fallback_max_m:  # the RCM rows bring it back (was OK)
-            mm = f"{off * 1e3:.{2 if off >= 1e-5 else 6}f}"  # a limit in µm: not "0.00"
-            rcm = f"the shaft is {mm} mm off the trocar: moving it back"
+            rcm = f"{rcm_off_text(off)}: moving it back"
         joint = "" if x is None else self.box.breach_message(self._q_est, x, self._cycle.dt)
         near = self.damper.min_distance_m < self._breach_below_m
         pair = self.damper.breach_message(self.trocar_in_base) if near else ""

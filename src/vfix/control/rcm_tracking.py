@@ -22,6 +22,12 @@ near the position limits (:math:`\overline{v}_i = \min(v_{max,i},
 g\,(q_{max,i} - m - q_i))`, likewise below). One common factor keeps the direction, so
 the RCM rows stay consistent (clipping joints one by one would move the shaft off the
 trocar).
+
+A joint beyond its position limit (the controller accepts one within its input
+tolerance) has the bound 0 toward its motion, and any share of the solve it took froze the
+common factor at 0 for good: it is taken out of the solve and moves back on its damper,
+:math:`\dot q_j = \max(g(q_{max,j} - m - q_j), \underline{v}_j)` (likewise below), the
+other joints making up for its motion; the same factor :math:`s` scales it too.
 """
 
 from __future__ import annotations
@@ -106,7 +112,10 @@ class RCMTracker(BoundKernels):
         p = self.params = params or RCMTrackingParams()
         self.robot = robot
         g, m = p.joint_limit_gain_per_s, p.joint_limit_margin_rad
-        self._limits = (g * (robot.q_upper - m), g * (robot.q_lower + m), robot.v_max.astype(float))
+        self._limits = (
+            g * (robot.q_upper - m), g * (robot.q_lower + m), robot.v_max.astype(float),
+            robot.q_upper.astype(float), robot.q_lower.astype(float),
+        )  # fmt: skip
         self._r, self._J_r = np.empty(3), np.empty((3, robot.nq))
         self._bind()
 
@@ -149,10 +158,11 @@ def _tracking_qdot(bound, trocar, v, roll, q, out, dt):  # pragma: no cover  (co
     """The RCM error and Jacobian (:func:`~vfix.robot.rcm.rcm_kernel`), then the rows,
     the damped least squares and the scaling into the limits; writes ``out`` and returns
     the scale (module docstring). ``bound.args`` = (rcm_kernel's arguments before the
-    trocar, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax), (w_r, K, w_roll, mu, g)); ``dt``
-    > 0 caps K and g at 1/dt (:meth:`RCMTracker.qdot`).
+    trocar, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax, q_hi, q_lo), (w_r, K, w_roll, mu, g));
+    ``dt`` > 0 caps K and g at 1/dt (:meth:`RCMTracker.qdot`).
     """
-    shaft, J_tip_v, R_tip, r, J_r, (hi0, lo0, vmax), (w_r, K, w_roll, mu, g) = bound.args
+    shaft, J_tip_v, R_tip, r, J_r, limits, (w_r, K, w_roll, mu, g) = bound.args
+    hi0, lo0, vmax, q_hi, q_lo = limits
     c = 1.0  # the joint-limit damper's factor: g c = min(g, 1/dt)
     if dt > 0.0:
         K, c = discrete_gain(K, dt), discrete_gain(g, dt) / g
@@ -171,6 +181,20 @@ def _tracking_qdot(bound, trocar, v, roll, q, out, dt):  # pragma: no cover  (co
     e[3], e[4] = -w_r * K * r[0], -w_r * K * r[1]
     if n == 6:
         e[5] = w_roll * roll
+    back = np.zeros(nq)
+    for j in range(nq):
+        if q[j] > q_hi[j] or q[j] < q_lo[j]:
+            # A joint beyond its limit (within the input tolerance) would only freeze the
+            # common scale at 0: it moves back on its damper, the others make up for it.
+            lo, hi = _joint_box(hi0, lo0, vmax, g, c, q, j)
+            back[j] = (
+                max(c * (hi0[j] - g * q[j]), lo)
+                if q[j] > q_hi[j]
+                else min(c * (lo0[j] - g * q[j]), hi)
+            )
+            for i in range(n):
+                e[i] -= J[i, j] * back[j]
+                J[i, j] = 0.0
     A = J @ J.T
     for i in range(n):
         A[i, i] += mu
@@ -180,6 +204,8 @@ def _tracking_qdot(bound, trocar, v, roll, q, out, dt):  # pragma: no cover  (co
         x = 0.0
         for i in range(n):
             x += J[i, j] * y[i]
+        if back[j] != 0.0:
+            x = back[j]
         out[j] = x
         lo, hi = _joint_box(hi0, lo0, vmax, g, c, q, j)  # it contains 0, so s >= 0
         if x > hi:

@@ -131,6 +131,7 @@ from __future__ import annotations
 import numpy as np
 
 from vfix._bound_kernel import bind_kernel, kernel_array
+from vfix.control.breach_text import trocar_trap_text
 from vfix.control.constraints.base import ConstraintFamily, Cycle
 from vfix.control.constraints.damper_rows import (
     KIND_NAMES,
@@ -325,9 +326,7 @@ class FixtureDamper(ConstraintFamily):
             f"{capsule} {d * 1e3:.2f} mm from fixture {fixture!r}, inside its safety "
             f"distance {self._settings[1] * 1e3:.2f} mm: moving it out"
         )
-        if fixture in self.fixtures and self.fixtures[fixture].contains(trocar_in_base[None])[0]:
-            text += " (it cannot: the fixture contains the trocar; remove it or mark it again)"
-        return text
+        return text + trocar_trap_text(self.fixtures, fixture, trocar_in_base)
 
     def labels(self, count: int) -> tuple[str, ...]:
         """``kind[capsule,fixture]`` of each row, kind one of :data:`KIND_NAMES`."""

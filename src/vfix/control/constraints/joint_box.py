@@ -39,6 +39,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vfix.control.breach_text import joint_beyond_text
 from vfix.control.constraints.braking import braking_speed, discrete_gain
 
 
@@ -118,11 +119,8 @@ class JointBox:
         j, excess = _farthest_beyond(q, x, dt, self._limits)
         if j < 0:
             return ""
-        return (
-            f"joint {j + 1} is {excess:.4f} rad beyond its limits [{self._limits[0, j]:.4f}, "
-            f"{self._limits[1, j]:.4f}] rad after this command: braking at the rate limit, "
-            "never driven deeper"
-        )
+        beyond = joint_beyond_text(j, excess, self._limits)
+        return f"{beyond} after this command: braking at the rate limit, never driven deeper"
 
     @staticmethod
     def labels(nq: int) -> tuple[str, ...]:
