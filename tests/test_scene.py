@@ -3,6 +3,8 @@ distances match analytic values and its sparse schedule matches brute force."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
@@ -382,3 +384,33 @@ def test_a_restored_state_runs_on_as_the_scene_it_was_taken_from(description):
     )
     with pytest.raises(SimulationError, match="same model"):
         other.restore(state)
+
+
+def test_physics_substeps_of_the_control_period():
+    from vfix.sim.scene_spec import physics_substeps
+
+    assert [physics_substeps(dt) for dt in (1e-5, 1e-3, 0.0015, 0.002, 0.003, 0.007, 0.01)] == [
+        1, 1, 2, 2, 3, 7, 10,
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.005, 0.01])
+def test_servo_follows_rate_limited_commands_at_every_period(dt):
+    """Each cycle the command changes by the QP filter's rate limit (15 rad/s^2 x dt) in a
+    pattern that flips every 2 cycles, on every joint. With one 10 ms physics step a
+    cycle the wrist's actuators (12 N m) saturated and the wrist missed its command by
+    up to 1.4 rad/s; stepped at <= 1 ms it follows within the one cycle's change.
+    """
+    scenario = dataclasses.replace(load_scenario(SHIPPED[0]), dt_s=dt)
+    scene, _ = build_scene(scenario, RobotModel(scenario.robot), scenario.seed)
+    step, n = 15.0 * dt, round(0.3 / dt)
+    qdot, worst, q_last = np.zeros(scene.nq), 0.0, None
+    for k in range(n):
+        scene.begin_cycle()
+        q = scene.data.qpos.copy()
+        if q_last is not None:  # what the last command did
+            worst = max(worst, float(np.max(np.abs((q - q_last) / dt - qdot))))
+        qdot = np.clip(qdot + step * (1.0 if (k // 2) % 2 == 0 else -0.5), -0.6, 0.6)
+        scene.end_cycle(qdot, dt)
+        q_last = q
+    assert worst <= 1.1 * step

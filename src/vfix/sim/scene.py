@@ -20,7 +20,13 @@ from vfix.fixtures import FixtureMotion
 from vfix.robot import RobotDescription
 from vfix.scenarios.schema import OrganDef
 from vfix.sim.mujoco_c import MUL_M, addresses, mul_m
-from vfix.sim.scene_spec import FIXTURE_RGBA, SceneConfig, build_spec, organ_geom_names
+from vfix.sim.scene_spec import (
+    FIXTURE_RGBA,
+    SceneConfig,
+    build_spec,
+    organ_geom_names,
+    physics_substeps,
+)
 
 __all__ = ["OrganDef", "Scene", "SceneConfig"]
 
@@ -124,6 +130,7 @@ class Scene(BoundKernels):
         self._qdot_cmd = np.zeros(m.nq)  # last command [rad/s], for the inertia feed-forward
         self._accel_cmd = np.zeros(m.nq)
         self.kinematic = config.sim.actuation == "kinematic"
+        self.substeps = physics_substeps(config.timestep_s)  # physics steps a cycle
         if m.nv != m.nq or m.nu != 2 * m.nq:
             raise SimulationError(
                 f"the scene must have one dof and two servos (position, velocity) per joint; "
@@ -195,10 +202,14 @@ class Scene(BoundKernels):
     def end_cycle(self, qdot: np.ndarray, dt: float) -> None:
         r"""Command joint velocities ``qdot`` [rad/s] and advance ``dt`` [s] (``mj_step2``).
 
-        In servo mode ``dt`` must be the model's timestep; the servo reference integrates
-        ``q_ref += qdot dt``, the velocity servo gets ``qdot`` as feed-forward, and the
-        inertia feed-forward :math:`M(q)(\dot q_k - \dot q_{k-1})/dt` (joint torques, from
-        this cycle's mass matrix, armature included) supplies the commanded acceleration,
+        In servo mode ``dt`` must be the control period the scene was built for
+        (``SceneConfig.timestep_s``); it runs :attr:`substeps` physics steps of
+        :math:`h = dt / n` (:func:`~vfix.sim.scene_spec.physics_substeps`: one at 1 ms and
+        below) with ``qdot`` held. Each step integrates the servo reference
+        ``q_ref += qdot h``, the velocity servo gets ``qdot`` as feed-forward, and the
+        inertia feed-forward :math:`M(q)(\dot q_k - \dot q_{k-1})/h` (joint torques, from
+        the step's mass matrix, armature included; zero after a cycle's first step)
+        supplies the commanded acceleration,
         as a drive's torque feed-forward does. Without it the PD lags a constant
         acceleration :math:`a` by :math:`M a / k_p`: at the rate limit that was ~1 mm at
         the trocar, seen by the judge as RCM error the filter never commanded.
@@ -208,12 +219,18 @@ class Scene(BoundKernels):
             self.data.qvel[:] = qdot
             self.data.time += dt
             return
-        self._servo_targets(kernel_vector(qdot, self.nq, "qdot"), float(dt))
+        qdot, n = kernel_vector(qdot, self.nq, "qdot"), self.substeps
+        h = float(dt) / n
+        self._servo_targets(qdot, h)
         mujoco.mj_step2(self.model, self.data)
+        for _ in range(n - 1):  # the same qdot: no feed-forward after the first step
+            mujoco.mj_step1(self.model, self.data)
+            self._servo_targets(qdot, h)
+            mujoco.mj_step2(self.model, self.data)
 
     def servo_to(self, q_target: np.ndarray) -> None:
         """One cycle toward the joint target ``q_target`` [rad] (used while marking)."""
-        dt = self.model.opt.timestep
+        dt = self.config.timestep_s
         self.end_cycle((q_target - self.q_ref) / dt, dt)
 
     @property

@@ -51,6 +51,7 @@ Choices, and why:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,7 +89,9 @@ class SceneConfig:
             ``kp_nm_per_rad``, ``kv_nms_per_rad`` (> 0 both), rotor inertia
             ``armature_kgm2`` added to every joint and ``body_wall`` (draw the abdominal
             wall and the cannula).
-        timestep_s: Physics step [s].
+        timestep_s: Control period [s]: one :meth:`~vfix.sim.scene.Scene.end_cycle`. The
+            physics steps it in :func:`physics_substeps` equal steps of at most
+            :data:`MAX_PHYSICS_STEP_S` (one step at the shipped 1 ms).
         wall_half_size_m: Half side of the wall slab [m]; ``wall_hole_half_m`` of its hole.
         floor_z_m: Height of the table top [m].
         camera_lookat_m: Point the cameras look at [m] (default: 0.15 m below the trocar).
@@ -321,12 +324,32 @@ def robot_spec(description: RobotDescription) -> mujoco.MjSpec:
     return spec
 
 
+#: Longest physics step [s]: the servo gains (``kp_nm_per_rad``, ``kv_nms_per_rad``) are
+#: tuned for 1 ms. With one 10 ms step a cycle (dt_s = 0.01), one cycle's rate-limit step
+#: of 0.15 rad/s asked the servos for kv 0.15 + kp 0.15 dt = 45 + 15 N m, beyond the
+#: wrist joints' 12 N m actuator limit (the URDF's effort): MuJoCo clamps the joint force,
+#: so the step was no longer the PD's implicit step, and the wrist missed its command by
+#: up to 1.4 rad/s, in a 2-4 cycle oscillation (the arm off its commands: the QP filter's
+#: rows no longer described the motion; the shaft 9-10 mm off the trocar and into a
+#: fixture). At most 1 ms a step, every dt_s up to 0.01 held (fixture >= d_s, RCM
+#: <= 0.1 mm) in the same scenes.
+MAX_PHYSICS_STEP_S = 1e-3
+
+
+def physics_substeps(period_s: float) -> int:
+    """Physics steps per control period ``period_s`` [s] (> 0): the fewest equal steps of
+    at most :data:`MAX_PHYSICS_STEP_S` (1 at 1 ms and below), to a relative 1e-9 so that
+    e.g. 0.003 s is 3 steps, not 4.
+    """
+    return max(1, math.ceil(period_s / MAX_PHYSICS_STEP_S * (1.0 - 1e-9)))
+
+
 def build_spec(description: RobotDescription, config: SceneConfig) -> mujoco.MjSpec:
     """The uncompiled scene: the URDF (:func:`robot_spec`), its capsules and servos, the
     environment, the organs and the fixtures.
     """
     spec = robot_spec(description)
-    spec.option.timestep = config.timestep_s
+    spec.option.timestep = config.timestep_s / physics_substeps(config.timestep_s)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
