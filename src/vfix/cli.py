@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
+import threading
 from pathlib import Path
 
-from vfix.cli_types import image_file, output_folder
+from vfix.cli_types import image_file, output_folder, tcp_port
 from vfix.errors import VfixError
-from vfix.task_pool import int_at_least
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_OUT = Path("out")
@@ -134,16 +135,6 @@ def load_comparison(name: str):
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
-
-
-def _port(text: str) -> int:
-    """An argparse ``type``: a TCP port in [0, 65535] (out of range, the server thread
-    died and the command waited for it forever).
-    """
-    port = int_at_least(0)(text)
-    if port > 65535:
-        raise argparse.ArgumentTypeError(f"a TCP port is at most 65535, got {port}")
-    return port
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -287,7 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="qp", help="live: the first controller")
     p.add_argument("--seed", type=int, default=None, help="live: override the scenario's seed")
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on")
-    p.add_argument("--port", type=_port, default=8080, help="taken: the next free one; 0: any")
+    p.add_argument("--port", type=tcp_port, default=8080, help="taken: the next free one; 0: any")
     p.set_defaults(func=_cmd_view, on_interrupt=lambda a: "nothing was written")
     return parser
 
@@ -304,9 +295,6 @@ def allow_ctrl_c() -> None:
     stopped (the viewer's test hung so under a backgrounded make). Also deliver again a
     Ctrl-C that Python dropped (:func:`_redeliver_dropped_ctrl_c`).
     """
-    import signal
-    import threading
-
     if threading.current_thread() is threading.main_thread():  # else signal() refuses
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if not getattr(sys.unraisablehook, "redelivers_ctrl_c", False):
@@ -322,7 +310,6 @@ def _redeliver_dropped_ctrl_c(previous):
     """
     import _thread
     import contextlib
-    import threading
 
     def hook(unraisable) -> None:
         if unraisable.exc_type is None or not issubclass(unraisable.exc_type, KeyboardInterrupt):
@@ -335,18 +322,29 @@ def _redeliver_dropped_ctrl_c(previous):
     return hook
 
 
-def interrupted(args: argparse.Namespace | None) -> int:
-    """Report Ctrl-C as one line on stderr, with what the command keeps (its parser's
-    ``on_interrupt(args)``, if it sets one; ``args`` None: still parsing), and return the
-    shell's code for it, 130.
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (timeout, SLURM, docker stop) raised as Ctrl-C is: the cleanups run."""
+
+
+def _terminate(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM kills a slow cleanup
+    raise Terminated
+
+
+def interrupted(args: argparse.Namespace | None, stop: BaseException | None = None) -> int:
+    """Report Ctrl-C (or SIGTERM: ``stop`` a :class:`Terminated`) as one line on stderr,
+    with what the command keeps (its parser's ``on_interrupt(args)``, if it sets one;
+    ``args`` None: still parsing), and return the shell's code for it, 130 (SIGTERM: 143).
     """
+    term = isinstance(stop, Terminated)
+    how, code = ("stopped by SIGTERM", 143) if term else ("interrupted", 130)
     if args is None:
-        print("vfix: interrupted; nothing was written", file=sys.stderr)
-        return 130
+        print(f"vfix: {how}; nothing was written", file=sys.stderr)
+        return code
     kept = getattr(args, "on_interrupt", None)
     what = kept(args) if kept else "what it had not finished writing may be incomplete"
-    print(f"vfix {args.command}: interrupted; {what}", file=sys.stderr)
-    return 130
+    print(f"vfix {args.command}: {how}; {what}", file=sys.stderr)
+    return code
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -356,13 +354,23 @@ def main(argv: list[str] | None = None) -> int:
         The sub-command's exit code (0 on success), or 2 after printing a
         :class:`~vfix.errors.VfixError`, or an OSError of writing its outputs (disk
         full, no permission), to stderr as one line, or 130 after Ctrl-C (one line:
-        :func:`interrupted`).
+        :func:`interrupted`), or 143 after SIGTERM (the same line).
     """
     allow_ctrl_c()
+    on_main = threading.current_thread() is threading.main_thread()  # else signal() refuses
+    previous = signal.signal(signal.SIGTERM, _terminate) if on_main else None
+    try:
+        return _main(argv)
+    finally:  # main() called in a process that goes on (tests): its handler comes back
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str] | None) -> int:
     try:  # building the parser imports much of vfix: a Ctrl-C can come that early
         args = build_parser().parse_args(argv)
-    except KeyboardInterrupt:
-        return interrupted(None)
+    except KeyboardInterrupt as e:
+        return interrupted(None, e)
     except VfixError as e:  # as early: a MuJoCo that cannot load its MUJOCO_GL backend
         print(f"vfix: error: {e}", file=sys.stderr)
         return 2
@@ -372,8 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        return interrupted(args)
+    except KeyboardInterrupt as e:
+        return interrupted(args, e)
     except VfixError as e:
         print(f"vfix {args.command}: error: {e}", file=sys.stderr)
         return 2

@@ -5,6 +5,7 @@ They check an output path when the command line is read, so one that cannot be w
 cannot save) stops the command with argparse's ``vfix <cmd>: error: ...`` and exit
 code 2 before anything runs, not with a traceback after the episode was simulated.
 Shared by :mod:`vfix.cli` and :mod:`vfix.stress.command`; it imports nothing of vfix.
+(:func:`tcp_port`, not a path, is here for the same reason: a bad value stops at once.)
 """
 
 from __future__ import annotations
@@ -32,6 +33,30 @@ def output_folder(text: str) -> Path:
         raise argparse.ArgumentTypeError("expected a folder path, got ''")
     path = Path(text)
     _check_writable_folder(path, "output folder")
+    return path
+
+
+def output_file(text: str) -> Path:
+    """An argparse ``type``: a file a command writes (not an existing folder), in a
+    folder that exists or can be created.
+
+    Args:
+        text: The path as given.
+
+    Returns:
+        ``Path(text)``, unchanged.
+
+    Raises:
+        argparse.ArgumentTypeError: ``text`` is empty, ends in a separator, names a
+            folder, or its folder cannot be written (as :func:`output_folder`).
+    """
+    path = Path(text)
+    if not text or text.endswith(("/", os.sep)) or not path.name or path.is_dir():
+        raise argparse.ArgumentTypeError(
+            f"expected a file name, got {text!r}"
+            + (" (a folder; give a file in it)" if text and path.is_dir() else "")
+        )
+    _check_writable_folder(path.parent, f"cannot write {text!r}")
     return path
 
 
@@ -63,6 +88,21 @@ def image_file(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text!r} is a folder; give an image file name in it")
     _check_writable_folder(path.parent, f"cannot write {text!r}")
     return path
+
+
+def tcp_port(text: str) -> int:
+    """An argparse ``type``: a TCP port in [0, 65535] (out of range, the server thread
+    died and ``vfix view`` waited for it forever).
+    """
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if port < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {port}")
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"a TCP port is at most 65535, got {port}")
+    return port
 
 
 def _check_writable_folder(path: Path, what: str) -> None:

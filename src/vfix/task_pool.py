@@ -24,17 +24,23 @@ A worker that dies (killed, out of memory, its node lost) loses only the task it
 running: that task is submitted again, at most ``max_retries`` times, and
 :attr:`TaskPool.retried` lists it, so a campaign's summary can say so. (On local
 processes a dead worker breaks the whole pool, which cannot say whose task it was: every
-task in flight, at most one per worker, is submitted again and listed.) A task that raises
-is not retried: its exception is raised here (the work is deterministic; it would raise
-again).
+task in flight, at most one per worker, is listed and run again alone, and only a task
+whose worker dies while it runs alone counts as a retry.) A task that raises is not
+retried: its exception is raised here (the work is deterministic; it would raise again).
+
+Local workers end with the process that started them (Linux: ``PR_SET_PDEATHSIG``), and
+a pool that is stopped early (an error, Ctrl-C, SIGTERM) terminates them at once.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -45,6 +51,7 @@ from vfix.errors import BackendNotInstalledError, InvalidInputError, WorkerLostE
 
 #: ``ray=`` value that starts Ray in this process instead of joining a cluster.
 RAY_LOCAL = "local"
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 _SINGLE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -76,6 +83,38 @@ def add_pool_options(parser, *, workers_default: int | None, workers_help: str) 
         "address (auto, HOST:6379) it joins that cluster (ray start --head, then "
         "ray start --address=HOST:6379 on the other nodes); needs vfix[cluster]",
     )  # fmt: skip
+
+
+def _task_number(task: Any, index: int) -> str:
+    return f"task {index}"
+
+
+def _die_with_parent(parent: int) -> None:
+    """Initializer of a local worker: end it when the campaign's process ends.
+
+    A worker outlived a parent killed by SIGTERM before it could shut the pool down, or
+    by SIGKILL (it never can), reparented to init with its ~300 MB, for good. Linux can
+    say so at the parent's death (``PR_SET_PDEATHSIG``); elsewhere the parent's own
+    cleanup on SIGTERM (:mod:`vfix.cli`) is all there is.
+    """
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):  # no prctl here: work on
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent:  # the parent died before the request above took effect
+        os._exit(1)
+
+
+def _stop_workers(executor: ProcessPoolExecutor) -> None:
+    """Terminate the executor's workers now: an interrupted pool's tasks are not wanted,
+    and ``shutdown(wait=True)`` waited for each to finish its episode (a SIGTERM to the
+    parent does not reach them, as Ctrl-C does the whole process group).
+    """
+    # _processes is private but stable since 3.8; Python 3.14 has terminate_workers().
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, ValueError):  # already gone
+            process.terminate()
 
 
 def _indexed(item: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
@@ -149,66 +188,96 @@ class TaskPool:
                 following += 1
 
     def imap_unordered(
-        self, fn: Callable[[Any], Any], tasks: Iterable[Any]
+        self,
+        fn: Callable[[Any], Any],
+        tasks: Iterable[Any],
+        describe: Callable[[Any, int], str] | None = None,
     ) -> Iterator[tuple[int, Any]]:
         """``(index, fn(task))`` for every task, as each finishes.
+
+        Args:
+            fn: A module-level function of one task.
+            tasks: The tasks.
+            describe: ``describe(task, index)`` names a task in messages (default
+                ``"task INDEX"``; a campaign names its episode and seed).
 
         Raises:
             WorkerLostError: A task's worker died more than ``max_retries`` times.
             Exception: Whatever a task raised.
         """
         tasks = list(tasks)
+        describe = describe or _task_number
         if self.backend == "ray":
-            yield from self._ray(fn, tasks)
+            yield from self._ray(fn, tasks, describe)
         elif self.backend == "inline" or len(tasks) <= 1:
             for index, task in enumerate(tasks):
                 yield index, fn(task)
         else:
-            yield from self._processes(fn, tasks)
+            yield from self._processes(fn, tasks, describe)
 
     # --- local processes ------------------------------------------------------------
-    def _processes(self, fn, tasks) -> Iterator[tuple[int, Any]]:
+    def _processes(self, fn, tasks, describe) -> Iterator[tuple[int, Any]]:
         for name in _SINGLE_THREAD:
             os.environ.setdefault(name, "1")
         # At most one task per worker in flight: when a worker dies, the pool breaks and
-        # every task in flight fails with it, so the ones to retry are exactly those.
+        # every task in flight fails with it, so the ones to run again are exactly those.
+        # Which of them killed it is unknown: they are run again one at a time ("alone"),
+        # and only a task that breaks the pool while alone is charged an attempt (charging
+        # all of them made a slow innocent task beside a crashing one run out first).
         queue = list(reversed(range(len(tasks))))
+        alone: list[int] = []
         attempts = [0] * len(tasks)
         workers = min(self.workers, len(tasks))
-        while queue:
-            executor = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        context = multiprocessing.get_context("spawn")
+        while queue or alone:
+            executor = ProcessPoolExecutor(
+                workers, mp_context=context, initializer=_die_with_parent, initargs=(os.getpid(),)
+            )
             running: dict[Future, int] = {}
+            finished_cleanly, solo = False, False  # solo: the task in flight runs alone
             try:
-                while queue or running:
-                    while queue and len(running) < workers:
-                        index = queue.pop()
+                while queue or alone or running:
+                    while (queue or alone) and not solo and len(running) < workers:
+                        solo = bool(alone)
+                        index = alone.pop() if alone else queue.pop()
                         running[executor.submit(_indexed, (fn, index, tasks[index]))] = index
                     finished, _ = wait(running, return_when=FIRST_COMPLETED)
                     for future in finished:
                         result = future.result()  # a dead worker raises here, still running
                         del running[future]
+                        solo = False
                         yield result
+                finished_cleanly = True
             except BrokenProcessPool:
                 lost = sorted(running.values())
-                for index in lost:
-                    self._retry(index, attempts)
-                queue.extend(reversed(lost))
+                if len(lost) == 1:
+                    self._retry(lost[0], attempts, describe(tasks[lost[0]], lost[0]))
+                else:
+                    self.retried.extend(lost)
+                    logger.warning(
+                        "tasks %s: a worker died with them in flight; each runs again alone",
+                        lost,
+                    )
+                alone.extend(reversed(lost))
+                finished_cleanly = True  # the pool is broken: its workers are gone
             finally:
+                if not finished_cleanly:  # interrupted or failed: do not wait for the tasks
+                    _stop_workers(executor)
                 executor.shutdown(wait=True, cancel_futures=True)
 
-    def _retry(self, index: int, attempts: list[int]) -> None:
+    def _retry(self, index: int, attempts: list[int], what: str) -> None:
         attempts[index] += 1
         if attempts[index] > self.max_retries:
             raise WorkerLostError(
-                f"task {index}: its worker died {attempts[index]} times; "
+                f"{what}: its worker died {attempts[index]} times; "
                 f"raise max_retries (now {self.max_retries}) or look for what kills it "
                 "(memory, a crash in native code)"
             )
         self.retried.append(index)
-        logger.warning("task %d: its worker died; submitted again (%d)", index, attempts[index])
+        logger.warning("%s: its worker died; submitted again (%d)", what, attempts[index])
 
     # --- Ray ------------------------------------------------------------------------
-    def _ray(self, fn, tasks) -> Iterator[tuple[int, Any]]:
+    def _ray(self, fn, tasks, describe) -> Iterator[tuple[int, Any]]:
         import ray
         from ray import exceptions as rex
 
@@ -235,7 +304,7 @@ class TaskPool:
                 try:
                     result = ray.get(ref)
                 except lost_worker:
-                    self._retry(index, attempts)
+                    self._retry(index, attempts, describe(tasks[index], index))
                     queue.append(index)
                     continue
                 except rex.RayTaskError as e:
@@ -254,18 +323,33 @@ class TaskPool:
             for name in _SINGLE_THREAD:
                 os.environ.setdefault(name, "1")
             try:
-                ray.init(
-                    num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
-                    configure_logging=False,
-                )  # fmt: skip
+                with _keeping_sigterm_handler():
+                    ray.init(
+                        num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
+                        configure_logging=False,
+                    )  # fmt: skip
             finally:  # Ray's processes have the environment now; this one gets its own back
                 os.environ.clear()
                 os.environ.update(saved)
         else:
             try:
-                ray.init(address=self.ray_address, log_to_driver=False, configure_logging=False)
+                with _keeping_sigterm_handler():
+                    ray.init(address=self.ray_address, log_to_driver=False, configure_logging=False)
             except ConnectionError as e:
                 raise InvalidInputError(
                     f"no Ray cluster at {self.ray_address!r} ({e}); start one with "
                     "`ray start --head` or use --ray without an address"
                 ) from e
+
+
+@contextlib.contextmanager
+def _keeping_sigterm_handler() -> Iterator[None]:
+    """Put back a Python SIGTERM handler (``vfix``'s clean stop) that ``ray.init`` replaced
+    with its own, which dumped a C++ stack and aborted (exit 134) instead.
+    """
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        yield
+    finally:
+        if callable(previous) and threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, previous)

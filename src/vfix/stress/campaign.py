@@ -29,6 +29,11 @@ from typing import Any
 
 import numpy as np
 
+try:
+    import fcntl
+except ImportError:  # Windows
+    fcntl = None
+
 from vfix.control.registry import CONTROLLER_NAMES
 from vfix.errors import InvalidInputError, InvalidStartError, UnknownBackendError
 from vfix.scenarios import loads_scenario
@@ -41,11 +46,17 @@ from vfix.task_pool import TaskPool
 #: Controllers run by default: the whole-arm QP filter and the paper's two APF variants.
 DEFAULT_CONTROLLERS = ("qp", "apf", "apf-guided")
 DEFAULT_DURATION_S = 2.5
+#: Campaign and episode seeds are below this (uint32; see :func:`episode_seed`).
+SEED_LIMIT = 2**32
 Overrides = dict[str, dict[str, Any]]
 
 
 def episode_seed(campaign_seed: int, index: int) -> int:
-    """The seed of episode ``index`` of the campaign seeded ``campaign_seed`` (a uint32)."""
+    """The seed of episode ``index`` of the campaign seeded ``campaign_seed`` (a uint32).
+
+    ``campaign_seed`` < :data:`SEED_LIMIT`: SeedSequence pads its words with zeros, so
+    episode 0 of ``a + b * 2**32`` is episode ``b`` of ``a`` (:func:`run_campaign` refuses).
+    """
     return int(np.random.SeedSequence([campaign_seed, index]).generate_state(1)[0])
 
 
@@ -119,20 +130,60 @@ def _read_jsonl(path: Path, config: dict[str, Any]) -> dict[int, dict[str, Any]]
     raw = path.read_bytes()
     if raw and not raw.endswith(b"\n"):
         raw = raw[: raw.rfind(b"\n") + 1]
-        path.write_bytes(raw)
+        # A new file put in place: killed while cutting, the old one is still whole.
+        _write_atomic(path, raw.decode("utf-8"))
     records: dict[int, dict[str, Any]] = {}
     for n, line in enumerate(raw.decode("utf-8").splitlines(), 1):
         try:
             record = json.loads(line)
         except json.JSONDecodeError as e:
             raise InvalidInputError(f"{path}:{n}: not a JSON line ({e}); delete the file") from e
+        index = record.get("index") if isinstance(record, dict) else None
+        if not (type(index) is int and index >= 0 and isinstance(record.get("results"), dict)):
+            raise InvalidInputError(
+                f"{path}:{n}: not an episode record (an object with an int 'index' >= 0 and "
+                "a 'results' object); delete the file"
+            )
         if record.get("campaign") != config:
             raise InvalidInputError(
                 f"{path} holds episodes of another campaign ({record.get('campaign')}, this one "
                 f"is {config}); delete it or write to another --json file"
             )
-        records[int(record["index"])] = record
+        records[index] = record
     return records
+
+
+def _lock(path: Path):
+    """``path`` opened for appending, locked against a second campaign until closed."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        out = path.open("a", encoding="utf-8")
+    except OSError as e:
+        raise InvalidInputError(f"cannot write {path}: {e}") from e
+    try:  # two campaigns on one file both ran every episode into it
+        if fcntl is not None:  # Windows: no lock
+            fcntl.flock(out, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as e:
+        out.close()
+        raise InvalidInputError(
+            f"{path} is in use by another campaign (it holds the file's lock); wait for it "
+            "to finish, stop it, or give this one another --json file"
+        ) from e
+    return out
+
+
+def _open_records(path: Path, config: dict[str, Any]):
+    """The lock of ``path`` (:func:`_lock`) and the records already in it."""
+    out = _lock(path)
+    try:
+        done = _read_jsonl(path, config)
+        if os.fstat(out.fileno()).st_ino != os.stat(path).st_ino:  # its tail was cut
+            out.close()
+            out = _lock(path)
+    except BaseException:
+        out.close()
+        raise
+    return out, done
 
 
 def run_campaign(
@@ -177,10 +228,18 @@ def run_campaign(
     for name, value, low in (("episodes", episodes, 1), ("seed", seed, 0), ("workers", workers, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise InvalidInputError(f"{name} must be an int >= {low}, got {value!r}")
+    if seed >= SEED_LIMIT:  # see episode_seed
+        raise InvalidInputError(f"seed must be below 2**32 = {SEED_LIMIT}, got {seed}")
     _check_episode_options(controllers, duration_s, overrides, moving_fraction)
     pool = TaskPool(workers, ray=ray)
     json_path = Path(json_path)
-    jsonl = json_path.with_name(json_path.name + ".jsonl")
+    jsonl = json_path.with_name(json_path.name + ".jsonl") if json_path.name else json_path
+    for path in (json_path, jsonl):  # refused now, not after the whole campaign ran
+        if not json_path.name or path.is_dir():
+            raise InvalidInputError(
+                f"the summary file {str(path)!r} is a folder; give a file name, e.g. "
+                f"{json_path / 'stress.json'}"
+            )
     config: dict[str, Any] = {
         "seed": seed, "controllers": list(controllers), "duration_s": float(duration_s),
     }  # fmt: skip
@@ -188,35 +247,32 @@ def run_campaign(
         config["overrides"] = overrides
     if moving_fraction:
         config["moving_fraction"] = float(moving_fraction)
-    done = _read_jsonl(jsonl, config)
+    out, done = _open_records(jsonl, config)  # held to the end: one campaign per file
     pending = [
         (i, episode_seed(seed, i), controllers, float(duration_s), overrides, moving_fraction)
         for i in range(episodes)
         if i not in done
     ]
     start = time.perf_counter()
-    try:
-        jsonl.parent.mkdir(parents=True, exist_ok=True)
-        out = jsonl.open("a", encoding="utf-8")
-    except OSError as e:
-        raise InvalidInputError(f"cannot write {jsonl}: {e}") from e
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=episodes, initial=episodes - len(pending), unit="episode", desc="stress")
-    records = pool.imap_unordered(run_stress_episode, pending)
+    records = pool.imap_unordered(run_stress_episode, pending, _episode_name)
     try:
-        with out:
-            for _, record in records:
-                record["campaign"] = config
-                out.write(json.dumps(record) + "\n")
-                out.flush()  # saved before anything else can interrupt
-                done[record["index"]] = record
-                if bar is not None:
-                    bar.update(1)
-                if on_record is not None:
-                    on_record(record)
+        for _, record in records:
+            record["campaign"] = config
+            out.write(json.dumps(record) + "\n")
+            out.flush()  # saved before anything else can interrupt
+            done[record["index"]] = record
+            if bar is not None:
+                bar.update(1)
+            if on_record is not None:
+                on_record(record)
+    except BaseException:
+        out.close()
+        raise
     finally:  # on an interruption too: stop the workers now, not when garbage-collected
         records.close()
         pool.close()
@@ -236,8 +292,13 @@ def run_campaign(
         "episodes_retried": sorted({pending[i][0] for i in pool.retried}),
         "step_budget_us": STEP_BUDGET_US,
     }
-    _write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
+    with out:  # its lock is held until this campaign's summary is written
+        _write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _episode_name(task: tuple, position: int) -> str:
+    return f"episode {task[0]} (seed {task[1]})"
 
 
 def _check_episode_options(
@@ -285,8 +346,11 @@ def _write_atomic(path: Path, text: str) -> None:
     try:
         tmp.write_text(text)
         os.replace(tmp, path)
-    except OSError as e:
-        raise InvalidInputError(f"cannot write {path}: {e}") from e
+    except BaseException as e:  # killed or refused: no stray temp file beside it
+        tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise InvalidInputError(f"cannot write {path}: {e}") from e
+        raise
 
 
 def replay(
@@ -313,8 +377,8 @@ def replay(
     """
     from vfix.sim.outputs import output_set, run_and_write
 
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InvalidInputError(f"seed must be an int >= 0, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < SEED_LIMIT:
+        raise InvalidInputError(f"seed must be an episode seed, an int in [0, 2**32), got {seed!r}")
     _check_episode_options((controller,), duration_s, overrides, moving_fraction)
     _, _, text = stress_scenario(seed, duration_s, overrides, moving_fraction)
     # Run from a file outside out_dir, which then gets its files as one set (an

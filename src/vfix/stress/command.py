@@ -21,8 +21,8 @@ import json
 import sys
 from pathlib import Path
 
-from vfix.cli_types import output_folder
-from vfix.stress.campaign import DEFAULT_CONTROLLERS, DEFAULT_DURATION_S
+from vfix.cli_types import output_file, output_folder
+from vfix.stress.campaign import DEFAULT_CONTROLLERS, DEFAULT_DURATION_S, SEED_LIMIT
 from vfix.task_pool import add_pool_options, int_at_least
 
 _COLUMNS = (
@@ -45,6 +45,17 @@ def _duration(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
     if not 0.1 <= value <= 60.0:
         raise argparse.ArgumentTypeError(f"must be within [0.1, 60] s, got {text}")
+    return value
+
+
+def _seed(text: str) -> int:
+    """A campaign or episode seed: in [0, 2**32). Episode seeds are uint32 (a larger one
+    went into scenario.toml beyond TOML's integers), and a campaign seed ``a + b * 2**32``
+    repeated the scenes of campaign ``a`` (:func:`vfix.stress.campaign.episode_seed`).
+    """
+    value = int_at_least(0)(text)
+    if value >= SEED_LIMIT:
+        raise argparse.ArgumentTypeError(f"must be below 2**32 = {SEED_LIMIT}, got {value}")
     return value
 
 
@@ -94,8 +105,8 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--episodes", type=int_at_least(1), default=1000)
-    p.add_argument("--seed", type=int_at_least(0), default=0, help="campaign seed")
-    p.add_argument("--json", type=Path, help="summary file (episodes go to FILE.jsonl)")
+    p.add_argument("--seed", type=_seed, default=0, help="campaign seed, in [0, 2**32)")
+    p.add_argument("--json", type=output_file, help="summary file (episodes go to FILE.jsonl)")
     p.add_argument(
         "--controllers",
         type=_controllers,
@@ -116,7 +127,7 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
         metavar="NAME.FIELD=VALUE",
         help="controller override for every episode, e.g. qp.max_joint_accel_rad_s2=20",
     )
-    p.add_argument("--replay", type=int_at_least(0), metavar="SEED", help="an episode seed")
+    p.add_argument("--replay", type=_seed, metavar="SEED", help="an episode seed")
     p.add_argument("--controller", help="controller of --replay (default qp)")
     p.add_argument("--out", type=output_folder, default=None, help="output folder of --replay")
     p.set_defaults(func=run_stress_command, on_interrupt=_kept_on_interrupt)
@@ -169,8 +180,9 @@ def run_stress_command(args: argparse.Namespace) -> int:
             moving_fraction=args.moving_fraction,
         )  # fmt: skip
         print(json.dumps(metrics, indent=2))
+        # stderr: stdout is the metrics' JSON alone, as `vfix run` prints it
         print(f"wrote {out}; run it again: vfix run {out / 'scenario.toml'} --controller "
-              f"{controller}")  # fmt: skip
+              f"{controller}", file=sys.stderr)  # fmt: skip
         return 0
     if args.controller is not None or args.out is not None:
         print(
