@@ -320,3 +320,23 @@ def test_vfix_mark_refuses_a_negative_mesh_scale(tmp_path, capsys):
     assert code == 2
     assert "mesh scale must be a finite number > 0" in capsys.readouterr().err
     assert not (tmp_path / "m.png").exists()
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ('name = "paper_manipulations"', 'name = ""', "name"),
+        ('name = "vf_box"', 'name = "  "', "fixtures[0].name"),
+    ],
+)
+def test_an_empty_name_is_refused_naming_the_key(old, new, key):
+    # "" was accepted: `vfix run` then wrote its outputs into the output folder itself.
+    message = _refused(PM, (old, new))
+    assert f": {key}: " in message and "non-empty name" in message, message
+
+
+def test_an_empty_fixture_name_built_in_code_is_refused():
+    scenario = load_scenario(PM)
+    fixture = dataclasses.replace(scenario.fixtures[0], name="")
+    with pytest.raises(ScenarioError, match=r"fixture name ''.*non-empty string"):
+        dataclasses.replace(scenario, fixtures=(fixture,))

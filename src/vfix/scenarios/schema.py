@@ -304,7 +304,7 @@ class Scenario:
             raise ScenarioError(f"{self._where}: sim.actuation must be one of {ACTUATIONS}")
 
     def _check_names(self) -> None:
-        """Names are strings without control characters (:func:`control_character`)."""
+        """Names are non-empty strings without control characters (:func:`control_character`)."""
         named = [("name", self.name)] + [(f"organ name {o.name!r}", o.name) for o in self.organs]
         for f in self.fixtures:
             named += [(f"fixture name {f.name!r}", f.name), (f"fixture {f.name!r} organ", f.organ)]
@@ -312,10 +312,10 @@ class Scenario:
             if value is None and what.endswith(" organ"):
                 continue
             bad = control_character(value) if isinstance(value, str) else ""
-            if bad is not None:
+            if bad is not None or not value.strip():  # "": outputs in the folder above
                 raise ScenarioError(
-                    f"{self._where}: {what} must be a string without control characters "
-                    f"(U+0000-U+001F, U+007F), got {value!r}"
+                    f"{self._where}: {what} must be a non-empty string without control "
+                    f"characters (U+0000-U+001F, U+007F), got {value!r}"
                 )
 
     def _check_timing(self) -> None:

@@ -76,11 +76,12 @@ class TomlTable:
         return float(value) if kind is NUMBER else value
 
     def name(self, key: str, default: str | None = None) -> str:
-        """A string without control characters (:func:`~vfix.scenarios.bounds.control_character`);
-        required if ``default`` is None.
+        """A non-empty string without control characters
+        (:func:`~vfix.scenarios.bounds.control_character`); required if ``default`` is None.
 
         Raises:
-            ScenarioError: Missing, not a string, or holding a control character (named).
+            ScenarioError: Missing, not a string, empty, or holding a control character
+                (named).
         """
         value = self.get(key, str, default, required=default is None)
         bad = control_character(value)
@@ -88,6 +89,8 @@ class TomlTable:
             raise self.error(
                 key, f"a name without control characters, got {value!r} (holding {bad!r})"
             )
+        if not value.strip():
+            raise self.error(key, f"a non-empty name, got {value!r}")
         return value
 
     def positive(self, key: str, default: float | None = None, *, zero_ok: bool = False) -> float:
