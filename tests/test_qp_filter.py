@@ -11,6 +11,7 @@ import pytest
 from vfix._bound_kernel import kernel_array
 from vfix.control import ControlStatus, QPFilter, QPFilterParams
 from vfix.control.constraints import InsertionLimits
+from vfix.control.constraints.fixture_damper import ROWS_PER_PAIR
 from vfix.control.qp_filter import BREACH_TOLERANCE_M
 from vfix.distance import DistanceEngine
 from vfix.errors import InvalidInputError, UnknownBackendError
@@ -331,7 +332,7 @@ def test_fixtures_added_while_a_step_runs_stop_that_step_and_the_next_one_grows(
 
     def racing_query(*args):  # the other thread adds its fixtures just before this query
         engine.query = query
-        for i in range(12):  # 8 capsules x 13 fixtures: more rows than the 3 x 24 reserved
+        for i in range(12):  # 8 capsules x 13 fixtures: more rows than the 7 x 24 reserved
             x = 0.3 + 0.02 * i
             fixtures.add(box_fixture(f"b{i}", [x, 0.1, 0.0], [x + 0.01, 0.11, 0.01]))
         return query(*args)
@@ -340,7 +341,7 @@ def test_fixtures_added_while_a_step_runs_stop_that_step_and_the_next_one_grows(
     out = qp.step(q, v, DT)
     assert out.status is ControlStatus.HOLD and "were added after" in out.diagnostics.message
     out = qp.step(q, v, DT)
-    assert out.status is ControlStatus.CONSTRAINED and qp.damper.capacity == 3 * 8 * 13
+    assert out.status is ControlStatus.CONSTRAINED and qp.damper.capacity == ROWS_PER_PAIR * 8 * 13
 
 
 def test_build_is_pure_and_step_is_build_then_solve(robot, below_tip) -> None:

@@ -13,6 +13,7 @@ from vfix.control.constraints.reach import (
     rate_limit_drop,
     rcm_null_projector,
 )
+from vfix.control.constraints.rival_points import rival_point
 from vfix.robot.point_rows import normal_velocity_rows, point_velocity
 
 KIND_CLOSEST = 0  # the pair's closest points this cycle
@@ -20,7 +21,8 @@ KIND_PLANE = 1  # a supporting plane kept after the closest feature switched
 KIND_SLIDE = 2  # the sliding speed around a fixture's edge or vertex
 KIND_PROFILE = 3  # the part of a braking profile beyond what the hard row asks
 KIND_ONSET = 4  # the margin to the damper's bound decays at most exponentially
-KIND_NAMES = ("distance", "plane", "slide", "braking", "onset")
+KIND_RIVAL = 5  # where the closest point jumps to when the axis turns: b side, a side (6)
+KIND_NAMES = ("distance", "plane", "slide", "braking", "onset", "rival", "rival")
 _EDGE, _VERTEX = 1, 2  # FeatureType values (numba compiles plain ints)
 _CULLED = 4  # vfix.distance.broad_phase.CULLED
 NO_BOUND = 1e20
@@ -78,7 +80,8 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
         [m]).
     """
     (pairs, features, radii, memories, settings, kinematics, twists, qdot_prev, out,
-     scratch) = bound.args  # fmt: skip
+     scratch, hulls) = bound.args  # fmt: skip
+    X, G, pivots = hulls
     memory, next_memory = memories[parity], memories[1 - parity]
     distance, p_seg, normal, p_fix = pairs
     ftype, fidx = features
@@ -103,7 +106,7 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
     # Pairs the engine's broad phase culled (farther than its cull distance) get no row:
     # their rows are not even computed.
     n_live = 0
-    live, cand_f, cand_i, pair_f, pair_owner = scratch
+    live, cand_f, cand_i, pair_f, pair_owner, rival_row = scratch
     for s in range(S):
         for m in range(M):
             if ftype[s, m] != _CULLED:
@@ -173,6 +176,12 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
                 cand_pair[n_cand] = lp
                 cand_w[n_cand] = w
                 n_cand += 1
+                if d > 0.0 and pivots[s]:
+                    n_cand = _rivals(
+                        s, m, segments[s], p_seg[s, m], radii[s], support[owner_of[s]],
+                        J_world, X, G, twists[m], qdot_prev, rcm_null, settings, dt,
+                        rival_row, cand_f, cand_i, n_cand,
+                    )  # fmt: skip
             if active and (ftype[s, m] == _EDGE or ftype[s, m] == _VERTEX) and d > 0.0:
                 # The witness point's velocity under the last command, less its approach.
                 t = point_velocity(J_world, support[owner_of[s]], p_seg[s, m], qdot_prev)
@@ -209,19 +218,24 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
     # The comfort rows (planes, sliding speed) take what is left of max_rows, the closest
     # first, as a suffix the filter can drop.
     chosen = np.argsort(cand_d[:n_cand], kind="mergesort")
-    safety = chosen[cand_kind[chosen] == KIND_CLOSEST]
-    comfort = chosen[cand_kind[chosen] != KIND_CLOSEST][: max(max_rows - safety.size, 0)]
-    order = np.concatenate((safety, comfort))
+    kinds = cand_kind[chosen]
+    safety = chosen[kinds == KIND_CLOSEST]
+    rivals = chosen[kinds >= KIND_RIVAL]  # safety rows too, after the closest points
+    n_closest = safety.size
+    budget = max(max_rows - n_closest - rivals.size, 0)
+    comfort = chosen[(kinds != KIND_CLOSEST) & (kinds < KIND_RIVAL)][:budget]
+    order = np.concatenate((safety, rivals, comfort))
     k = order.size
     for i in range(k):
         c = order[i]
         out_s[i], out_m[i], out_kind[i] = cand_s[c], cand_m[c], cand_kind[c]
-    # Closest-point rows were computed for every pair above; only the comfort rows' are new.
-    n_safe = safety.size
-    comfort = order[n_safe:]
+    # Closest-point rows were computed for every pair above; only the rival and comfort
+    # rows' are new.
+    n_safe = n_closest + rivals.size
+    comfort = order[n_closest:]
     normal_velocity_rows(
-        J_world, support, owner_of[out_s[n_safe:k]], cand_p[comfort], cand_n[comfort],
-        rows[n_safe:k],
+        J_world, support, owner_of[out_s[n_closest:k]], cand_p[comfort], cand_n[comfort],
+        rows[n_closest:k],
     )  # fmt: skip
     extra = k  # braking-profile rows are appended after the comfort rows
     for i in range(k):
@@ -237,7 +251,7 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
         decel = min(alpha_max, PROFILE_SHARE * reach)
         gap = cand_d[c] - d_safe
         u = braking_speed(gap, VIABILITY_SHARE * decel, dt)
-        if cand_d[c] < d_act:
+        if cand_d[c] < d_act and kind < KIND_RIVAL:  # a rival row: the viability only
             u = min(u, xi * gap / (d_act - d_safe))
         lower[i] = -NO_BOUND
         if kind == KIND_SLIDE:  # around the edge at most sqrt(alpha rho): v^2 / rho <= alpha
@@ -261,6 +275,9 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
                 extra += 1
             # Onset: the margin u - c may shrink at most as exp(-t / tau_o), braking at
             # the row's budget at most (a comfort row never asks for what cannot be done).
+            if kind != KIND_CLOSEST:  # a rival row: no onset row (comfort; its own slot)
+                upper[i] += cand_w[c]
+                continue
             margin_prev = last_u[s, m, KIND_ONSET] - rate
             n_last_u[s, m, KIND_ONSET] = u
             onset = max(u - onset_pole * margin_prev, rate - decel * dt)
@@ -283,10 +300,11 @@ def fixture_damper_rows(bound, parity, segments, dt):  # pragma: no cover  (comp
 def damper_scratch(S: int, M: int, n: int) -> tuple:
     """Work arrays of :func:`fixture_damper_rows` for S capsules x M fixtures and n
     joints: (live pairs, candidates' floats (d, p, n, age, rho, w) and ints (s, m, kind,
-    pair), pairs' floats (p, n, row, rate, reach), pairs' owner links); at most three
-    candidates a pair (closest points, sliding speed, plane).
+    pair), pairs' floats (p, n, row, rate, reach), pairs' owner links); at most five
+    candidates a pair (closest points, two rivals, sliding speed, plane), and a row's
+    buffer (n,) for the rivals' test.
     """
-    pairs, candidates = S * M, 3 * S * M
+    pairs, candidates = S * M, 5 * S * M
     cand_f = (
         np.empty(candidates), np.empty((candidates, 3)), np.empty((candidates, 3)),
         np.empty(candidates), np.empty(candidates), np.empty(candidates),
@@ -296,7 +314,8 @@ def damper_scratch(S: int, M: int, n: int) -> tuple:
         np.empty((pairs, 3)), np.empty((pairs, 3)), np.empty((pairs, n)), np.empty(pairs),
         np.empty(pairs),
     )  # fmt: skip
-    return np.empty(pairs, np.int64), cand_f, cand_i, pair_f, np.empty(pairs, np.int64)
+    live, owners = np.empty(pairs, np.int64), np.empty(pairs, np.int64)
+    return live, cand_f, cand_i, pair_f, owners, np.empty(n)
 
 
 @njit(cache=True)
@@ -309,3 +328,46 @@ def _fixture_speed(twist, p, direction):  # pragma: no cover  (compiled)
     vy = twist[1] + twist[5] * rx - twist[3] * rz
     vz = twist[2] + twist[3] * ry - twist[4] * rx
     return direction[0] * vx + direction[1] * vy + direction[2] * vz
+
+
+@njit(cache=True)
+def _rivals(s, m, segment, witness, radius, support, J_world, X, G, twist, qdot_base, rcm_null,
+            settings, dt, row, cand_f, cand_i, n_cand):  # fmt: skip  # pragma: no cover
+    r"""Append the pair's rival rows (module docstring of
+    :mod:`~vfix.control.constraints.fixture_damper`, "Rivals"; the points:
+    :func:`~vfix.control.constraints.rival_points.rival_point`) to the candidates; returns
+    the new candidate count. A rival gets a row only if, like a pair beyond :math:`d_i`,
+    its approach could reach its own viability bound within two cycles of the full rate
+    limit.
+    """
+    cand_d, cand_p, cand_n, cand_w = cand_f[0], cand_f[1], cand_f[2], cand_f[5]
+    cand_s, cand_m, cand_kind = cand_i[0], cand_i[1], cand_i[2]
+    d_safe, alpha_max, beta_a, accel = settings[1], settings[4], settings[5], settings[7]
+    for end in range(2):  # toward b, then toward a
+        found, p, x, dist, direction = rival_point(segment, witness, radius, m, X, G, end)
+        if not found:
+            continue
+        nx, ny, nz = direction[0], direction[1], direction[2]
+        cx, cy, cz = p[1] * nz - p[2] * ny, p[2] * nx - p[0] * nz, p[0] * ny - p[1] * nx
+        rate, grow = 0.0, 0.0
+        for j in range(row.size):
+            r = nx * J_world[0, j] + ny * J_world[1, j] + nz * J_world[2, j]
+            r += cx * J_world[3, j] + cy * J_world[4, j] + cz * J_world[5, j]
+            row[j] = r * support[j]
+            rate += row[j] * qdot_base[j]
+            grow += abs(row[j])
+        w = _fixture_speed(twist, x, direction)
+        reach = null_space_reach(row, rcm_null, beta_a)
+        decel = max(min(alpha_max, PROFILE_SHARE * reach), 1e-9)
+        gap = dist - radius - d_safe
+        soon = rate - w + 2.0 * accel * dt * grow
+        if soon < braking_speed(gap, VIABILITY_SHARE * decel, dt):
+            continue
+        cand_d[n_cand], cand_s[n_cand], cand_m[n_cand] = dist - radius, s, m
+        cand_kind[n_cand] = KIND_RIVAL + end
+        for k in range(3):
+            cand_p[n_cand, k] = p[k]
+            cand_n[n_cand, k] = direction[k]
+        cand_w[n_cand] = w
+        n_cand += 1
+    return n_cand

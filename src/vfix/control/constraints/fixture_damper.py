@@ -118,6 +118,31 @@ never binds first. It also caps the acceleration toward a fixture at :math:`e/\t
 (Measured: the tip's jerk when a damper starts to bind fell from 120-350 to 2-5 m/s^3,
 ``tests/test_qp_filter.py``.)
 
+Rivals (where the closest point jumps to): a pair's distance is the minimum over the
+capsule's axis, :math:`d = \min_t d(t)`; each point's :math:`d(t)` is smooth, the minimum
+is not. A shaft pivoting about the trocar beside a face that spans both sides of it (a
+box 1.5 mm beside the shaft, 2 cm above and below the trocar) has its closest point at
+one end of the face, receding at :math:`\ell\omega` (:math:`\ell` = 2 cm); when the axis
+passes parallel to the face the closest point jumps to the other end, approaching:
+:math:`\dot d` went from -14.5 to +14.5 mm/s in one cycle, 0.49 mm from :math:`d_s`, with
+no row on that end (it was no pair's closest point) and a reach of 0.14 m/s^2 there; it
+needed 1.5 mm to stop, and under a roll (joints 1 and 7 on their rate limits) the shaft
+went 1.04 mm inside :math:`d_s`, into the fixture (all 30 roll variations of a fuzzer's
+scene went below :math:`d_s`, the worst 3.1 mm into the box). The rows' one-cycle
+prediction was right to 6e-8 m: not the second-order motion. The rival
+(:mod:`~vfix.control.constraints.rival_points`) is the end of the flat part of
+:math:`d(t)` toward each end of the axis, and gets a *hard* row of kind ``rival``: its
+distance and normal across the axis only (an axial part let the insertion "brake" the
+point while the face's end kept approaching), the viability bound at its own gap, the
+braking profile and the hard share of :math:`u` (no damper term), admitted like a pair
+beyond :math:`d_i` only where its approach could reach that bound within two cycles of
+the full rate limit: the jump lands on a row already binding. Runs whose rivals never
+approach so fast are unchanged, bit for bit. Only the shaft gets rivals: it pivots about
+a point of its own axis, so the two ends move in opposite directions and the jump is the
+whole :math:`2\ell\omega`; the search costs ~36 point distances a pair and cycle (on
+every link, ``arm_links``' median step went from 49 to 557 µs). A face tilted by more
+than ~11 deg against the axis is not flat (``RIVAL_SLOPE``): a heuristic, not a bound.
+
 Planes, sliding-speed rows, onset rows and the braking profile's remainder are *comfort* rows: the
 filter's rows are written with the closest-point (safety) rows first and the comfort
 rows as a suffix, which the filter
@@ -139,6 +164,11 @@ from vfix.control.constraints.damper_rows import (
     fixture_damper_rows,
 )
 from vfix.errors import ControllerError
+from vfix.robot.capsule import SHAFT_CAPSULE_NAME
+
+#: A pair's rows at most: closest point, braking profile, onset, two rivals and their
+#: profiles (planes and sliding rows share ``max_rows``).
+ROWS_PER_PAIR = 7
 
 
 class PairMemory:
@@ -208,6 +238,9 @@ class FixtureDamper(ConstraintFamily):
         self._subset = not np.array_equal(self._caps, np.arange(len(capsule_names)))
         self._names = capsule_names
         self._radii = kernel_array(radii)
+        # The capsules that get rival rows (module docstring): the shaft, which pivots
+        # about the trocar, a point of its own axis.
+        self._pivots = np.array([capsule_names[c] == SHAFT_CAPSULE_NAME for c in self._caps])
         self._settings = np.array(
             [activation_distance_m, safety_distance_m, damper_speed_mps,
              damper_speed_mps / max_decel_mps2, max_decel_mps2, decel_per_m, max_rows,
@@ -227,9 +260,10 @@ class FixtureDamper(ConstraintFamily):
     def fit(self, n_fixtures: int) -> bool:
         """Make room for every pair's rows with ``n_fixtures`` fixtures (pieces); returns
         whether the capacity grew (the filter then sizes its problem again). Each
-        closest-point row may add two comfort rows (a braking profile and an onset row).
+        closest-point row may add two comfort rows (a braking profile and an onset row),
+        and two rival rows, each with its braking profile.
         """
-        needed = 3 * max(self._max_rows, self._caps.size * int(n_fixtures))
+        needed = ROWS_PER_PAIR * max(self._max_rows, self._caps.size * int(n_fixtures))
         if needed <= self.capacity:
             return False
         self.capacity = needed
@@ -247,6 +281,7 @@ class FixtureDamper(ConstraintFamily):
         res, cycle, rows, lower, upper = bound
         robot = cycle.robot
         self._bound = bound
+        self._packed = self.engine.packed  # the hulls the rivals' distances are taken to
         self._memory.fit(*res.distance.shape)
         self._fixture_names = res.fixture_names
         if self._rcm_null.shape != (robot.nq, robot.nq):
@@ -263,6 +298,7 @@ class FixtureDamper(ConstraintFamily):
                  cycle.qdot_prev),
                 self._twists, cycle.qdot_base, (rows, lower, upper, self._row_pairs),
                 damper_scratch(*res.distance.shape, robot.nq),
+                (self._packed.X, self._packed.G, self._pivots),
             ),
             0, segments, 1e-3,  # parity, segments, dt: as write passes them
         )  # fmt: skip
@@ -288,11 +324,11 @@ class FixtureDamper(ConstraintFamily):
         if self._subset:
             segments = segments[self._caps]
         res = self.engine.query(segments, self._radii)
-        if 3 * res.distance.size > self.capacity:  # the kernel would write past its rows
+        if ROWS_PER_PAIR * res.distance.size > self.capacity:  # the kernel would overrun
             raise ControllerError(
                 f"{res.distance.shape[1]} fixtures were added after the filter sized its "
-                f"problem for {self.capacity // 3} pairs' rows (another thread?): this cycle "
-                "stops, the next one sizes it again"
+                f"problem for {self.capacity // ROWS_PER_PAIR} pairs' rows (another thread?): "
+                "this cycle stops, the next one sizes it again"
             )
         bound = self._bound
         if (
@@ -302,6 +338,7 @@ class FixtureDamper(ConstraintFamily):
             or rows is not bound[2]
             or lower is not bound[3]
             or upper is not bound[4]
+            or self.engine.packed is not self._packed
         ):
             self._bind((res, cycle, rows, lower, upper), segments)
         if self.fixture_velocity and self.fixtures.motion_version != self._motion_version:
