@@ -61,18 +61,11 @@ def output_file(text: str) -> Path:
 
 
 def image_file(text: str) -> Path:
-    """An argparse ``type``: an image file matplotlib can save (format by suffix), in a
-    folder that exists or can be created.
-
-    Args:
-        text: The path as given.
-
-    Returns:
-        ``Path(text)``, unchanged.
+    """An argparse ``type``: an :func:`output_file` matplotlib can save (format by suffix).
 
     Raises:
-        argparse.ArgumentTypeError: The suffix is not a format matplotlib saves, the
-            path is a folder, or its folder cannot be written (as :func:`output_folder`).
+        argparse.ArgumentTypeError: The suffix is not a format matplotlib saves, or as
+            :func:`output_file`.
     """
     # Imported only when a path is checked: `vfix --help` does not load matplotlib.
     from matplotlib.backend_bases import FigureCanvasBase
@@ -84,10 +77,7 @@ def image_file(text: str) -> Path:
             f"expected an image file name ending in one of "
             f"{', '.join('.' + f for f in formats)}, got {text!r}"
         )
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is a folder; give an image file name in it")
-    _check_writable_folder(path.parent, f"cannot write {text!r}")
-    return path
+    return output_file(text)
 
 
 def tcp_port(text: str) -> int:
