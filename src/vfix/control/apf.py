@@ -47,7 +47,7 @@ from vfix.control.apf_forces import (
     pair_forces_into,
 )
 from vfix.control.breach_text import inside_fixture_text, joint_beyond_text, rcm_off_text
-from vfix.control.constraints.joint_box import _farthest_beyond
+from vfix.control.constraints.joint_box import farthest_beyond
 from vfix.control.controller import ControlDiagnostics, Controller, ControlOutput, ControlStatus
 from vfix.control.rcm_tracking import RCMTracker, RCMTrackingParams
 from vfix.distance import DistanceEngine
@@ -244,7 +244,7 @@ class APFController(Controller):
         texts = []
         if rcm_error_m > APF_RCM_REPORT_M:
             texts.append(f"{rcm_off_text(rcm_error_m)}: moving it back")
-        j, excess = _farthest_beyond(q, qdot, 0.0, self._q_limits)
+        j, excess = farthest_beyond(q, qdot, 0.0, self._q_limits)
         if j >= 0:
             beyond = joint_beyond_text(j, excess, self._q_limits)
             texts.append(f"{beyond}: moving it back on its limit damper")

@@ -71,7 +71,7 @@ def joint_box_bounds(q, limits, qdot_prev, gains, dt, lb, ub):  # pragma: no cov
 
 
 @njit(cache=True)
-def _farthest_beyond(q, x, dt, limits):  # pragma: no cover  (compiled)
+def farthest_beyond(q, x, dt, limits):  # pragma: no cover  (compiled)
     """The joint whose next position ``q + x dt`` is farthest beyond its limits, and by
     how much [rad] (-1, 0.0 if none is).
     """
@@ -116,7 +116,7 @@ class JointBox:
         limits in ``dt`` [s]: moving faster toward it than the rate limit can stop in
         time (a start there), or a start beyond it within the input tolerance.
         """
-        j, excess = _farthest_beyond(q, x, dt, self._limits)
+        j, excess = farthest_beyond(q, x, dt, self._limits)
         if j < 0:
             return ""
         beyond = joint_beyond_text(j, excess, self._limits)
@@ -132,4 +132,4 @@ def warm_up() -> None:
     """Compile (or load from the cache) before the first control cycle."""
     e = np.zeros(2)
     joint_box_bounds(e, np.ones((4, 2)), e, np.ones(2), 1e-3, e.copy(), e.copy())
-    _farthest_beyond(e, e, 1e-3, np.ones((4, 2)))
+    farthest_beyond(e, e, 1e-3, np.ones((4, 2)))
